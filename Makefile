@@ -1,0 +1,36 @@
+# Two commands on a fresh Debian 12 machine: `make run` and `make test`.
+# Each installs what is missing (deploy/setup.sh), builds, then runs.
+SHELL := /bin/bash
+BUILD ?= build
+JOBS ?= $(shell nproc)
+PYTEST := .venv/bin/python -m pytest
+
+.PHONY: all setup build test test-cpp test-py run bench clean
+
+all: build
+
+setup:
+	@deploy/setup.sh
+
+build: setup
+	@cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release > /dev/null
+	@cmake --build $(BUILD) -j $(JOBS)
+	@deploy/gen_python.sh
+
+test: build
+	@$(MAKE) --no-print-directory test-cpp test-py
+
+test-cpp:
+	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
+
+test-py:
+	$(PYTEST) tests -q
+
+run: build
+	@deploy/run.sh
+
+bench: build
+	@tests/bench/run.sh
+
+clean:
+	rm -rf $(BUILD)

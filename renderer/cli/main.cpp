@@ -1,0 +1,166 @@
+// The `snell` command: render a scene to EXR or PNG, or report what a scene
+// uses and what was built for it. Bad input exits with code 2.
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+#include <google/protobuf/util/json_util.h>
+
+#include "progress.h"
+#include "snell/image.h"
+#include "snell/render.h"
+#include "snell/scene.h"
+
+namespace {
+
+using namespace snell;
+
+struct RenderArgs {
+  std::string scene;
+  std::string integrator = "pt";
+  uint64_t samples = 16;
+  int threads = 0;
+  uint64_t seed = 0;
+  int tile_size = 32;
+  std::vector<std::string> params;
+  std::string output = "out.exr";
+  std::string stats;
+  bool quiet = false;
+};
+
+std::vector<std::pair<std::string, std::string>> split_params(const std::vector<std::string>& params) {
+  std::vector<std::pair<std::string, std::string>> out;
+  for (const auto& p : params) {
+    const auto eq = p.find('=');
+    if (eq == std::string::npos || eq == 0) throw InputError("params", "expected name=value, got '" + p + "'");
+    out.emplace_back(p.substr(0, eq), p.substr(eq + 1));
+  }
+  return out;
+}
+
+std::string to_json(const google::protobuf::Message& m) {
+  google::protobuf::util::JsonPrintOptions options;
+  options.preserve_proto_field_names = true;
+  options.add_whitespace = true;
+  options.always_print_primitive_fields = true;
+  std::string out;
+  (void)google::protobuf::util::MessageToJsonString(m, &out, options);
+  return out;
+}
+
+std::shared_ptr<const Scene> load(const std::string& path) {
+  std::string base;
+  v1::Scene desc = load_scene_file(path, &base);
+  return build_scene(make_device(), desc, files_relative_to(base));
+}
+
+int run_render(const RenderArgs& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto scene = load(a.scene);
+  auto renderer = Renderer::create(scene, integrator_from_params(a.integrator, split_params(a.params)));
+  const int w = image_width(*scene), h = image_height(*scene);
+  cli::Progress progress(uint64_t(w) * h * a.samples, isatty(STDERR_FILENO) && !a.quiet);
+  ImageOptions options;
+  options.samples = a.samples;
+  options.seed = a.seed;
+  options.threads = a.threads;
+  options.tile_size = a.tile_size;
+  if (!a.quiet) options.on_progress = [&](const ImageProgress& p) { progress.update(p); };
+  v1::RenderStats stats;
+  const TileBuffer image = render_image(*renderer, options, stats);
+  progress.finish(stats.seconds());
+  write_image(a.output, image);
+  if (!a.stats.empty()) {
+    std::ofstream(a.stats) << to_json(stats) << "\n";
+  }
+  const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (!a.quiet)
+    std::fprintf(stderr, "%s: %dx%d, %llu %s, %.2fs render (%.2fs total), %.1f Mrays/s, %llu NaN/Inf samples dropped\n",
+                 a.output.c_str(), w, h, (unsigned long long)a.samples, a.integrator == "pm" ? "passes" : "spp",
+                 stats.seconds(), total, stats.rays_per_second() * 1e-6,
+                 (unsigned long long)stats.nonfinite_samples());
+  return 0;
+}
+
+int run_info(const std::string& path, bool json) {
+  auto scene = load(path);
+  const v1::BuildReport& r = build_report(*scene);
+  if (json) {
+    std::cout << to_json(r) << "\n";
+    return 0;
+  }
+  auto list = [](const auto& items) {
+    std::string s;
+    for (const auto& i : items) s += (s.empty() ? "" : ", ") + i;
+    return s.empty() ? std::string("none") : s;
+  };
+  std::printf("scene        %s\n", path.c_str());
+  std::printf("image        %dx%d\n", image_width(*scene), image_height(*scene));
+  std::printf("shapes       %llu (%llu triangles, %llu quads, %llu spheres; %llu degenerate dropped)\n",
+              (unsigned long long)r.shapes(), (unsigned long long)r.triangles(), (unsigned long long)r.quads(),
+              (unsigned long long)r.spheres(), (unsigned long long)r.degenerate_primitives());
+  std::printf("vertices     %llu (%llu with shading normals)\n", (unsigned long long)r.vertices(),
+              (unsigned long long)r.shading_normal_vertices());
+  std::printf("materials    %s\n", list(r.materials()).c_str());
+  std::printf("lights       %llu area, %llu point, environment %s; selection table %s\n",
+              (unsigned long long)r.area_lights(), (unsigned long long)r.point_lights(), r.environment() ? "yes" : "no",
+              r.light_distribution() ? "built" : "not needed");
+  std::printf("embree       %s\n", list(r.embree_geometries()).c_str());
+  std::printf("memory       BVH %.2f MB, scene arrays %.2f MB\n", r.bvh_bytes() / 1e6, r.scene_bytes() / 1e6);
+  std::printf("time         load %.3fs, build %.3fs\n", r.load_seconds(), r.build_seconds());
+  std::printf("photon map   built only for --integrator pm renders\n");
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"snell: an Embree path tracer and photon mapper"};
+  app.require_subcommand(1);
+  RenderArgs r;
+  auto* render = app.add_subcommand("render", "render a scene to EXR (or a PNG preview)");
+  render->add_option("scene", r.scene, "scene JSON (the protobuf JSON mapping of snell.v1.Scene)")->required();
+  render->add_option("--integrator", r.integrator, "pt (path tracer) or pm (photon mapper)")->capture_default_str();
+  render->add_option("--spp,--passes", r.samples, "samples per pixel (pt) or passes (pm)")
+      ->capture_default_str()
+      ->check(CLI::Range(uint64_t(1), uint64_t(1) << 32));
+  render->add_option("--threads", r.threads, "render threads; 0 uses every core")->capture_default_str();
+  render->add_option("--seed", r.seed, "random seed; the image depends only on scene, seed and samples")
+      ->capture_default_str();
+  render->add_option("--tile-size", r.tile_size, "tile edge in pixels; does not change the image")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 4096));
+  render->add_option("--param", r.params, "integrator parameter name=value (repeatable), see below");
+  render->add_option("-o,--output", r.output, "output image: .exr (mean, variance, samples) or .png (sRGB preview)")
+      ->capture_default_str();
+  render->add_option("--stats", r.stats, "write the stats record (JSON) here");
+  render->add_flag("-q,--quiet", r.quiet, "no progress output");
+  render->footer("Integrator parameters (--param name=value):\n" + describe_integrators());
+
+  std::string info_scene;
+  bool info_json = false;
+  auto* info = app.add_subcommand("info", "print what a scene uses and what is built for it");
+  info->add_option("scene", info_scene, "scene JSON")->required();
+  info->add_flag("--json", info_json, "print the build report as JSON");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
+  }
+  try {
+    if (*render) return run_render(r);
+    return run_info(info_scene, info_json);
+  } catch (const InputError& e) {
+    std::fprintf(stderr, "snell: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "snell: error: %s\n", e.what());
+    return 1;
+  }
+}

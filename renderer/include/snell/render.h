@@ -1,0 +1,88 @@
+// Rendering: an integrator bound to a scene renders a rectangle of the image
+// for a range of sample units into a TileBuffer of double sums.
+//
+// A sample unit is one camera path per pixel for the path tracer and one
+// progressive pass for the photon mapper. Every pixel's random numbers depend
+// only on (seed, pixel, sample index), so the sums do not depend on how the
+// image is cut into tiles, on the thread count or on the order of the tiles.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "scene.pb.h"
+#include "snell/error.h"
+#include "snell/scene.h"
+#include "snell/tile_buffer.h"
+
+namespace snell {
+
+// What to render: sample units [first, first + count) of every pixel in rect.
+struct TileSpec {
+  Rect rect;
+  uint64_t first = 0;
+  uint32_t count = 1;
+  uint64_t seed = 0;
+};
+
+// The name of an integrator in an Integrator message ("pt" or "pm").
+std::string integrator_name(const v1::Integrator& config);
+// Parse "--param name=value" style settings into the message of `integrator`
+// ("pt" or "pm"); throws InputError naming "params.<name>".
+v1::Integrator integrator_from_params(const std::string& integrator,
+                                      const std::vector<std::pair<std::string, std::string>>& params);
+// Every registered integrator with its parameters, defaults and docs (for --help).
+std::string describe_integrators();
+
+class Renderer {
+ public:
+  // Applies the parameters' defaults and checks them (InputError "params.<name>").
+  static std::unique_ptr<Renderer> create(std::shared_ptr<const Scene> scene, const v1::Integrator& config);
+  virtual ~Renderer() = default;
+
+  // Render spec into out (which must cover spec.rect) on up to `threads`
+  // threads (0: all). Adds the work done to stats. Stops early, leaving out
+  // partial, when *cancel becomes true.
+  virtual void render(const TileSpec& spec, TileBuffer& out, v1::RenderStats& stats, int threads = 0,
+                      const std::atomic<bool>* cancel = nullptr) = 0;
+
+  // The integrator's configuration with every default filled in.
+  virtual const v1::Integrator& config() const = 0;
+  // True when a sample unit is a pass over the whole image (photon mapping):
+  // whole images are then rendered pass by pass rather than tile by tile.
+  virtual bool passes_span_image() const { return false; }
+  const Scene& scene() const { return *scene_; }
+
+ protected:
+  explicit Renderer(std::shared_ptr<const Scene> scene) : scene_(std::move(scene)) {}
+  std::shared_ptr<const Scene> scene_;
+};
+
+struct ImageProgress {
+  int tiles_done = 0;
+  int tiles_total = 0;
+  double seconds = 0;
+};
+
+struct ImageOptions {
+  uint64_t samples = 16;  // sample units per pixel: spp for pt, passes for pm
+  uint64_t seed = 0;
+  int threads = 0;        // 0: all cores
+  int tile_size = 32;
+  std::function<void(const ImageProgress&)> on_progress;  // called after each tile, serialised
+};
+
+// Render the whole image, tiles in parallel; stats gets time, rays and rays/s.
+TileBuffer render_image(Renderer& renderer, const ImageOptions& options, v1::RenderStats& stats);
+
+// Add the counters of `from` to `into` (times add up, photon-map memory is the larger).
+void accumulate_stats(v1::RenderStats& into, const v1::RenderStats& from);
+
+// Cut an image into tiles, row by row.
+std::vector<Rect> image_tiles(int width, int height, int tile_size);
+
+}  // namespace snell

@@ -1,0 +1,78 @@
+#include "integrators/common.h"
+
+#include <xmmintrin.h>
+
+#include <mutex>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include "core/sampling.h"
+
+namespace snell {
+
+ScopedFlushDenormals::ScopedFlushDenormals() : saved_(_mm_getcsr()) {
+  _mm_setcsr(saved_ | 0x8040u);  // FTZ and DAZ
+}
+ScopedFlushDenormals::~ScopedFlushDenormals() { _mm_setcsr(saved_); }
+
+Rgb estimate_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
+                    Sampler& sampler, Counters& counters) {
+  const float u_select = sampler.next_1d();
+  const Vec2f u = sampler.next_2d();
+  const Vec3 wo_world = sp.frame.to_world(sp.wo);
+  const Vec3 side = sp.wo.z > 0 ? sp.frame.n : -sp.frame.n;
+  const auto light = scene.lights().sample(scene, hit, side, u_select, u);
+  if (!light || light->radiance.is_black() || !(light->pdf > 0)) return {};
+  if (!geometric_side_ok(hit, wo_world, light->wi, false)) return {};
+  const Vec3 wi = sp.frame.to_local(light->wi);
+  const Rgb f = material.eval(sp.wo, wi) * abs_cos_theta(wi);
+  if (f.is_black()) return {};
+  ++counters.rays;
+  const Ray shadow = light->infinite ? spawn_ray(hit, light->wi) : spawn_shadow_ray(hit, light->p);
+  if (scene.occluded(shadow)) return {};
+  const float weight = light->delta ? 1.0f : power_heuristic(light->pdf, material.pdf(sp.wo, wi));
+  return f * light->radiance * (weight / light->pdf);
+}
+
+void run_in_arena(int threads, const std::function<void()>& f) {
+  if (threads == 1) {
+    f();
+    return;
+  }
+  tbb::task_arena arena(threads > 0 ? threads : tbb::task_arena::automatic);
+  arena.execute(f);
+}
+
+void for_each_pixel_sample(const TileSpec& spec, TileBuffer& out, int threads, const std::atomic<bool>* cancel,
+                           const PixelSampleFn& sample, Counters& total) {
+  std::mutex merge;
+  auto rows = [&](const tbb::blocked_range<int>& range) {
+    ScopedFlushDenormals ftz;
+    Counters local;
+    uint64_t nonfinite = 0;
+    for (int y = range.begin(); y != range.end(); ++y) {
+      if (cancel && cancel->load(std::memory_order_relaxed)) break;
+      for (int x = spec.rect.x; x < spec.rect.x + spec.rect.width; ++x)
+        for (uint64_t i = spec.first; i < spec.first + spec.count; ++i) {
+          Rgb v = sample(x, y, i, local);
+          // Guarded here, not in TileBuffer::add, because rows share the buffer's counter.
+          if (!v.is_finite()) {
+            ++nonfinite;
+            v = Rgb{};
+          }
+          out.add(x, y, v.r, v.g, v.b);
+        }
+    }
+    std::lock_guard lock(merge);
+    total.camera_paths += local.camera_paths;
+    total.rays += local.rays;
+    out.count_nonfinite(nonfinite);
+  };
+  const tbb::blocked_range<int> all(spec.rect.y, spec.rect.y + spec.rect.height, 1);
+  if (threads == 1) rows(all);
+  else run_in_arena(threads, [&] { tbb::parallel_for(all, rows); });
+}
+
+}  // namespace snell

@@ -1,0 +1,69 @@
+// Pieces every integrator shares: the per-pixel driver over a tile, counters,
+// shading frames and next-event estimation.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+
+#include "core/math.h"
+#include "core/sampler.h"
+#include "materials/material.h"
+#include "scene/scene.h"
+#include "snell/render.h"
+
+namespace snell {
+
+// Work done by one thread; summed into RenderStats at the end of a render.
+struct Counters {
+  uint64_t camera_paths = 0;
+  uint64_t rays = 0;
+};
+
+// The shading frame at a hit, with wo in it. Falls back to the geometric normal
+// where interpolated normals put wo on the other side, so a material never
+// sees a side that disagrees with the geometry.
+struct ShadingPoint {
+  Frame frame;
+  Vec3 wo;  // local
+  bool front;  // wo on the geometric front side
+};
+inline ShadingPoint shading_point(const SurfaceHit& hit, Vec3 wo_world) {
+  const bool front = dot(wo_world, hit.ng) > 0;
+  const bool agree = (dot(wo_world, hit.ns) > 0) == front;
+  const Frame frame(agree ? hit.ns : hit.ng);
+  return {frame, frame.to_local(wo_world), front};
+}
+// Reflection must leave on wo's geometric side, refraction on the other side;
+// otherwise shading normals would leak light through the surface.
+inline bool geometric_side_ok(const SurfaceHit& hit, Vec3 wo_world, Vec3 wi_world, bool transmission) {
+  const float a = dot(wo_world, hit.ng), b = dot(wi_world, hit.ng);
+  return transmission ? a * b < 0 : a * b > 0;
+}
+
+// Direct light at a diffuse or glossy hit by one light sample, MIS-weighted
+// against BSDF sampling (power heuristic).
+Rgb estimate_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
+                    Sampler& sampler, Counters& counters);
+
+// Render `spec` pixel by pixel: for each pixel and sample unit call
+// sample(x, y, index, counters) and add the value to out. Rows run in parallel
+// on up to `threads` threads, with flush-to-zero set on each.
+using PixelSampleFn = std::function<Rgb(int x, int y, uint64_t index, Counters& counters)>;
+void for_each_pixel_sample(const TileSpec& spec, TileBuffer& out, int threads, const std::atomic<bool>* cancel,
+                           const PixelSampleFn& sample, Counters& total);
+
+// Run f on up to `threads` threads (0: all) in an arena of its own.
+void run_in_arena(int threads, const std::function<void()>& f);
+
+// Flush denormals to zero on this thread for its lifetime (Embree's advice).
+class ScopedFlushDenormals {
+ public:
+  ScopedFlushDenormals();
+  ~ScopedFlushDenormals();
+
+ private:
+  unsigned saved_;
+};
+
+}  // namespace snell
