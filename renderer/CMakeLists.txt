@@ -19,6 +19,8 @@ add_library(snell_renderer STATIC
   src/integrators/common.cpp
   src/integrators/split.cpp
   src/integrators/path.cpp
+  src/integrators/photon.cpp
+  src/integrators/photon_map.cpp
   src/integrators/registry.cpp
   src/integrators/params.cpp
   src/io/image_io.cpp

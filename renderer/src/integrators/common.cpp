@@ -18,7 +18,7 @@ ScopedFlushDenormals::ScopedFlushDenormals() : saved_(_mm_getcsr()) {
 ScopedFlushDenormals::~ScopedFlushDenormals() { _mm_setcsr(saved_); }
 
 Rgb estimate_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
-                    Sampler& sampler, Counters& counters) {
+                    Sampler& sampler, Counters& counters, DirectWeight weighting) {
   const float u_select = sampler.next_1d();
   const Vec2f u = sampler.next_2d();
   const Vec3 wo_world = sp.frame.to_world(sp.wo);
@@ -32,7 +32,8 @@ Rgb estimate_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoin
   ++counters.rays;
   const Ray shadow = light->infinite ? spawn_ray(hit, light->wi) : spawn_shadow_ray(hit, light->p);
   if (scene.occluded(shadow)) return {};
-  const float weight = light->delta ? 1.0f : power_heuristic(light->pdf, material.pdf(sp.wo, wi));
+  const bool mis = weighting == DirectWeight::Mis && !light->delta;
+  const float weight = mis ? power_heuristic(light->pdf, material.pdf(sp.wo, wi)) : 1.0f;
   return f * light->radiance * (weight / light->pdf);
 }
 

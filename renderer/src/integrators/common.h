@@ -41,10 +41,13 @@ inline bool geometric_side_ok(const SurfaceHit& hit, Vec3 wo_world, Vec3 wi_worl
   return transmission ? a * b < 0 : a * b > 0;
 }
 
-// Direct light at a diffuse or glossy hit by one light sample, MIS-weighted
-// against BSDF sampling (power heuristic).
+// Direct light at a diffuse or glossy hit by one light sample. With `mis` it
+// is weighted against BSDF sampling (power heuristic), and the caller must add
+// the BSDF-sampled hits on emitters with the matching weight; without, it is
+// the whole direct-light estimate.
+enum class DirectWeight { Mis, Full };
 Rgb estimate_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
-                    Sampler& sampler, Counters& counters);
+                    Sampler& sampler, Counters& counters, DirectWeight weighting);
 
 // Render `spec` pixel by pixel: for each pixel and sample unit call
 // sample(x, y, index, counters) and add the value to out. Rows run in parallel

@@ -125,7 +125,7 @@ Rgb PathTracer::trace_from_bounce(SurfaceHit hit, Vec3 wo_world, PathState state
 
     // Light the vertex directly, unless the path is already as long as allowed.
     if (!material.is_specular() && state.depth < max_depth_)
-      radiance += state.beta * estimate_direct(*scene_, hit, sp, material, sampler, counters);
+      radiance += state.beta * estimate_direct(*scene_, hit, sp, material, sampler, counters, DirectWeight::Mis);
     if (state.depth >= max_depth_) return radiance;
 
     // Sample the next direction from the BSDF (a dielectric picks one branch).

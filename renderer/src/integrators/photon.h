@@ -1,14 +1,76 @@
+// Progressive photon mapper ("pm"), in the probabilistic formulation of
+// Knaus & Zwicker (2011): every pass traces a fresh photon map and renders an
+// independent estimate with radius r_k; the image is the mean over passes.
+//
+// | parameter        | type  | default | meaning                                                  |
+// |------------------|-------|---------|----------------------------------------------------------|
+// | photons_per_pass | uint  | 100000  | photons emitted per pass                                 |
+// | radius           | float | 0       | gather radius of pass 1; 0: 2% of the scene's bounding radius |
+// | alpha            | float | 0.6667  | r_k^2 = r_1^2 * prod_{i<k} (i + alpha) / (i + 1)         |
+// | max_depth        | uint  | 12      | longest photon path and longest camera path, in segments |
+// | nee              | bool  | true    | direct light by next-event estimation instead of photons |
+// | final_gather     | bool  | false   | one BSDF bounce before the photon lookup                 |
+// | spp_per_pass     | uint  | 1       | camera samples per pixel in each pass                    |
+//
+// The defaults live in scene.proto (PhotonParams); this table documents them.
+//
+// Photons carry flux and are traced with the adjoint BSDFs: no (eta_t/eta_i)^2
+// factor at refraction (the density estimate accounts for the squeezing), and
+// the adjoint shading-normal correction. Camera paths carry radiance through
+// specular surfaces to the first diffuse or glossy hit, with the factor.
+//
+// Direct light by NEE is the default: it is noise-free at a given sample
+// count where photons blur shadow edges and add bias; photons then carry only
+// light that bounced at least once, which includes every caustic.
 #pragma once
+
+#include <map>
+#include <mutex>
+
+#include <tbb/collaborative_call_once.h>
+
 #include "integrators/common.h"
+#include "integrators/photon_map.h"
+
 namespace snell {
+
 class PhotonMapper final : public Renderer {
  public:
-  PhotonMapper(std::shared_ptr<const Scene> scene, const v1::Integrator& config) : Renderer(std::move(scene)), config_(config) {
-    throw InputError("integrator", "pm is not available yet");
-  }
-  void render(const TileSpec&, TileBuffer&, v1::RenderStats&, int, const std::atomic<bool>*) override {}
+  PhotonMapper(std::shared_ptr<const Scene> scene, const v1::Integrator& config);
+  void render(const TileSpec& spec, TileBuffer& out, v1::RenderStats& stats, int threads,
+              const std::atomic<bool>* cancel) override;
   const v1::Integrator& config() const override { return config_; }
+  bool passes_span_image() const override { return true; }
+
+  // The photon map of a pass: built once per (seed, pass) and cached, since a
+  // worker renders many tiles of one pass. Build time goes into stats.
+  std::shared_ptr<const PhotonMap> photon_map(uint64_t seed, uint32_t pass, v1::RenderStats& stats);
+  // Gather radius of pass k (0-based).
+  float radius(uint32_t pass) const;
+
  private:
+  struct CacheEntry {
+    tbb::collaborative_once_flag once;
+    std::shared_ptr<const PhotonMap> map;
+  };
+  Rgb sample_pass(int x, int y, uint32_t pass, uint64_t seed, const PhotonMap& map, float radius,
+                  Counters& counters) const;
+  Rgb trace_camera(Ray ray, Sampler& sampler, const PhotonMap& map, float radius, Counters& counters) const;
+  Rgb final_gather(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material, Sampler& sampler,
+                   const PhotonMap& map, float radius, uint32_t depth, Counters& counters) const;
+  Rgb density_estimate(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material, const PhotonMap& map,
+                       float radius) const;
+
   v1::Integrator config_;
+  v1::PhotonParams p_;
+  float radius_1_;
+  std::mutex cache_mutex_;
+  std::map<std::pair<uint64_t, uint32_t>, std::shared_ptr<CacheEntry>> cache_;
 };
+
+// Photons count toward a point only when their surface faces within this
+// cosine of the point's: photons on a perpendicular wall of a corner, or on
+// the far side of a thin wall, are not light arriving at the point.
+inline constexpr float kPhotonNormalCos = 0.8f;
+
 }  // namespace snell

@@ -100,11 +100,16 @@ void check_camera(const v1::Camera& camera) {
 
 [[noreturn]] void throw_json_error(const std::string& status, const std::string& path) {
   // Field errors look like "(a.b[2].c) name: what" or "(a.b): what".
-  static const std::regex unknown(R"(^\(([^)]*)\) ([A-Za-z0-9_]+): Cannot find field\.?)");
+  // Top-level unknown fields come without the parenthesised location.
+  static const std::regex unknown(R"(^(?:\(([^)]*)\) )?([A-Za-z0-9_]+): Cannot find field\.?)");
+  static const std::regex oneof(R"(^\(([^)]*)\):? ?.*oneof field '([A-Za-z0-9_]+)' is already set.*'([A-Za-z0-9_]+)')");
   static const std::regex located(R"(^\(([^)]*)\):? ?(.*)$)");
   std::smatch m;
   if (std::regex_search(status, m, unknown))
     throw InputError(join_path(path, join_path(m[1].str(), m[2].str())), "unknown field");
+  if (std::regex_search(status, m, oneof))
+    throw InputError(join_path(path, m[1].str()),
+                     "sets more than one " + m[2].str() + " ('" + m[3].str() + "' after another); choose one");
   if (std::regex_search(status, m, located)) {
     std::string message = m[2].str();
     if (message.empty()) message = "invalid value";

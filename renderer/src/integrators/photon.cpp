@@ -1,0 +1,196 @@
+#include "integrators/photon.h"
+
+#include <chrono>
+#include <cmath>
+
+namespace snell {
+namespace {
+
+// Maps kept per renderer: a worker renders a pass's tiles together, and the
+// previous pass's stragglers may still need theirs.
+constexpr size_t kCachedMaps = 3;
+
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
+}  // namespace
+
+PhotonMapper::PhotonMapper(std::shared_ptr<const Scene> scene, const v1::Integrator& config)
+    : Renderer(std::move(scene)), config_(config), p_(config.pm()) {
+  radius_1_ = p_.radius() > 0 ? p_.radius() : 0.02f * scene_->radius();
+}
+
+float PhotonMapper::radius(uint32_t pass) const {
+  // prod_{i=1}^{k-1} (i + alpha) / (i + 1) = Gamma(k + alpha) Gamma(2) / (Gamma(1 + alpha) Gamma(k + 1)).
+  const double k = double(pass) + 1.0, a = p_.alpha();
+  const double log_ratio = std::lgamma(k + a) - std::lgamma(1.0 + a) - std::lgamma(k + 1.0);
+  return float(double(radius_1_) * std::sqrt(std::exp(log_ratio)));
+}
+
+std::shared_ptr<const PhotonMap> PhotonMapper::photon_map(uint64_t seed, uint32_t pass, v1::RenderStats& stats) {
+  std::shared_ptr<CacheEntry> entry;
+  {
+    std::lock_guard lock(cache_mutex_);
+    auto& slot = cache_[{seed, pass}];
+    if (!slot) slot = std::make_shared<CacheEntry>();
+    entry = slot;
+    while (cache_.size() > kCachedMaps) cache_.erase(cache_.begin());
+  }
+  // Threads that ask for a map being built join in building it.
+  tbb::collaborative_call_once(entry->once, [&] {
+    const auto start = std::chrono::steady_clock::now();
+    PhotonTraceOptions o;
+    o.seed = seed;
+    o.pass = pass;
+    o.photons = p_.photons_per_pass();
+    o.max_depth = p_.max_depth();
+    o.store_direct = !p_.nee() || p_.final_gather();
+    entry->map = PhotonMap::build(*scene_, o);
+    stats.set_photon_build_seconds(stats.photon_build_seconds() + seconds_since(start));
+    stats.set_photons_emitted(stats.photons_emitted() + entry->map->emitted());
+    stats.set_photons_stored(stats.photons_stored() + entry->map->photons().size());
+    stats.set_photon_maps_built(stats.photon_maps_built() + 1);
+    stats.set_rays(stats.rays() + entry->map->rays());
+  });
+  stats.set_photon_map_bytes(std::max<uint64_t>(stats.photon_map_bytes(), entry->map->bytes()));
+  return entry->map;
+}
+
+void PhotonMapper::render(const TileSpec& spec, TileBuffer& out, v1::RenderStats& stats, int threads,
+                          const std::atomic<bool>* cancel) {
+  for (uint64_t pass = spec.first; pass < spec.first + spec.count; ++pass) {
+    if (cancel && cancel->load()) return;
+    std::shared_ptr<const PhotonMap> map;
+    run_in_arena(threads, [&] { map = photon_map(spec.seed, uint32_t(pass), stats); });
+    const float r = radius(uint32_t(pass));
+    const auto start = std::chrono::steady_clock::now();
+    Counters total;
+    const TileSpec one{spec.rect, pass, 1, spec.seed};
+    for_each_pixel_sample(
+        one, out, threads, cancel,
+        [&](int x, int y, uint64_t, Counters& c) { return sample_pass(x, y, uint32_t(pass), spec.seed, *map, r, c); },
+        total);
+    stats.set_gather_seconds(stats.gather_seconds() + seconds_since(start));
+    stats.set_camera_paths(stats.camera_paths() + total.camera_paths);
+    stats.set_rays(stats.rays() + total.rays);
+  }
+}
+
+// One pass's estimate of a pixel: the mean of spp_per_pass camera paths.
+Rgb PhotonMapper::sample_pass(int x, int y, uint32_t pass, uint64_t seed, const PhotonMap& map, float radius,
+                              Counters& counters) const {
+  const Camera& camera = scene_->camera();
+  const uint64_t pixel = uint64_t(y) * uint64_t(camera.width()) + uint64_t(x);
+  const uint32_t spp = p_.spp_per_pass();
+  Rgb sum;
+  for (uint32_t j = 0; j < spp; ++j) {
+    Sampler sampler(seed, Stream::Camera, pixel, uint64_t(pass) * spp + j);
+    const Vec2f jitter = sampler.next_2d();
+    ++counters.camera_paths;
+    sum += trace_camera(camera.generate(float(x) + jitter.x, float(y) + jitter.y), sampler, map, radius, counters);
+  }
+  return sum / float(spp);
+}
+
+// The camera path: radiance through specular surfaces to the first diffuse or
+// glossy hit, where photons (and NEE) take over.
+Rgb PhotonMapper::trace_camera(Ray ray, Sampler& sampler, const PhotonMap& map, float radius,
+                               Counters& counters) const {
+  Rgb radiance, beta(1);
+  for (uint32_t depth = 1;; ++depth) {
+    // Find the next surface; the environment if there is none.
+    ++counters.rays;
+    SurfaceHit hit;
+    if (!scene_->intersect(ray, &hit)) {
+      const Rgb* env = scene_->lights().environment();
+      return env ? radiance + beta * *env : radiance;
+    }
+    // Emitters seen directly or through specular surfaces.
+    const Vec3 wo = -ray.d;
+    radiance += beta * scene_->emitted(hit, wo);
+    if (depth >= p_.max_depth()) return radiance;
+    const Material& material = scene_->material_of(hit);
+    const ShadingPoint sp = shading_point(hit, wo);
+
+    // The first diffuse or glossy hit: direct light, then photons.
+    if (!material.is_specular()) {
+      if (p_.nee()) radiance += beta * estimate_direct(*scene_, hit, sp, material, sampler, counters, DirectWeight::Full);
+      if (p_.final_gather())
+        return radiance + beta * final_gather(hit, sp, material, sampler, map, radius, depth, counters);
+      return radiance + beta * density_estimate(hit, sp, material, map, radius);
+    }
+
+    // A specular surface: one branch by Russian roulette on Fresnel; the
+    // camera path carries radiance, so refraction scales it by eta^2.
+    const float u_lobe = sampler.next_1d();
+    const Vec2f u = sampler.next_2d();
+    const auto s = material.sample(sp.wo, u_lobe, u);
+    if (!s) return radiance;
+    const Vec3 wi = sp.frame.to_world(s->wi);
+    if (!geometric_side_ok(hit, wo, wi, s->lobe & kTransmission)) return radiance;
+    beta *= s->weight * (s->eta_ratio * s->eta_ratio);
+    ray = spawn_ray(hit, wi);
+  }
+}
+
+// One BSDF-sampled bounce, then the photon lookup at the next diffuse or
+// glossy hit. With NEE on, an emitter the bounce reaches without a specular
+// surface in between was already counted by the light sample.
+Rgb PhotonMapper::final_gather(const SurfaceHit& first, const ShadingPoint& first_sp, const Material& first_material,
+                               Sampler& sampler, const PhotonMap& map, float radius, uint32_t depth,
+                               Counters& counters) const {
+  const float u_lobe = sampler.next_1d();
+  const Vec2f u = sampler.next_2d();
+  const auto s = first_material.sample(first_sp.wo, u_lobe, u);
+  if (!s) return {};
+  Vec3 wi = first_sp.frame.to_world(s->wi);
+  if (!geometric_side_ok(first, first_sp.frame.to_world(first_sp.wo), wi, s->lobe & kTransmission)) return {};
+  Rgb radiance, beta = s->weight;
+  Ray ray = spawn_ray(first, wi);
+  bool through_specular = false;
+  for (++depth;; ++depth) {
+    ++counters.rays;
+    SurfaceHit hit;
+    const bool counted_by_nee = p_.nee() && !through_specular;
+    if (!scene_->intersect(ray, &hit)) {
+      const Rgb* env = scene_->lights().environment();
+      return (env && !counted_by_nee) ? radiance + beta * *env : radiance;
+    }
+    const Vec3 wo = -ray.d;
+    if (!counted_by_nee) radiance += beta * scene_->emitted(hit, wo);
+    if (depth >= p_.max_depth()) return radiance;
+    const Material& material = scene_->material_of(hit);
+    const ShadingPoint sp = shading_point(hit, wo);
+    if (!material.is_specular()) return radiance + beta * density_estimate(hit, sp, material, map, radius);
+    const auto next = material.sample(sp.wo, sampler.next_1d(), sampler.next_2d());
+    if (!next) return radiance;
+    wi = sp.frame.to_world(next->wi);
+    if (!geometric_side_ok(hit, wo, wi, next->lobe & kTransmission)) return radiance;
+    beta *= next->weight * (next->eta_ratio * next->eta_ratio);
+    through_specular = true;
+    ray = spawn_ray(hit, wi);
+  }
+}
+
+// Radiance toward wo from the photons within `radius`, with the Epanechnikov
+// kernel 2 / (pi r^2) (1 - d^2 / r^2).
+Rgb PhotonMapper::density_estimate(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
+                                   const PhotonMap& map, float radius) const {
+  const Vec3 n_side = sp.front ? hit.ng : -hit.ng;
+  const float inv_r2 = 1.0f / (radius * radius);
+  Rgb sum;
+  map.for_each_within(hit.p, radius, [&](const Photon& photon, float d2) {
+    if (dot(photon.n, n_side) < kPhotonNormalCos) return;
+    const Vec3 wi = sp.frame.to_local(photon.wi);
+    const Rgb f = material.eval(sp.wo, wi);
+    if (f.is_black()) return;
+    // Photon density is per geometric area; shading normals see |wi.ns| / |wi.ng| of it.
+    const float cos_g = abs_dot(photon.wi, hit.ng);
+    if (!(cos_g > 0)) return;
+    sum += f * photon.flux * ((1.0f - d2 * inv_r2) * abs_cos_theta(wi) / cos_g);
+  });
+  return sum * (2.0f * inv_r2 / (kPi * float(map.emitted())));
+}
+
+}  // namespace snell

@@ -1,0 +1,61 @@
+// Helpers shared by the renderer tests: scenes from JSON text, whole-image
+// renders, and region statistics with standard errors.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "snell/image.h"
+#include "snell/render.h"
+#include "snell/scene.h"
+
+namespace snell::test {
+
+std::string source_path(const std::string& relative);
+std::string read_file(const std::string& path);
+
+// Parse, default and validate a scene given as JSON text.
+v1::Scene scene_from_json(const std::string& json);
+// A scene from renderer/scenes/, optionally at another resolution.
+v1::Scene example_scene(const std::string& name, int width = 0, int height = 0);
+std::shared_ptr<const Scene> build(const v1::Scene& scene, const std::string& base_dir = "");
+
+struct RenderResult {
+  TileBuffer image;
+  ImageStats stats;
+  v1::RenderStats record;
+};
+RenderResult render(const std::shared_ptr<const Scene>& scene, const std::string& integrator, uint64_t samples,
+                    const std::vector<std::pair<std::string, std::string>>& params = {}, uint64_t seed = 1,
+                    int threads = 0, int tile_size = 32);
+
+// Mean of the channel average over a rectangle and its standard error, from
+// the per-pixel variance of the mean (pixels are independent estimates).
+struct RegionMean {
+  double mean = 0;
+  double standard_error = 0;
+};
+RegionMean region_mean(const ImageStats& image, Rect rect);
+RegionMean image_mean(const ImageStats& image);
+
+// Region means estimated from independent batches of sample units (spp for
+// pt, passes for pm). Photon mapping correlates the pixels of a pass, so a
+// standard error from per-pixel variances would be too small; the spread of
+// batch means is honest for both integrators.
+struct BatchedRegions {
+  int grid_x = 0, grid_y = 0;
+  std::vector<RegionMean> regions;  // row-major over the grid
+  ImageStats image;                 // all batches together
+  v1::RenderStats record;
+};
+BatchedRegions render_batched(const std::shared_ptr<const Scene>& scene, const std::string& integrator,
+                              const std::vector<std::pair<std::string, std::string>>& params, int batches,
+                              uint32_t units_per_batch, int grid_x, int grid_y, uint64_t seed = 7);
+
+// Scale the whole scene (geometry, camera, point lights) by s about the origin.
+void scale_scene(v1::Scene& scene, float s);
+
+// Run the CLI with arguments; returns its exit code and fills output (stdout+stderr).
+int run_cli(const std::string& args, std::string* output = nullptr);
+
+}  // namespace snell::test
