@@ -60,6 +60,7 @@ std::shared_ptr<const Scene> load(const std::string& path) {
 
 int run_render(const RenderArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
+  check_output_path(a.output);
   auto scene = load(a.scene);
   auto renderer = Renderer::create(scene, integrator_from_params(a.integrator, split_params(a.params)));
   const int w = image_width(*scene), h = image_height(*scene);

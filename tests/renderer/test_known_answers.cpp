@@ -33,29 +33,35 @@ std::string point_in_sphere_scene() {
 }
 
 struct Case {
+  std::string label;
   std::string integrator;
   uint64_t samples;
   std::vector<std::pair<std::string, std::string>> params;
 };
 
 // Deep enough that truncation is far below the noise: a^200 < 1e-19.
+// Every way the photon mapper can split the light: NEE with MIS (default),
+// photons for direct light too, and final gather.
 const std::vector<Case> kIntegrators = {
-    {"pt", 64, {{"max_depth", "200"}, {"rr_depth", "5"}}},
-    {"pm", 24, {{"max_depth", "200"}, {"photons_per_pass", "20000"}}},
+    {"pt", "pt", 64, {{"max_depth", "200"}, {"rr_depth", "5"}}},
+    {"pm", "pm", 32, {{"max_depth", "200"}, {"photons_per_pass", "20000"}}},
+    {"pm_photons_only", "pm", 32, {{"max_depth", "200"}, {"photons_per_pass", "20000"}, {"nee", "false"}}},
+    {"pm_final_gather", "pm", 32, {{"max_depth", "200"}, {"photons_per_pass", "20000"}, {"final_gather", "true"}}},
 };
 
 // Tolerance: 4 standard errors of the image mean (a correct renderer fails one
-// run in ~16000), plus 0.5% for the photon mapper's kernel bias on the sphere,
-// which is zero in exact arithmetic (a cap within chord r has area pi r^2)
-// but not at the edge of the normal filter.
+// run in ~16000), estimated from 16 independent batches because photon
+// mapping correlates the pixels of a pass; plus 0.5% for the photon mapper's
+// kernel bias on the sphere, zero in exact arithmetic (a cap within chord r
+// has area pi r^2) but not at the edge of the normal filter.
 void expect_radiance(const Case& c, const std::string& json, double expected, double bias_allowance) {
   auto scene = build(scene_from_json(json));
-  const RenderResult r = render(scene, c.integrator, c.samples, c.params);
-  const RegionMean m = image_mean(r.stats);
+  const BatchedRegions r = render_batched(scene, c.integrator, c.params, 16, uint32_t(c.samples / 16), 1, 1);
+  const RegionMean m = r.regions[0];
   const double tolerance = 4 * m.standard_error + bias_allowance * expected;
-  std::printf("%s: mean %.5f expected %.5f (standard error %.5f, tolerance %.5f)\n", c.integrator.c_str(), m.mean,
+  std::printf("%s: mean %.5f expected %.5f (standard error %.5f, tolerance %.5f)\n", c.label.c_str(), m.mean,
               expected, m.standard_error, tolerance);
-  EXPECT_NEAR(m.mean, expected, tolerance) << c.integrator;
+  EXPECT_NEAR(m.mean, expected, tolerance) << c.label;
   EXPECT_EQ(r.record.nonfinite_samples(), 0u);
 }
 
@@ -72,7 +78,7 @@ TEST_P(KnownAnswer, PointLightInSphere) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Integrators, KnownAnswer, ::testing::ValuesIn(kIntegrators),
-                         [](const auto& info) { return info.param.integrator; });
+                         [](const auto& info) { return info.param.label; });
 
 // The camera is under a flat water surface (IOR 1.33) looking up at a constant
 // sky of radiance L; a black floor below absorbs the reflected branch. Inside

@@ -14,6 +14,10 @@ namespace snell {
 // preview of the mean instead. Throws InputError("output") on failure.
 void write_image(const std::string& path, const TileBuffer& image);
 
+// Throw InputError("output") now, before a render, if write_image could not
+// write this path (unknown type, missing directory).
+void check_output_path(const std::string& path);
+
 // Mean and variance of the mean per pixel, as floats, the way the EXR holds them.
 struct ImageStats {
   int width = 0, height = 0;

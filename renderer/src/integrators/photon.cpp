@@ -3,6 +3,8 @@
 #include <chrono>
 #include <cmath>
 
+#include "core/sampling.h"
+
 namespace snell {
 namespace {
 
@@ -114,12 +116,7 @@ Rgb PhotonMapper::trace_camera(Ray ray, Sampler& sampler, const PhotonMap& map, 
     const ShadingPoint sp = shading_point(hit, wo);
 
     // The first diffuse or glossy hit: direct light, then photons.
-    if (!material.is_specular()) {
-      if (p_.nee()) radiance += beta * estimate_direct(*scene_, hit, sp, material, sampler, counters, DirectWeight::Full);
-      if (p_.final_gather())
-        return radiance + beta * final_gather(hit, sp, material, sampler, map, radius, depth, counters);
-      return radiance + beta * density_estimate(hit, sp, material, map, radius);
-    }
+    if (!material.is_specular()) return radiance + beta * shade_first_hit(hit, sp, material, sampler, map, radius, depth, counters);
 
     // A specular surface: one branch by Russian roulette on Fresnel; the
     // camera path carries radiance, so refraction scales it by eta^2.
@@ -134,49 +131,80 @@ Rgb PhotonMapper::trace_camera(Ray ray, Sampler& sampler, const PhotonMap& map, 
   }
 }
 
-// One BSDF-sampled bounce, then the photon lookup at the next diffuse or
-// glossy hit. With NEE on, an emitter the bounce reaches without a specular
-// surface in between was already counted by the light sample.
-Rgb PhotonMapper::final_gather(const SurfaceHit& first, const ShadingPoint& first_sp, const Material& first_material,
-                               Sampler& sampler, const PhotonMap& map, float radius, uint32_t depth,
-                               Counters& counters) const {
+// Light leaving the first diffuse or glossy hit toward the camera. The
+// light paths are split four ways, each counted once:
+// - straight from a light: NEE and one BSDF sample, MIS-weighted (nee), or
+//   the photons / the BSDF sample alone (no nee);
+// - through specular surfaces from a light: the photons here, or with final
+//   gather the BSDF sample's specular chain hitting an emitter;
+// - after another diffuse or glossy bounce: the photons here, or with final
+//   gather the photons at the BSDF sample's next diffuse or glossy hit.
+Rgb PhotonMapper::shade_first_hit(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
+                                  Sampler& sampler, const PhotonMap& map, float radius, uint32_t depth,
+                                  Counters& counters) const {
+  const bool nee = p_.nee(), gather = p_.final_gather();
+  Rgb radiance;
+  if (nee) radiance += estimate_direct(*scene_, hit, sp, material, sampler, counters, DirectWeight::Mis);
+  if (!gather) radiance += photon_density_estimate(hit, sp, material, map, radius);
+  if (!nee && !gather) return radiance;
+
+  // One BSDF sample: the MIS partner of the light sample, and the gather ray.
   const float u_lobe = sampler.next_1d();
   const Vec2f u = sampler.next_2d();
-  const auto s = first_material.sample(first_sp.wo, u_lobe, u);
-  if (!s) return {};
-  Vec3 wi = first_sp.frame.to_world(s->wi);
-  if (!geometric_side_ok(first, first_sp.frame.to_world(first_sp.wo), wi, s->lobe & kTransmission)) return {};
-  Rgb radiance, beta = s->weight;
-  Ray ray = spawn_ray(first, wi);
-  bool through_specular = false;
-  for (++depth;; ++depth) {
-    ++counters.rays;
-    SurfaceHit hit;
-    const bool counted_by_nee = p_.nee() && !through_specular;
-    if (!scene_->intersect(ray, &hit)) {
-      const Rgb* env = scene_->lights().environment();
-      return (env && !counted_by_nee) ? radiance + beta * *env : radiance;
-    }
-    const Vec3 wo = -ray.d;
-    if (!counted_by_nee) radiance += beta * scene_->emitted(hit, wo);
-    if (depth >= p_.max_depth()) return radiance;
+  const auto s = material.sample(sp.wo, u_lobe, u);
+  if (!s || depth >= p_.max_depth()) return radiance;
+  Vec3 wi = sp.frame.to_world(s->wi);
+  const Vec3 wo_first = sp.frame.to_world(sp.wo);
+  if (!geometric_side_ok(hit, wo_first, wi, s->lobe & kTransmission)) return radiance;
+  const Vec3 side = sp.wo.z > 0 ? sp.frame.n : -sp.frame.n;
+  Rgb beta = s->weight;
+  Ray ray = spawn_ray(hit, wi);
+  ++counters.rays;
+  SurfaceHit next;
+  if (!scene_->intersect(ray, &next)) {
+    const Rgb* env = scene_->lights().environment();
+    if (!env) return radiance;
+    const float w = nee ? power_heuristic(s->pdf, scene_->lights().pdf_environment(wi, side)) : 1.0f;
+    return radiance + beta * *env * w;
+  }
+  const Rgb emitted = scene_->emitted(next, -wi);
+  if (!emitted.is_black()) {
+    const float w = nee ? power_heuristic(s->pdf, scene_->lights().pdf_area(*scene_, next, hit.p)) : 1.0f;
+    radiance += beta * emitted * w;
+  }
+  if (!gather) return radiance;
+  return radiance + beta * gather_through_specular(next, -wi, sampler, map, radius, depth + 1, counters);
+}
+
+// The final-gather ray after its first hit: through specular surfaces (whose
+// emitters it counts) to a diffuse or glossy hit, where it reads the photons.
+Rgb PhotonMapper::gather_through_specular(SurfaceHit hit, Vec3 wo, Sampler& sampler, const PhotonMap& map,
+                                          float radius, uint32_t depth, Counters& counters) const {
+  Rgb radiance, beta(1);
+  for (;; ++depth) {
     const Material& material = scene_->material_of(hit);
     const ShadingPoint sp = shading_point(hit, wo);
-    if (!material.is_specular()) return radiance + beta * density_estimate(hit, sp, material, map, radius);
-    const auto next = material.sample(sp.wo, sampler.next_1d(), sampler.next_2d());
-    if (!next) return radiance;
-    wi = sp.frame.to_world(next->wi);
-    if (!geometric_side_ok(hit, wo, wi, next->lobe & kTransmission)) return radiance;
-    beta *= next->weight * (next->eta_ratio * next->eta_ratio);
-    through_specular = true;
-    ray = spawn_ray(hit, wi);
+    if (!material.is_specular()) return radiance + beta * photon_density_estimate(hit, sp, material, map, radius);
+    if (depth >= p_.max_depth()) return radiance;
+    const float u_lobe = sampler.next_1d();
+    const Vec2f u = sampler.next_2d();
+    const auto s = material.sample(sp.wo, u_lobe, u);
+    if (!s) return radiance;
+    const Vec3 wi = sp.frame.to_world(s->wi);
+    if (!geometric_side_ok(hit, wo, wi, s->lobe & kTransmission)) return radiance;
+    beta *= s->weight * (s->eta_ratio * s->eta_ratio);
+    ++counters.rays;
+    if (!scene_->intersect(spawn_ray(hit, wi), &hit)) {
+      const Rgb* env = scene_->lights().environment();
+      return env ? radiance + beta * *env : radiance;
+    }
+    wo = -wi;
+    radiance += beta * scene_->emitted(hit, wo);
   }
 }
 
-// Radiance toward wo from the photons within `radius`, with the Epanechnikov
-// kernel 2 / (pi r^2) (1 - d^2 / r^2).
-Rgb PhotonMapper::density_estimate(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
-                                   const PhotonMap& map, float radius) const {
+Rgb photon_density_estimate(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
+                            const PhotonMap& map, float radius) {
   const Vec3 n_side = sp.front ? hit.ng : -hit.ng;
   const float inv_r2 = 1.0f / (radius * radius);
   Rgb sum;

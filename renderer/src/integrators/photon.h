@@ -19,9 +19,10 @@
 // the adjoint shading-normal correction. Camera paths carry radiance through
 // specular surfaces to the first diffuse or glossy hit, with the factor.
 //
-// Direct light by NEE is the default: it is noise-free at a given sample
-// count where photons blur shadow edges and add bias; photons then carry only
-// light that bounced at least once, which includes every caustic.
+// Direct light by NEE (MIS-weighted with one BSDF sample) is the default: it
+// is unbiased and sharp where photons blur shadow edges, and the BSDF sample
+// keeps glossy surfaces from depending on light sampling alone. Photons then
+// carry only light that bounced at least once, which includes every caustic.
 #pragma once
 
 #include <map>
@@ -56,10 +57,10 @@ class PhotonMapper final : public Renderer {
   Rgb sample_pass(int x, int y, uint32_t pass, uint64_t seed, const PhotonMap& map, float radius,
                   Counters& counters) const;
   Rgb trace_camera(Ray ray, Sampler& sampler, const PhotonMap& map, float radius, Counters& counters) const;
-  Rgb final_gather(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material, Sampler& sampler,
-                   const PhotonMap& map, float radius, uint32_t depth, Counters& counters) const;
-  Rgb density_estimate(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material, const PhotonMap& map,
-                       float radius) const;
+  Rgb shade_first_hit(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material, Sampler& sampler,
+                      const PhotonMap& map, float radius, uint32_t depth, Counters& counters) const;
+  Rgb gather_through_specular(SurfaceHit hit, Vec3 wo, Sampler& sampler, const PhotonMap& map, float radius,
+                              uint32_t depth, Counters& counters) const;
 
   v1::Integrator config_;
   v1::PhotonParams p_;
@@ -67,6 +68,11 @@ class PhotonMapper final : public Renderer {
   std::mutex cache_mutex_;
   std::map<std::pair<uint64_t, uint32_t>, std::shared_ptr<CacheEntry>> cache_;
 };
+
+// Radiance toward sp.wo from the photons within `radius` of hit, with the
+// Epanechnikov kernel 2 / (pi r^2) (1 - d^2 / r^2).
+Rgb photon_density_estimate(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
+                            const PhotonMap& map, float radius);
 
 // Photons count toward a point only when their surface faces within this
 // cosine of the point's: photons on a perpendicular wall of a corner, or on

@@ -120,6 +120,14 @@ std::unique_ptr<PhotonMap> PhotonMap::build(const Scene& scene, const PhotonTrac
   return map;
 }
 
+std::unique_ptr<PhotonMap> PhotonMap::from_photons(std::vector<Photon> photons, uint64_t emitted) {
+  std::unique_ptr<PhotonMap> map(new PhotonMap());
+  map->photons_ = std::move(photons);
+  map->emitted_ = emitted;
+  map->index_ = std::make_unique<Index>(&map->photons_);
+  return map;
+}
+
 void PhotonMap::visit(Vec3 p, float radius, void (*callback)(void*, const Photon&, float), void* context) const {
   if (photons_.empty()) return;
   CallbackResults results{radius * radius, &photons_, callback, context};

@@ -34,6 +34,8 @@ class PhotonMap {
  public:
   // Trace and build, in parallel in the calling task arena.
   static std::unique_ptr<PhotonMap> build(const Scene& scene, const PhotonTraceOptions& options);
+  // A map of given photons, as if `emitted` had been traced (tests, tools).
+  static std::unique_ptr<PhotonMap> from_photons(std::vector<Photon> photons, uint64_t emitted);
   ~PhotonMap();
 
   // Call f(photon, squared distance) for every photon within radius of p.

@@ -80,6 +80,14 @@ ImageStats image_stats(const TileBuffer& image) {
   return s;
 }
 
+void check_output_path(const std::string& path) {
+  const std::string ext = lower_extension(path);
+  if (ext != ".exr" && ext != ".png") throw InputError("output", "unsupported image type '" + ext + "' (use .exr or .png)");
+  const auto dir = std::filesystem::path(path).parent_path();
+  if (!dir.empty() && !std::filesystem::is_directory(dir))
+    throw InputError("output", "directory '" + dir.string() + "' does not exist");
+}
+
 void write_image(const std::string& path, const TileBuffer& image) {
   const ImageStats s = image_stats(image);
   const std::string ext = lower_extension(path);

@@ -38,10 +38,6 @@ struct SurfaceHit {
   GeometryType type = GeometryType::Triangles;
 };
 
-// Shadow rays stop this fraction of the segment short of their target, so the
-// light's own surface is never taken for an occluder. Relative, so it scales.
-inline constexpr float kShadowEpsilon = 1e-4f;
-
 // Push p off the surface to the side of w, beyond its error box. `scale` is 1
 // in the renderer; tests vary it to show the bound is what prevents self-hits.
 inline Vec3 offset_ray_origin(Vec3 p, Vec3 p_error, Vec3 n, Vec3 w, float scale = 1.0f) {
@@ -59,11 +55,13 @@ inline Vec3 offset_ray_origin(Vec3 p, Vec3 p_error, Vec3 n, Vec3 w, float scale 
 
 inline Ray spawn_ray(const SurfaceHit& h, Vec3 dir) { return {offset_ray_origin(h.p, h.p_error, h.ng, dir), dir, kInf}; }
 
-// A shadow ray from a hit to a point (itself offset off its own surface, or a
-// point light): the direction is the unnormalised segment, t in [0, 1 - eps].
+// A shadow ray from a hit to a point, t in [0, 1] along the unnormalised
+// segment. A point on a light must itself be offset off the light's surface
+// toward the hit (by its error bound, as above): the ray then ends before the
+// light, and no further margin is needed (tests/renderer/test_offsets.cpp).
 inline Ray spawn_shadow_ray(const SurfaceHit& from, Vec3 to) {
   const Vec3 o = offset_ray_origin(from.p, from.p_error, from.ng, to - from.p);
-  return {o, to - o, 1.0f - kShadowEpsilon};
+  return {o, to - o, 1.0f};
 }
 
 }  // namespace snell

@@ -1,0 +1,111 @@
+// The photon mapper's pieces: deterministic maps, the radius schedule, the
+// density estimate, and that nothing of it is built for a path-traced job.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+
+#include <tbb/task_arena.h>
+
+#include "integrators/photon.h"
+#include "support.h"
+
+namespace snell::test {
+namespace {
+
+bool same_photons(const PhotonMap& a, const PhotonMap& b) {
+  return a.photons().size() == b.photons().size() &&
+         std::memcmp(a.photons().data(), b.photons().data(), a.photons().size() * sizeof(Photon)) == 0;
+}
+
+std::unique_ptr<PhotonMap> build_in_arena(const Scene& scene, const PhotonTraceOptions& o, int threads) {
+  std::unique_ptr<PhotonMap> map;
+  tbb::task_arena(threads).execute([&] { map = PhotonMap::build(scene, o); });
+  return map;
+}
+
+// The map of pass k depends only on (scene, seed, k): any worker rebuilds it.
+TEST(PhotonMap, PassIsDeterministicAcrossBuildsAndThreads) {
+  auto scene = build(example_scene("glass", 32, 24));
+  PhotonTraceOptions o;
+  o.seed = 9;
+  o.pass = 3;
+  o.photons = 30000;
+  const auto a = build_in_arena(*scene, o, 2);
+  const auto b = build_in_arena(*scene, o, 2);
+  const auto c = build_in_arena(*scene, o, 1);
+  std::printf("pass 3: %zu photons stored from %llu emitted, %zu bytes\n", a->photons().size(),
+              (unsigned long long)a->emitted(), a->bytes());
+  EXPECT_GT(a->photons().size(), 1000u);
+  EXPECT_TRUE(same_photons(*a, *b));
+  EXPECT_TRUE(same_photons(*a, *c)) << "one thread and two threads differ";
+  o.pass = 4;
+  EXPECT_FALSE(same_photons(*a, *build_in_arena(*scene, o, 2)));
+}
+
+TEST(PhotonMap, NotBuiltForPathTracing) {
+  auto scene = build(example_scene("cornell", 16, 16));
+  const RenderResult pt = render(scene, "pt", 2);
+  EXPECT_EQ(pt.record.photon_maps_built(), 0u);
+  EXPECT_EQ(pt.record.photon_map_bytes(), 0u);
+  EXPECT_EQ(pt.record.photons_emitted(), 0u);
+  const RenderResult pm = render(scene, "pm", 3, {{"photons_per_pass", "7000"}});
+  std::printf("pm: %llu maps, %llu photons emitted, %llu stored, %llu bytes, build %.3fs, gather %.3fs\n",
+              (unsigned long long)pm.record.photon_maps_built(), (unsigned long long)pm.record.photons_emitted(),
+              (unsigned long long)pm.record.photons_stored(), (unsigned long long)pm.record.photon_map_bytes(),
+              pm.record.photon_build_seconds(), pm.record.gather_seconds());
+  EXPECT_EQ(pm.record.photon_maps_built(), 3u);  // one per pass, shared by every tile
+  EXPECT_EQ(pm.record.photons_emitted(), 3u * 7000u);
+  EXPECT_GT(pm.record.photon_map_bytes(), 0u);
+  EXPECT_GT(pm.record.photon_build_seconds(), 0.0);
+}
+
+TEST(PhotonMapper, RadiusShrinksAsKnausZwicker) {
+  auto scene = build(example_scene("cornell", 16, 16));
+  auto renderer = Renderer::create(scene, integrator_from_params("pm", {{"radius", "2"}, {"alpha", "0.5"}}));
+  auto& pm = dynamic_cast<PhotonMapper&>(*renderer);
+  double product = 1;
+  for (uint32_t k = 0; k < 2000; ++k) {
+    EXPECT_NEAR(pm.radius(k), 2.0 * std::sqrt(product), 1e-5 * 2.0 * std::sqrt(product)) << "pass " << k;
+    product *= (k + 1 + 0.5) / (k + 2);  // r_{k+1}^2 / r_k^2 = (k + alpha) / (k + 1), 1-based
+  }
+  auto automatic = Renderer::create(scene, integrator_from_params("pm", {}));
+  EXPECT_FLOAT_EQ(dynamic_cast<PhotonMapper&>(*automatic).radius(0), 0.02f * scene->radius());
+}
+
+// A floor with photons of known flux density: the estimate is albedo / pi
+// times the irradiance, whatever the kernel, and photons on a surface facing
+// another way (a wall at a corner, a tilt past 37 degrees) do not count.
+TEST(PhotonDensity, KernelIsNormalisedAndNormalsFilter) {
+  auto scene = build(scene_from_json(R"({"shapes": [
+      {"quad": {"corner": [-1, 0, 1], "edge_u": [2, 0, 0], "edge_v": [0, 0, -2]},
+       "material": {"diffuse": {"reflectance": [0.5, 0.5, 0.5]}}}]})"));
+  SurfaceHit hit;
+  ASSERT_TRUE(scene->intersect({{0.01f, 1, 0.02f}, {0, -1, 0}, kInf}, &hit));
+  const ShadingPoint sp = shading_point(hit, {0, 1, 0});
+  const Material& material = scene->material_of(hit);
+  // A regular grid of photons, 1e4 per unit area, each of flux 1, from above.
+  auto grid = [](Vec3 normal) {
+    std::vector<Photon> photons;
+    for (int i = 0; i < 400; ++i)
+      for (int j = 0; j < 400; ++j)
+        photons.push_back({{-0.2f + (i + 0.5f) * 0.001f, 0, -0.2f + (j + 0.5f) * 0.001f},
+                           normalize(Vec3{0.3f, 1, 0.1f}), normal, Rgb(1)});
+    return photons;
+  };
+  const float radius = 0.05f;
+  // Irradiance E = 1e6 photons per m^2 ... here per unit area, divided by emitted = 1.
+  const double expected = 0.5 / kPi * 1e6;
+  const Rgb flat = photon_density_estimate(hit, sp, material, *PhotonMap::from_photons(grid({0, 1, 0}), 1), radius);
+  std::printf("density estimate %.1f, expected %.1f\n", flat.r, expected);
+  EXPECT_NEAR(flat.r, expected, 0.01 * expected);  // the grid discretises the kernel to < 1%
+  const Vec3 tilted30 = normalize(Vec3{0, 1, std::tan(30.0f * kPi / 180)});
+  const Vec3 tilted45 = normalize(Vec3{0, 1, 1});
+  EXPECT_GT(photon_density_estimate(hit, sp, material, *PhotonMap::from_photons(grid(tilted30), 1), radius).r, 0);
+  EXPECT_EQ(photon_density_estimate(hit, sp, material, *PhotonMap::from_photons(grid(tilted45), 1), radius).r, 0);
+  EXPECT_EQ(photon_density_estimate(hit, sp, material, *PhotonMap::from_photons(grid({1, 0, 0}), 1), radius).r, 0);
+  EXPECT_EQ(photon_density_estimate(hit, sp, material, *PhotonMap::from_photons(grid({0, -1, 0}), 1), radius).r, 0);
+}
+
+}  // namespace
+}  // namespace snell::test
