@@ -1,0 +1,71 @@
+"""Debian's Chromium under Playwright (never `playwright install`), and the
+small helpers the viewer tests share: artifacts, screenshots as arrays, EXRs."""
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+
+ROOT = Path(__file__).resolve().parents[2]
+ARTIFACTS = ROOT / "tests" / "artifacts" / "web"
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+]
+
+
+@contextmanager
+def chromium():
+    from playwright.sync_api import sync_playwright
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        try:
+            yield browser
+        finally:
+            browser.close()
+
+
+def artifact(name: str) -> Path:
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    return ARTIFACTS / name
+
+
+@contextmanager
+def _temp_file(suffix: str):
+    fd, path = tempfile.mkstemp(suffix=suffix)
+    os.close(fd)
+    try:
+        yield Path(path)
+    finally:
+        os.unlink(path)
+
+
+def png_to_array(png: bytes) -> np.ndarray:
+    """A PNG screenshot as an (h, w, 3) uint8 array, read with OpenImageIO."""
+    with _temp_file(".png") as path:
+        path.write_bytes(png)
+        px = oiio.ImageBuf(str(path)).get_pixels(oiio.UINT8)
+        if px is None or px.size == 0:
+            raise RuntimeError(f"cannot read screenshot: {oiio.geterror()}")
+        return np.asarray(px)[..., :3].copy()
+
+
+def exr_bytes(rgb: np.ndarray, x: int = 0, y: int = 0, full: tuple[int, int] | None = None) -> bytes:
+    """An EXR laid out as the service writes them (R, G, B, variance.*, samples),
+    its data window at (x, y) of a full image of size `full`."""
+    h, w, _ = rgb.shape
+    spec = oiio.ImageSpec(w, h, 7, oiio.FLOAT)
+    spec.channelnames = ("R", "G", "B", "variance.R", "variance.G", "variance.B", "samples")
+    spec.x, spec.y = x, y
+    spec.full_width, spec.full_height = full or (w, h)
+    pixels = np.zeros((h, w, 7), np.float32)
+    pixels[..., :3] = rgb
+    pixels[..., 6] = 1
+    with _temp_file(".exr") as path:
+        out = oiio.ImageOutput.create(str(path))
+        assert out.open(str(path), spec) and out.write_image(pixels), oiio.geterror()
+        out.close()
+        return path.read_bytes()
