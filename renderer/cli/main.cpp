@@ -87,10 +87,32 @@ int run_render(const RenderArgs& a) {
   return 0;
 }
 
-int run_info(const std::string& path, bool json) {
+struct InfoArgs {
+  std::string scene;
+  bool json = false;
+  std::string integrator = "pt";
+  std::vector<std::string> params;
+};
+
+// For a photon-mapped job, build pass 1's map and render that pass once, to
+// report what the job would build and how long a pass takes.
+void print_photon_info(const std::shared_ptr<const Scene>& scene, const InfoArgs& a) {
+  auto renderer = Renderer::create(scene, integrator_from_params(a.integrator, split_params(a.params)));
+  ImageOptions options;
+  options.samples = 1;
+  v1::RenderStats stats;
+  render_image(*renderer, options, stats);
+  std::printf("photon map   %llu photons emitted, %llu stored, %.2f MB, build %.3fs\n",
+              (unsigned long long)stats.photons_emitted(), (unsigned long long)stats.photons_stored(),
+              stats.photon_map_bytes() / 1e6, stats.photon_build_seconds());
+  std::printf("gather       %.3fs for one pass over the image\n", stats.gather_seconds());
+}
+
+int run_info(const InfoArgs& a) {
+  const std::string& path = a.scene;
   auto scene = load(path);
   const v1::BuildReport& r = build_report(*scene);
-  if (json) {
+  if (a.json) {
     std::cout << to_json(r) << "\n";
     return 0;
   }
@@ -104,7 +126,7 @@ int run_info(const std::string& path, bool json) {
   std::printf("shapes       %llu (%llu triangles, %llu quads, %llu spheres; %llu degenerate dropped)\n",
               (unsigned long long)r.shapes(), (unsigned long long)r.triangles(), (unsigned long long)r.quads(),
               (unsigned long long)r.spheres(), (unsigned long long)r.degenerate_primitives());
-  std::printf("vertices     %llu (%llu with shading normals)\n", (unsigned long long)r.vertices(),
+  std::printf("vertices     %llu (%llu with shading normals stored)\n", (unsigned long long)r.vertices(),
               (unsigned long long)r.shading_normal_vertices());
   std::printf("materials    %s\n", list(r.materials()).c_str());
   std::printf("lights       %llu area, %llu point, environment %s; selection table %s\n",
@@ -113,7 +135,8 @@ int run_info(const std::string& path, bool json) {
   std::printf("embree       %s\n", list(r.embree_geometries()).c_str());
   std::printf("memory       BVH %.2f MB, scene arrays %.2f MB\n", r.bvh_bytes() / 1e6, r.scene_bytes() / 1e6);
   std::printf("time         load %.3fs, build %.3fs\n", r.load_seconds(), r.build_seconds());
-  std::printf("photon map   built only for --integrator pm renders\n");
+  if (a.integrator == "pm") print_photon_info(scene, a);
+  else std::printf("photon map   none: built only for --integrator pm (try snell info --integrator pm)\n");
   return 0;
 }
 
@@ -142,11 +165,13 @@ int main(int argc, char** argv) {
   render->add_flag("-q,--quiet", r.quiet, "no progress output");
   render->footer("Integrator parameters (--param name=value):\n" + describe_integrators());
 
-  std::string info_scene;
-  bool info_json = false;
+  InfoArgs i;
   auto* info = app.add_subcommand("info", "print what a scene uses and what is built for it");
-  info->add_option("scene", info_scene, "scene JSON")->required();
-  info->add_flag("--json", info_json, "print the build report as JSON");
+  info->add_option("scene", i.scene, "scene JSON")->required();
+  info->add_flag("--json", i.json, "print the build report as JSON");
+  info->add_option("--integrator", i.integrator, "pm also builds a photon map and times one pass")
+      ->capture_default_str();
+  info->add_option("--param", i.params, "integrator parameter name=value (repeatable)");
 
   try {
     app.parse(argc, argv);
@@ -156,7 +181,7 @@ int main(int argc, char** argv) {
   }
   try {
     if (*render) return run_render(r);
-    return run_info(info_scene, info_json);
+    return run_info(i);
   } catch (const InputError& e) {
     std::fprintf(stderr, "snell: %s\n", e.what());
     return 2;

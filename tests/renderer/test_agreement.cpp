@@ -22,7 +22,18 @@ struct Scenario {
   uint32_t pm_passes_per_batch;
   uint32_t photons;
   double eta_off_factor;  // expected PT(no eta^2) / PM on regions lit through the water; 0: not checked
+  bool diffuse_blob = false;  // the glass scene's blob made diffuse: shading normals on a photon surface
 };
+
+v1::Scene scenario_scene(const Scenario& s) {
+  v1::Scene scene = example_scene(s.scene, s.width, s.height);
+  if (s.diffuse_blob)
+    for (auto& shape : *scene.mutable_shapes())
+      if (shape.has_mesh()) shape.mutable_material()->mutable_diffuse()->add_reflectance(0.7f),
+                            shape.mutable_material()->mutable_diffuse()->add_reflectance(0.7f),
+                            shape.mutable_material()->mutable_diffuse()->add_reflectance(0.7f);
+  return scene;
+}
 
 // Deep paths so that truncation differs negligibly between the integrators.
 const std::vector<std::pair<std::string, std::string>> kPtParams = {{"max_depth", "64"}};
@@ -35,7 +46,7 @@ struct Comparison {
 };
 
 Comparison render_both(const Scenario& s) {
-  auto scene = build(example_scene(s.scene, s.width, s.height));
+  auto scene = build(scenario_scene(s));
   Comparison c;
   c.pt = render_batched(scene, "pt", kPtParams, s.pt_batches, s.pt_spp_per_batch, kGridX, kGridY);
   c.pm = render_batched(scene, "pm", pm_params(s.photons), s.pm_batches, s.pm_passes_per_batch, kGridX, kGridY);
@@ -49,9 +60,9 @@ bool is_lit(const BatchedRegions& image, size_t region) {
   return image.regions[region].mean > 0.05 * brightest;
 }
 
-// The agreement criterion. k = 4.5 combined standard errors: with 4 scenes x
-// 12 regions = 48 comparisons, a correct pair of integrators fails the suite
-// with probability below 48 * 7e-6 = 3e-4 (normal tails; batch means of 24+
+// The agreement criterion. k = 4.5 combined standard errors: with 5 scenes x
+// 12 regions = 60 comparisons, a correct pair of integrators fails the suite
+// with probability below 60 * 7e-6 = 4e-4 (normal tails; batch means of 24+
 // batches are close to normal). On top, 3% of the region mean for the photon
 // mapper's kernel bias, which shrinks with the radius (alpha = 2/3) but is
 // first order at shadow edges and corners inside a region.
@@ -120,8 +131,11 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(Scenario{"underwater", 64, 48, 24, 24, 24, 2, 40000, 1.0 / kEta2},
                       Scenario{"underwater_reverse", 64, 48, 24, 16, 24, 2, 40000, kEta2},
                       Scenario{"cornell", 48, 48, 24, 16, 24, 2, 40000, 0},
-                      Scenario{"glass", 64, 48, 24, 24, 24, 2, 40000, 0}),
-    [](const auto& info) { return info.param.scene; });
+                      Scenario{"glass", 64, 48, 24, 24, 24, 2, 40000, 0},
+                      // Shading normals on a diffuse surface: the adjoint correction
+                      // on photon bounces and |wi.ns|/|wi.ng| at the lookup.
+                      Scenario{"glass", 64, 48, 24, 16, 24, 2, 40000, 0, true}),
+    [](const auto& info) { return info.param.scene + (info.param.diffuse_blob ? "_diffuse_blob" : ""); });
 
 }  // namespace
 }  // namespace snell::test

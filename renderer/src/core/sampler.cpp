@@ -24,15 +24,29 @@ uint32_t laine_karras_permutation(uint32_t x, uint32_t seed) {
 }
 
 // Generator matrix columns of Sobol dimension 2 (primitive polynomial x + 1):
-// v_0 = 1 << 31, v_k = v_{k-1} ^ (v_{k-1} >> 1).
+// v_0 = 1 << 31, v_k = v_{k-1} ^ (v_{k-1} >> 1). The product with an index is
+// the XOR of the columns of its set bits; tabulated a byte at a time, it is
+// four lookups instead of a 32-step loop (the loop was a third of render time).
 struct SobolDim2 {
-  uint32_t v[32];
-  constexpr SobolDim2() : v() {
+  uint32_t by_byte[4][256];
+  constexpr SobolDim2() : by_byte() {
+    uint32_t v[32] = {};
     v[0] = 1u << 31;
     for (int k = 1; k < 32; ++k) v[k] = v[k - 1] ^ (v[k - 1] >> 1);
+    for (int b = 0; b < 4; ++b)
+      for (int value = 0; value < 256; ++value) {
+        uint32_t x = 0;
+        for (int bit = 0; bit < 8; ++bit)
+          if (value & (1 << bit)) x ^= v[8 * b + bit];
+        by_byte[b][value] = x;
+      }
   }
 };
 constexpr SobolDim2 kSobolDim2;
+
+inline uint32_t scramble(uint32_t x, uint32_t seed) {
+  return reverse_bits(laine_karras_permutation(reverse_bits(x), seed));
+}
 
 float to_unit_float(uint32_t bits) {
   // 24 bits fill a float's mantissa exactly; the result is always < 1.
@@ -41,16 +55,12 @@ float to_unit_float(uint32_t bits) {
 
 }  // namespace
 
-uint32_t nested_uniform_scramble(uint32_t x, uint32_t seed) {
-  return reverse_bits(laine_karras_permutation(reverse_bits(x), seed));
-}
+uint32_t nested_uniform_scramble(uint32_t x, uint32_t seed) { return scramble(x, seed); }
 
 uint32_t sobol_2d_component(uint32_t index, int axis) {
   if (axis == 0) return reverse_bits(index);
-  uint32_t x = 0;
-  for (int bit = 0; index != 0; ++bit, index >>= 1)
-    if (index & 1u) x ^= kSobolDim2.v[bit];
-  return x;
+  return kSobolDim2.by_byte[0][index & 0xFF] ^ kSobolDim2.by_byte[1][(index >> 8) & 0xFF] ^
+         kSobolDim2.by_byte[2][(index >> 16) & 0xFF] ^ kSobolDim2.by_byte[3][index >> 24];
 }
 
 Sampler::Sampler(uint64_t seed, Stream stream, uint64_t key, uint64_t index)
@@ -58,30 +68,38 @@ Sampler::Sampler(uint64_t seed, Stream stream, uint64_t key, uint64_t index)
 
 Sampler Sampler::at_index(uint64_t index) const { return Sampler(key_, index, dim_); }
 
-uint32_t Sampler::scramble_seed(uint32_t dim, uint32_t axis) const {
-  return static_cast<uint32_t>(hash_combine(key_, (uint64_t{dim} << 2) | axis));
+// Seeds of a dimension: one 64-bit mix gives the index shuffle's and the x
+// scramble's, a second the y scramble's.
+Sampler::Seeds Sampler::seeds(uint32_t dim, bool two) const {
+  const uint64_t a = mix64(key_ ^ (uint64_t{dim} * 0x9e3779b97f4a7c15ull));
+  Seeds s{uint32_t(a), uint32_t(a >> 32), two ? uint32_t(mix64(a)) : 0u};
+  // Indices beyond 2^32 fold their high bits into the shuffle, so very long
+  // runs stay deterministic without repeating the low 2^32.
+  if (index_ >> 32) s.shuffle ^= uint32_t(mix64(index_ >> 32));
+  return s;
 }
 
-uint32_t Sampler::shuffled_index(uint32_t dim) const {
-  // Indices beyond 2^32 fold their high bits into the scramble, so very long
-  // runs stay deterministic without repeating the low 2^32.
-  const uint32_t high = static_cast<uint32_t>(index_ >> 32);
-  const uint32_t seed = scramble_seed(dim, 3) ^ static_cast<uint32_t>(mix64(high));
-  return nested_uniform_scramble(static_cast<uint32_t>(index_), seed);
+uint64_t Sampler::hashed(uint32_t dim) const {
+  return mix64(key_ ^ mix64(index_ ^ (uint64_t{dim} << 40)));
 }
 
 float Sampler::next_1d() {
-  const uint32_t dim = dim_++;
-  const uint32_t i = shuffled_index(dim);
-  return to_unit_float(nested_uniform_scramble(sobol_2d_component(i, 0), scramble_seed(dim, 0)));
+  if (dim_ >= kSobolDimensions) return to_unit_float(uint32_t(hashed(dim_++)));
+  const Seeds s = seeds(dim_++, false);
+  const uint32_t i = scramble(uint32_t(index_), s.shuffle);
+  return to_unit_float(scramble(reverse_bits(i), s.x));
 }
 
 Vec2f Sampler::next_2d() {
-  const uint32_t dim = dim_;
+  if (dim_ >= kSobolDimensions) {
+    const uint64_t h = hashed(dim_);
+    dim_ += 2;
+    return {to_unit_float(uint32_t(h)), to_unit_float(uint32_t(h >> 32))};
+  }
+  const Seeds s = seeds(dim_, true);
   dim_ += 2;
-  const uint32_t i = shuffled_index(dim);
-  return {to_unit_float(nested_uniform_scramble(sobol_2d_component(i, 0), scramble_seed(dim, 0))),
-          to_unit_float(nested_uniform_scramble(sobol_2d_component(i, 1), scramble_seed(dim, 1)))};
+  const uint32_t i = scramble(uint32_t(index_), s.shuffle);
+  return {to_unit_float(scramble(reverse_bits(i), s.x)), to_unit_float(scramble(sobol_2d_component(i, 1), s.y))};
 }
 
 }  // namespace snell

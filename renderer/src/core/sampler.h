@@ -1,6 +1,10 @@
 // Deterministic low-discrepancy samples: padded, shuffled, Owen-scrambled Sobol
 // (Burley, "Practical Hash-based Owen Scrambling", JCGT 2020).
 //
+// Stratification pays in the first dimensions (pixel, lens of the first
+// bounces); past kSobolDimensions a sample is a plain 64-bit hash of the same
+// (key, index, dimension), which costs a tenth as much.
+//
 // A sample depends only on (seed, stream key, sample index, dimension). For
 // camera paths the stream key is the pixel, which is what makes an image the
 // same whatever the tile size, thread count or tile order. Each pair of
@@ -30,6 +34,8 @@ constexpr uint64_t hash_combine(uint64_t a, uint64_t b) { return mix64(a ^ (mix6
 // What a sample stream is for; keeps camera, photon and other streams apart.
 enum class Stream : uint64_t { Camera = 1, Photon = 2, Test = 3 };
 
+inline constexpr uint32_t kSobolDimensions = 16;
+
 class Sampler {
  public:
   // key: for camera streams the pixel (y * width + x); for photons the pass.
@@ -49,8 +55,11 @@ class Sampler {
 
  private:
   Sampler(uint64_t scramble_key, uint64_t index, uint32_t dim) : key_(scramble_key), index_(index), dim_(dim) {}
-  uint32_t shuffled_index(uint32_t dim) const;
-  uint32_t scramble_seed(uint32_t dim, uint32_t axis) const;
+  struct Seeds {
+    uint32_t shuffle, x, y;
+  };
+  Seeds seeds(uint32_t dim, bool two) const;
+  uint64_t hashed(uint32_t dim) const;
 
   uint64_t key_;    // hash of (seed, stream, key)
   uint64_t index_;  // sample index
