@@ -80,7 +80,8 @@ Sampler::Seeds Sampler::seeds(uint32_t dim, bool two) const {
 }
 
 uint64_t Sampler::hashed(uint32_t dim) const {
-  return mix64(key_ ^ mix64(index_ ^ (uint64_t{dim} << 40)));
+  // mix64 is a bijection: distinct indices never collide within a dimension.
+  return mix64(key_ ^ mix64(index_) ^ (uint64_t{dim} * 0x9e3779b97f4a7c15ull));
 }
 
 float Sampler::next_1d() {

@@ -11,10 +11,11 @@ Vec3 to_upper(Vec3 w, bool flip) { return flip ? Vec3{w.x, w.y, -w.z} : w; }
 }  // namespace
 
 float RoughConductor::distribution(Vec3 m) const {
-  const float a2 = alpha_ * alpha_;
-  const float c2 = m.z * m.z;
   if (m.z <= 0) return 0;
-  const float d = c2 * (a2 - 1.0f) + 1.0f;
+  const float a2 = alpha_ * alpha_;
+  // cos^2 (a^2 - 1) + 1 written without the cancellation near the normal,
+  // which at alpha = 0.001 put D off by 12% (test_bsdf).
+  const float d = a2 * (m.z * m.z) + (m.x * m.x + m.y * m.y);
   return a2 / (kPi * d * d);
 }
 
