@@ -8,8 +8,14 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
-# Release builds are what users and benchmarks run: full optimisation for this CPU.
-set(CMAKE_CXX_FLAGS_RELEASE "-O3 -march=native -DNDEBUG")
+# Release builds are what users and benchmarks run: full optimisation, for this
+# CPU unless SNELL_NATIVE is off (container images that run on other machines).
+option(SNELL_NATIVE "optimise for the build machine's CPU (-march=native)" ON)
+if(SNELL_NATIVE)
+  set(CMAKE_CXX_FLAGS_RELEASE "-O3 -march=native -DNDEBUG")
+else()
+  set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+endif()
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
 find_package(embree 3 REQUIRED CONFIG)
@@ -43,4 +49,8 @@ endif()
 option(SNELL_BUILD_TESTS "build the renderer's GoogleTest suites" ON)
 if(SNELL_BUILD_TESTS)
   add_subdirectory(tests/renderer)
+endif()
+# Benchmark-only tools (snell-bench); run by `make bench`, never timed in `make test`.
+if(SNELL_BUILD_TESTS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/tests/bench/CMakeLists.txt)
+  add_subdirectory(tests/bench)
 endif()

@@ -117,8 +117,9 @@ class SceneBuilder {
       m.normals.assign(mesh.normals().begin(), mesh.normals().end());
       return m;
     }
+    // An uploaded mesh keeps the `file` its author wrote; errors name that field.
     return read_mesh(meshes_(mesh, path), mesh.file().empty() ? mesh.blob() : mesh.file(),
-                     path + (mesh.blob().empty() ? ".file" : ".blob"));
+                     path + (mesh.file().empty() ? ".blob" : ".file"));
   }
 
   void add_mesh(const v1::Mesh& mesh, const Affine& xf, const std::string& path, ShapeData& data) {

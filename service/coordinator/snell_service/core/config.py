@@ -1,0 +1,49 @@
+"""The coordinator's one settings object: environment (SNELL_*) and snell-coordinator flags."""
+from pathlib import Path
+
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+# service/coordinator/snell_service/core/config.py -> the repository root
+REPO = Path(__file__).resolve().parents[4]
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="SNELL_")
+
+    redis_url: str = "redis://127.0.0.1:6379/0"
+    http_host: str = "127.0.0.1"
+    http_port: int = 8080
+    grpc_host: str = "127.0.0.1"
+    grpc_port: int = 50051
+    log_level: str = "info"
+
+    # A lease not heartbeated for this long is reclaimed and handed to another worker.
+    lease_timeout_s: float = 10.0
+    # Workers heartbeat this often; a few heartbeats fit in one lease timeout.
+    heartbeat_ms: int = 2000
+    # A task whose lease was lost (or failed transiently) this many times fails its job.
+    max_tries: int = 5
+    # Upper bound of Lease's blocking wait, whatever the worker asks.
+    lease_wait_max_ms: int = 5000
+
+    # Input limits: anything above is a 4xx naming the field.
+    max_width: int = 8192
+    max_height: int = 8192
+    max_pixels: int = 4096 * 4096
+    max_upload_bytes: int = 256 * 1024 * 1024
+    max_spp: int = 1 << 20
+    max_passes: int = 1 << 16
+    max_time_budget_s: float = 24 * 3600.0
+    max_renders: int = 8
+
+    # Passes of one render queued ahead; pass k+window is queued when pass k completes.
+    pass_window: int = 2
+    # PT pass sizes double up to the power of two nearest this many paths per task,
+    # so a task is long enough that queue overhead stays small (see queue/schedule.py).
+    task_paths: int = 1 << 17
+
+    # Final jobs' keys expire after this long (0: never).
+    job_retention_s: int = 7 * 24 * 3600
+
+    web_dir: Path = REPO / "web"
+    scenes_dir: Path = REPO / "renderer" / "scenes"

@@ -1,0 +1,45 @@
+"""EXR bytes of merged sums, laid out like the CLI's files: R, G, B (the mean),
+variance.R/G/B (variance of the mean) and samples, 32-bit float. A tile's EXR
+has its position in the data window inside the full image's display window."""
+import os
+import tempfile
+
+import numpy as np
+import OpenImageIO as oiio
+
+from .queue.estimate import mean_and_variance
+
+CHANNELS = ("R", "G", "B", "variance.R", "variance.G", "variance.B", "samples")
+
+
+def pixels(sum_: np.ndarray, sum_sq: np.ndarray, samples: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(height, width, 7) float32 channels from flat sums of a rectangle."""
+    mean, var = mean_and_variance(sum_, sum_sq, samples)
+    out = np.empty((height, width, 7), np.float32)
+    out[..., 0:3] = mean.reshape(height, width, 3)
+    out[..., 3:6] = var.reshape(height, width, 3)
+    out[..., 6] = samples.reshape(height, width)
+    return out
+
+
+def encode(data: np.ndarray, x: int = 0, y: int = 0, full_width: int | None = None,
+           full_height: int | None = None) -> bytes:
+    """EXR file content of (h, w, 7) float32 data placed at (x, y) in the full image."""
+    height, width = data.shape[:2]
+    spec = oiio.ImageSpec(width, height, len(CHANNELS), oiio.FLOAT)
+    spec.channelnames = CHANNELS
+    spec.x, spec.y = x, y
+    spec.full_x, spec.full_y = 0, 0
+    spec.full_width, spec.full_height = full_width or width, full_height or height
+    spec.attribute("compression", "zip")
+    fd, path = tempfile.mkstemp(suffix=".exr")
+    os.close(fd)
+    try:
+        out = oiio.ImageOutput.create(path)
+        if out is None or not out.open(path, spec) or not out.write_image(np.ascontiguousarray(data)):
+            raise RuntimeError(f"EXR encoding failed: {oiio.geterror()}")
+        out.close()
+        with open(path, "rb") as f:
+            return f.read()
+    finally:
+        os.unlink(path)

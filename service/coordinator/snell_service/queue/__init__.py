@@ -1,0 +1,1 @@
+"""Tile tasks on Redis: enqueue, lease, reclaim, heartbeat, commit. All state is in Redis."""

@@ -1,0 +1,138 @@
+"""The pass schedule and the decision of how many passes to queue: pure functions.
+
+A render is cut into passes, and every tile of pass k is queued before any tile
+of pass k+1, so the whole image sharpens together. A path-tracing pass renders
+sample indices [first, first + count) of every pixel of a tile: the first pass is
+1 spp, so the first tile shows within about a second, and sizes double up to a
+cap chosen so that one task is `task_paths` camera paths, which keeps the
+per-task queue overhead (lease, report, merge: a few ms) a few percent of its
+render time. A photon-mapping pass is one progressive pass (first = pass, count = 1).
+"""
+from dataclasses import dataclass
+import math
+
+FIXED = ("spp", "passes")
+OPEN = ("time_budget_s", "target_rel_error")
+
+
+def pass_cap(integrator: str, tile_area: int, task_paths: int) -> int:
+    """Largest pass in sample units: for pt the power of two nearest task_paths / tile_area."""
+    if integrator != "pt":
+        return 1
+    per_pixel = max(1, task_paths // max(1, tile_area))
+    return 1 << (per_pixel.bit_length() - 1)
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Pass k covers sample units [first(k), first(k) + count(k)); `total` truncates the last."""
+    cap: int  # a power of two
+    total: int | None = None  # sample units asked for (spp or passes), None when open-ended
+
+    def _unbounded_first(self, k: int) -> int:
+        m = self.cap.bit_length() - 1  # passes 0..m double: 1, 2, ..., cap
+        return (1 << k) - 1 if k <= m else (1 << m) - 1 + (k - m) * self.cap
+
+    def first(self, k: int) -> int:
+        f = self._unbounded_first(k)
+        return f if self.total is None else min(f, self.total)
+
+    def count(self, k: int) -> int:
+        return self.first(k + 1) - self.first(k)
+
+    def units_after(self, passes: int) -> int:
+        """Sample units per pixel once passes 0..passes-1 are done."""
+        return self.first(passes)
+
+    def passes(self) -> int | None:
+        """How many passes a fixed budget takes (None when open-ended)."""
+        if self.total is None:
+            return None
+        k = 0
+        while self._unbounded_first(k) < self.total:
+            k += 1
+        return k
+
+
+@dataclass(frozen=True)
+class Progress:
+    passes_done: int         # passes complete from pass 0 on without a gap
+    enqueued: int            # passes queued so far (0..enqueued-1)
+    elapsed_s: float         # since the render's first lease
+    rel_error: float | None  # estimate after passes_done passes; None while unknown
+
+
+@dataclass(frozen=True)
+class Plan:
+    enqueue_until: int  # queue passes enqueued..enqueue_until-1
+    finished: bool      # no pass in flight and none wanted: the render is done
+    total: int | None = None  # a time budget's final sample count, once decided (truncates the last pass)
+
+
+# A target error is trusted only after this many sample units: with fewer, the
+# sample variance of a pixel whose rare paths (caustics) have not shown up yet is
+# too small, and a render would stop early (measured on glass: 1.4 x the target
+# relMSE when stopping at 15 spp, 0.55 x at 31).
+MIN_UNITS_FOR_TARGET = {"pt": 16, "pm": 4}
+
+
+def plan(kind: str, value: float, sched: Schedule, p: Progress, window: int, max_units: int,
+         min_units: int = 1) -> Plan:
+    """How many passes should be queued, and whether the render is done.
+
+    Called when a render is created and whenever its passes_done grows. At most
+    `window` passes are in flight. Fixed budgets queue every pass. A time budget
+    queues passes that end within the budget at the rate measured so far, and
+    cuts the first one that would not to the samples that fit (`total`), after
+    which it is a fixed budget. A target error queues a pass only while the
+    samples before it fall short of n * (e / target)^2 (error ~ 1/sqrt(n)), so it
+    overshoots by at most one pass; the target counts as met from min_units on.
+    """
+    limit = p.passes_done + window
+    if kind in FIXED or sched.total is not None:
+        until = max(p.enqueued, min(limit, sched.passes()))
+        return Plan(until, p.passes_done >= sched.passes())
+    if kind == "time_budget_s":
+        return _plan_time(value, sched, p, limit, max_units)
+    until = p.enqueued
+    reached = _target_reached(value, sched, p, min_units)
+    while until < limit and sched.first(until) < max_units and not reached \
+            and _target_wants(value, sched, p, until, min_units):
+        until += 1
+    if until == p.passes_done and not reached and sched.first(until) < max_units:
+        until += 1  # nothing in flight and the estimate says not yet, whatever the prediction said
+    return Plan(until, until == p.passes_done)
+
+
+def _plan_time(budget: float, sched: Schedule, p: Progress, limit: int, max_units: int) -> Plan:
+    if p.passes_done == 0:  # nothing measured yet: fill the window
+        return Plan(max(p.enqueued, limit), False)
+    done_units = sched.units_after(p.passes_done)
+    rate = done_units / max(p.elapsed_s, 1e-6)  # sample units per second, start-up included
+
+    def start_of(k: int) -> float:
+        return p.elapsed_s + (sched.first(k) - done_units) / rate
+
+    until = p.enqueued
+    while until < limit and sched.first(until) < max_units:
+        if start_of(until + 1) <= budget:  # pass `until` ends in time
+            until += 1
+            continue
+        fits = int((budget - start_of(until)) * rate)
+        if fits >= 1:  # cut it to what fits: it is the last pass
+            return Plan(until + 1, False, sched.first(until) + fits)
+        return Plan(until, until == p.passes_done, sched.first(until))  # the passes in flight are the last
+    return Plan(until, until == p.passes_done)
+
+
+def _target_reached(target: float, sched: Schedule, p: Progress, min_units: int) -> bool:
+    return p.rel_error is not None and p.rel_error <= target and sched.units_after(p.passes_done) >= min_units
+
+
+def _target_wants(target: float, sched: Schedule, p: Progress, k: int, min_units: int) -> bool:
+    """Whether pass k is worth queueing given the estimate after passes 0..passes_done-1."""
+    done_units = sched.units_after(p.passes_done)
+    if p.passes_done == 0 or done_units == 0 or p.rel_error is None or not math.isfinite(p.rel_error):
+        return True  # nothing measured yet
+    needed = max(done_units * (p.rel_error / target) ** 2, min_units)
+    return sched.first(k) < needed

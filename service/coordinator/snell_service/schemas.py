@@ -1,0 +1,139 @@
+"""Request and response shapes of the HTTP API (what the OpenAPI document shows)."""
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Integrator = Literal["pt", "pm"]
+Preset = Literal["draft", "preview", "final"]
+JobStatus = Literal["queued", "running", "done", "failed", "cancelled"]
+
+
+class RenderCreate(BaseModel):
+    """One render of the job's scene. Exactly one budget: spp (pt) or passes (pm),
+    time_budget_s, or target_rel_error; or a preset that supplies it."""
+    model_config = ConfigDict(extra="forbid", strict=True)
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]{1,32}$")
+    integrator: Integrator
+    spp: int | None = Field(None, gt=0, description="pt: samples per pixel")
+    passes: int | None = Field(None, gt=0, description="pm: progressive passes")
+    time_budget_s: float | None = Field(None, gt=0, allow_inf_nan=False, description="render for this long")
+    target_rel_error: float | None = Field(None, gt=0, allow_inf_nan=False,
+                                           description="render until the estimated relative error is below this")
+    preset: Preset | None = None
+    params: dict[str, Any] = Field(default_factory=dict, description="integrator parameters, see /api/v1/params")
+
+
+class JobCreate(BaseModel):
+    """A scene and the renders to make of it. Over multipart, this is the `job` part."""
+    model_config = ConfigDict(extra="forbid", strict=True)
+    scene: dict[str, Any] | str = Field(description="snell.v1.Scene as JSON (object, or its text)")
+    renders: list[RenderCreate] = Field(min_length=1)
+    tile_size: int = Field(32, ge=8, le=256)
+    seed: int = Field(0, ge=0, le=2**64 - 1)
+
+
+class ErrorDetail(BaseModel):
+    field: str
+    message: str
+
+
+class ErrorPublic(BaseModel):
+    detail: ErrorDetail
+
+
+class Achieved(BaseModel):
+    time_s: float
+    rel_error: float | None
+
+
+class RenderPublic(BaseModel):
+    name: str
+    integrator: Integrator
+    params: dict[str, Any]
+    budget: dict[str, float | int]
+    status: JobStatus
+    passes_total: int | None
+    passes_done: int
+    tiles_per_pass: int
+    tiles_done_current_pass: int
+    samples: int
+    elapsed_s: float
+    rel_error: float | None
+    achieved: Achieved | None
+
+
+class JobPublic(BaseModel):
+    id: str
+    status: JobStatus
+    error: ErrorDetail | None
+    created_at: float
+    width: int
+    height: int
+    tile_size: int
+    tiles_x: int
+    tiles_y: int
+    seed: int
+    renders: list[RenderPublic]
+
+
+class JobsPublic(BaseModel):
+    jobs: list[JobPublic]
+
+
+class HistoryPoint(BaseModel):
+    elapsed_s: float
+    rel_error: float | None
+    samples: int
+
+
+class HistoryPublic(BaseModel):
+    points: list[HistoryPoint]
+
+
+class WorkerPublic(BaseModel):
+    worker_id: str
+    host: str
+    threads: int
+    last_heartbeat_s_ago: float
+    tiles_done: int
+    samples_per_s: float
+    state: Literal["rendering", "idle", "lost"]
+
+
+class WorkersPublic(BaseModel):
+    workers: list[WorkerPublic]
+
+
+class BlobPublic(BaseModel):
+    sha256: str
+    size: int
+
+
+class ParamPublic(BaseModel):
+    name: str
+    type: str
+    default: Any
+    min: float | None
+    gt: float | None
+    max: float | None
+    doc: str
+
+
+class IntegratorPublic(BaseModel):
+    name: Integrator
+    budget: Literal["spp", "passes"]
+    params: list[ParamPublic]
+
+
+class ParamsPublic(BaseModel):
+    integrators: list[IntegratorPublic]
+    presets: dict[str, dict[str, dict]]
+
+
+class ExampleScenePublic(BaseModel):
+    name: str
+    url: str
+
+
+class ExampleScenesPublic(BaseModel):
+    scenes: list[ExampleScenePublic]

@@ -1,0 +1,328 @@
+"""Real processes for service tests: a redis-server in a temp dir, coordinators and
+snell-worker processes, all on 127.0.0.1 and free ports. Every process is
+started here and stopped by its own PID, never by name."""
+import atexit
+import json
+import os
+import signal
+import socket
+import subprocess
+import tempfile
+import time
+from contextlib import closing
+from pathlib import Path
+
+import httpx
+import numpy as np
+import OpenImageIO as oiio
+
+REPO = Path(__file__).resolve().parents[1]
+BUILD = REPO / os.environ.get("BUILD", "build")
+GEN_PYTHON = BUILD / "gen" / "python"
+VENV_BIN = REPO / ".venv" / "bin"
+WORKER_BIN = BUILD / "service" / "worker" / "snell-worker"
+CLI_BIN = BUILD / "renderer" / "snell"
+SCENES = REPO / "renderer" / "scenes"
+START_TIMEOUT_S = 30.0
+
+
+def free_port() -> int:
+    with closing(socket.socket(socket.AF_INET, socket.SOCK_STREAM)) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def child_env(**extra: str) -> dict:
+    """The environment of child processes: the generated proto modules importable."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(GEN_PYTHON), env.get("PYTHONPATH", "")) if p)
+    env.update(extra)
+    return env
+
+
+def wait_until(predicate, timeout: float, what: str, interval: float = 0.05):
+    """Poll predicate() until it returns something truthy; fail after timeout seconds."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
+        time.sleep(interval)
+
+
+STARTED: list["Process"] = []
+
+
+@atexit.register
+def _kill_survivors() -> None:
+    """A safety net if a test run is interrupted: kill the processes started here, by PID."""
+    for p in STARTED:
+        p.kill()
+
+
+class Process:
+    """One child process with its log file; stop() and kill() act on this PID only.
+    Each runs in a session of its own, so a Ctrl-C of pytest reaches only pytest,
+    which then stops its processes one by one."""
+
+    def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict | None = None):
+        self.name, self.argv = name, argv
+        self.log_path = log_dir / f"{name}.log"
+        self.log = open(self.log_path, "ab")
+        self.popen = subprocess.Popen(argv, stdout=self.log, stderr=subprocess.STDOUT, env=env or child_env(),
+                                      start_new_session=True)
+        self.pid = self.popen.pid
+        STARTED.append(self)
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        """SIGTERM, then SIGKILL if it has not exited after timeout; returns the exit code."""
+        if self.alive():
+            self.popen.send_signal(signal.SIGTERM)
+            try:
+                self.popen.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.kill()
+        self.log.close()
+        return self.popen.returncode
+
+    def kill(self) -> None:
+        if self.alive():
+            self.popen.send_signal(signal.SIGKILL)
+            self.popen.wait(10)
+
+    def log_text(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+
+class RedisServer:
+    def __init__(self, log_dir: Path):
+        self.port = free_port()
+        self.dir = Path(tempfile.mkdtemp(prefix="redis-", dir=log_dir))
+        self.proc = Process(f"redis-{self.port}", [
+            "redis-server", "--bind", "127.0.0.1", "--port", str(self.port), "--dir", str(self.dir),
+            "--save", "", "--appendonly", "no", "--protected-mode", "yes"], log_dir)
+        self.url = f"redis://127.0.0.1:{self.port}/0"
+        wait_until(self._pings, START_TIMEOUT_S, "redis-server")
+
+    def _pings(self) -> bool:
+        try:
+            with socket.create_connection(("127.0.0.1", self.port), timeout=1) as s:
+                s.sendall(b"PING\r\n")
+                return s.recv(16).startswith(b"+PONG")
+        except OSError:
+            return False
+
+    def client(self):
+        import redis
+        return redis.Redis.from_url(self.url)
+
+    def stop(self) -> None:
+        self.proc.stop()
+
+
+class Coordinator:
+    """snell-coordinator on fixed ports, so a restart comes back where workers look."""
+
+    def __init__(self, redis_url: str, log_dir: Path, **settings):
+        self.redis_url, self.log_dir = redis_url, log_dir
+        self.http_port, self.grpc_port = free_port(), free_port()
+        self.settings = {"lease_timeout_s": 2.0, "heartbeat_ms": 300, "log_level": "warning", **settings}
+        self.starts = 0
+        self.start()
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.http_port}"
+
+    @property
+    def grpc_address(self) -> str:
+        return f"127.0.0.1:{self.grpc_port}"
+
+    def start(self) -> None:
+        argv = [str(VENV_BIN / "snell-coordinator"), "--redis-url", self.redis_url,
+                "--http-port", str(self.http_port), "--grpc-port", str(self.grpc_port)]
+        for name, value in self.settings.items():
+            argv += [f"--{name.replace('_', '-')}", str(value)]
+        self.starts += 1
+        self.proc = Process(f"coordinator-{self.http_port}-{self.starts}", argv, self.log_dir)
+        wait_until(self._healthy, START_TIMEOUT_S, f"coordinator on {self.http_port}")
+
+    def _healthy(self) -> bool:
+        if not self.proc.alive():
+            raise RuntimeError(f"coordinator exited:\n{self.proc.log_text()}")
+        try:
+            return httpx.get(f"{self.url}/healthz", timeout=1).status_code == 200
+        except httpx.HTTPError:
+            return False
+
+    def restart(self) -> None:
+        self.proc.stop()
+        self.start()
+
+    def stop(self) -> None:
+        self.proc.stop()
+
+
+class Worker:
+    def __init__(self, coordinator: Coordinator, log_dir: Path, threads: int = 1, name: str | None = None,
+                 extra: list[str] | None = None):
+        if not WORKER_BIN.exists():
+            raise FileNotFoundError(f"{WORKER_BIN} is not built (make build)")
+        self.name = name or f"worker-{free_port()}"
+        argv = [str(WORKER_BIN), "--coordinator", coordinator.grpc_address, "--threads", str(threads),
+                "--id", self.name] + (extra or [])
+        self.proc = Process(self.name, argv, log_dir)
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        return self.proc.stop(timeout)
+
+    def kill(self) -> None:
+        self.proc.kill()
+
+
+class Cluster:
+    """Redis, coordinators and workers for one test; stop() ends exactly those processes."""
+
+    def __init__(self, log_dir: Path, coordinators: int = 1, workers: int = 0, threads: int = 1, **settings):
+        self.log_dir = log_dir
+        self.redis = RedisServer(log_dir)
+        self.coordinators: list[Coordinator] = []
+        self.workers: list[Worker] = []
+        try:
+            for _ in range(coordinators):
+                self.add_coordinator(**settings)
+            for _ in range(workers):
+                self.add_worker(threads=threads)
+        except BaseException:
+            self.stop()
+            raise
+
+    @property
+    def coordinator(self) -> Coordinator:
+        return self.coordinators[0]
+
+    @property
+    def url(self) -> str:
+        return self.coordinator.url
+
+    def add_coordinator(self, **settings) -> Coordinator:
+        self.coordinators.append(Coordinator(self.redis.url, self.log_dir, **settings))
+        return self.coordinators[-1]
+
+    def add_worker(self, coordinator: Coordinator | None = None, threads: int = 1, **kw) -> Worker:
+        self.workers.append(Worker(coordinator or self.coordinator, self.log_dir, threads, **kw))
+        return self.workers[-1]
+
+    def stop(self) -> None:
+        for w in self.workers:
+            w.stop()
+        for c in self.coordinators:
+            c.stop()
+        self.redis.stop()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
+    # --- HTTP helpers ---------------------------------------------------------
+
+    def submit(self, job: dict, files: dict[str, bytes] | None = None, url: str | None = None) -> httpx.Response:
+        url = f"{url or self.url}/api/v1/jobs"
+        if files:
+            parts = [("job", (None, json.dumps(job), "application/json"))]
+            parts += [("files", (name, data, "application/octet-stream")) for name, data in files.items()]
+            return httpx.post(url, files=parts, timeout=30)
+        return httpx.post(url, json=job, timeout=30)
+
+    def job(self, job_id: str, url: str | None = None) -> dict:
+        r = httpx.get(f"{url or self.url}/api/v1/jobs/{job_id}", timeout=10)
+        r.raise_for_status()
+        return r.json()
+
+    def wait_job(self, job_id: str, timeout: float, url: str | None = None) -> dict:
+        def final():
+            j = self.job(job_id, url)
+            return j if j["status"] in ("done", "failed", "cancelled") else None
+        return wait_until(final, timeout, f"job {job_id} to end", interval=0.1)
+
+    def exr(self, job_id: str, render: str, path: Path | None = None) -> dict:
+        r = httpx.get(f"{self.url}/api/v1/jobs/{job_id}/renders/{render}.exr", timeout=30)
+        r.raise_for_status()
+        return exr_from_bytes(r.content, self.log_dir)
+
+    def metrics(self) -> dict[str, float]:
+        text = httpx.get(f"{self.url}/metrics", timeout=10).text
+        return parse_metrics(text)
+
+
+def parse_metrics(text: str) -> dict[str, float]:
+    out = {}
+    for line in text.splitlines():
+        if line and not line.startswith("#"):
+            name, value = line.rsplit(" ", 1)
+            out[name] = float(value)
+    return out
+
+
+# --- images -----------------------------------------------------------------------
+
+def read_exr(path: Path) -> dict:
+    """An EXR of the CLI/service layout as arrays: rgb (h,w,3), variance (h,w,3), samples (h,w)."""
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise RuntimeError(oiio.geterror())
+    spec = inp.spec()
+    data = inp.read_image(0, 0, 0, spec.nchannels, oiio.FLOAT)
+    names = list(spec.channelnames)
+    inp.close()
+    pick = lambda *ch: np.stack([data[..., names.index(c)] for c in ch], axis=-1)  # noqa: E731
+    return {"rgb": pick("R", "G", "B"), "variance": pick("variance.R", "variance.G", "variance.B"),
+            "samples": data[..., names.index("samples")], "x": spec.x, "y": spec.y,
+            "full_width": spec.full_width, "full_height": spec.full_height, "channels": names}
+
+
+def exr_from_bytes(data: bytes, tmp_dir: Path) -> dict:
+    fd, path = tempfile.mkstemp(suffix=".exr", dir=tmp_dir)
+    with os.fdopen(fd, "wb") as f:
+        f.write(data)
+    return read_exr(Path(path))
+
+
+def cli_render(scene: Path, out: Path, integrator: str, units: int, seed: int = 0, threads: int = 2,
+               params: dict | None = None, timeout: float = 600) -> dict:
+    """`snell render` of a scene file; returns the EXR read back."""
+    budget = ["--spp", str(units)] if integrator == "pt" else ["--passes", str(units)]
+    argv = [str(CLI_BIN), "render", str(scene), "--integrator", integrator, *budget, "--seed", str(seed),
+            "--threads", str(threads), "-o", str(out)]
+    for name, value in (params or {}).items():
+        argv += ["--param", f"{name}={json.dumps(value) if isinstance(value, bool) else value}"]
+    subprocess.run(argv, check=True, timeout=timeout, capture_output=True)
+    return read_exr(out)
+
+
+def scene_at(name: str, tmp_dir: Path, width: int, height: int) -> tuple[dict, Path]:
+    """An example scene at another resolution, written beside copies of its mesh files."""
+    src = SCENES / f"{name}.json"
+    scene = json.loads(src.read_text())
+    scene.setdefault("camera", {}).update(width=width, height=height)
+    out = tmp_dir / f"{name}-{width}x{height}.json"
+    for shape in scene.get("shapes", []):
+        mesh_file = shape.get("mesh", {}).get("file")
+        if mesh_file:
+            target = tmp_dir / mesh_file
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes((src.parent / mesh_file).read_bytes())
+    out.write_text(json.dumps(scene))
+    return scene, out
+
+
+def mesh_files(scene: dict, base: Path) -> dict[str, bytes]:
+    return {s["mesh"]["file"]: (base / s["mesh"]["file"]).read_bytes()
+            for s in scene.get("shapes", []) if s.get("mesh", {}).get("file")}

@@ -1,0 +1,217 @@
+"""End to end with real processes: redis-server, coordinators, C++ snell-worker
+processes and the `snell` CLI as the reference, over gRPC and HTTP on 127.0.0.1.
+Small images (64x64 and less) keep the suite to a few minutes on 2 cores."""
+import json
+import signal
+import subprocess
+import time
+
+import httpx
+import pytest
+from cluster import CLI_BIN, SCENES, VENV_BIN, WORKER_BIN, child_env, cli_render, read_exr, scene_at, wait_until
+from image_compare import compare
+
+from snell_service.queue import keys
+
+pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
+                                reason="snell-worker and snell are not built (make build)")
+
+SIZE = 64
+PM_PARAMS = {"photons_per_pass": 20000}
+BAD = SCENES.parents[1] / "tests" / "data" / "bad_scenes"
+
+
+@pytest.fixture(scope="session")
+def references(tmp_path_factory):
+    """CLI renders of example scenes, made once per session: (scene, size, integrator, units, seed) -> EXR."""
+    out, made = tmp_path_factory.mktemp("references"), {}
+
+    def reference(name: str, integrator: str, units: int, seed: int = 0, size: int = SIZE, params=None):
+        key = (name, size, integrator, units, seed, json.dumps(params, sort_keys=True))
+        if key not in made:
+            _, path = scene_at(name, out, size, size)
+            made[key] = cli_render(path, out / f"{len(made)}.exr", integrator, units, seed, params=params)
+        return made[key]
+    return reference
+
+
+def job_body(name: str, renders: list[dict], seed: int = 0, tile_size: int = 16, size: int = SIZE) -> dict:
+    scene = json.loads((SCENES / f"{name}.json").read_text())
+    scene.setdefault("camera", {}).update(width=size, height=size)
+    return {"scene": scene, "renders": renders, "tile_size": tile_size, "seed": seed}
+
+
+def submit(cluster, body, files=None, url=None) -> dict:
+    r = cluster.submit(body, files, url)
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+def progress(cluster, job_id: str) -> int:
+    return sum(r["passes_done"] * r["tiles_per_pass"] + r["tiles_done_current_pass"]
+               for r in cluster.job(job_id)["renders"])
+
+
+def test_cornell_with_two_workers_equals_the_cli(make_cluster, references, capsys):
+    cluster = make_cluster(workers=2)
+    job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 40},
+                                               {"name": "pm", "integrator": "pm", "passes": 4, "params": PM_PARAMS}],
+                                   seed=7))
+    done = cluster.wait_job(job["id"], 120)
+    assert done["status"] == "done", done["error"]
+    pt = compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 40, seed=7))
+    pm = compare(cluster.exr(job["id"], "pm"), references("cornell", "pm", 4, seed=7, params=PM_PARAMS))
+    workers = httpx.get(f"{cluster.url}/api/v1/workers").json()["workers"]
+    assert all(w["tiles_done"] > 0 for w in workers) and len(workers) == 2
+    with capsys.disabled():
+        print(f"\n  cornell {SIZE}x{SIZE}, 2 workers: pt 40 spp {pt}, pm 4 passes {pm}")
+
+
+def test_a_worker_killed_mid_job_loses_no_tile_and_counts_none_twice(make_cluster, references):
+    cluster = make_cluster(workers=2)
+    job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 96}], seed=1, tile_size=32))
+    victim = cluster.workers[0]
+    wait_until(lambda: progress(cluster, job["id"]) >= 8, 60, "some progress")
+    held = freeze_holding_a_lease(cluster, victim)
+    victim.kill()
+    done = cluster.wait_job(job["id"], 120)
+    assert done["status"] == "done", done["error"]
+    compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 96, seed=1))  # every pixel exactly 96 spp
+    assert cluster.metrics()["snell_tasks_reclaimed_total"] >= len(held) >= 1
+
+
+def freeze_holding_a_lease(cluster, worker, timeout: float = 60) -> list:
+    """SIGSTOP the worker at a moment it holds a lease (a pending entry), so that
+    killing it then certainly loses a tile in flight; returns its pending entries."""
+    r = cluster.redis.client()
+
+    def frozen_with_lease():
+        worker.proc.popen.send_signal(signal.SIGSTOP)
+        time.sleep(0.15)  # let an RPC already sent finish on the coordinator
+        held = r.xpending_range(keys.TASKS, keys.GROUP, "-", "+", 10, worker.name)
+        if not held:
+            worker.proc.popen.send_signal(signal.SIGCONT)
+            time.sleep(0.05)
+        return held
+    return wait_until(frozen_with_lease, timeout, f"{worker.name} to hold a lease", interval=0)
+
+
+def test_a_coordinator_restarted_mid_job_finishes_it(make_cluster, references):
+    cluster = make_cluster(workers=2)
+    job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 96}], seed=2))
+    wait_until(lambda: progress(cluster, job["id"]) >= 4, 60, "some progress")
+    cluster.coordinator.restart()
+    done = cluster.wait_job(job["id"], 120)
+    assert done["status"] == "done", done["error"]
+    compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 96, seed=2))
+    for w in cluster.workers:  # they rode out the outage, saying so once each way
+        log = w.proc.log_text()
+        assert w.proc.alive() and log.count("unreachable") == 1 and log.count("reachable again") == 1, log
+
+
+def test_two_coordinators_on_one_redis_serve_one_job(make_cluster, references):
+    cluster = make_cluster(coordinators=2)
+    a, b = cluster.coordinators
+    cluster.add_worker(a)
+    cluster.add_worker(b)
+    job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 24}], seed=3), url=a.url)
+    done = cluster.wait_job(job["id"], 120, url=b.url)
+    assert done["status"] == "done", done["error"]
+    compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 24, seed=3))
+    tiles = {w["worker_id"]: w["tiles_done"] for w in httpx.get(f"{b.url}/api/v1/workers").json()["workers"]}
+    assert all(tiles[w.name] > 0 for w in cluster.workers), tiles
+
+
+def test_snell_submit_wait_downloads_what_the_cli_renders(make_cluster, references, tmp_path):
+    cluster = make_cluster(workers=2)
+    _, scene = scene_at("glass", tmp_path, 48, 48)  # its mesh file goes up with the job
+    out = tmp_path / "out"
+    run = subprocess.run([str(VENV_BIN / "snell-submit"), str(scene), "--server", cluster.url, "--render",
+                          "pt:pt:spp=16", "--seed", "5", "--tile-size", "16", "--wait", "-o", str(out)],
+                         capture_output=True, text=True, timeout=180, env=child_env())
+    assert run.returncode == 0, run.stdout + run.stderr
+    compare(read_exr(next(out.glob("*pt.exr"))), references("glass", "pt", 16, seed=5, size=48))
+    fetches = [w.proc.log_text().count("fetched blob") for w in cluster.workers]
+    assert max(fetches) == 1, fetches  # the mesh travelled once to each worker that rendered
+
+
+def test_snell_submit_prints_the_field_path_of_bad_input(make_cluster, tmp_path):
+    cluster = make_cluster()
+    run = subprocess.run([str(VENV_BIN / "snell-submit"), str(BAD / "negative_ior.json"), "--server", cluster.url],
+                         capture_output=True, text=True, timeout=60, env=child_env())
+    assert run.returncode != 0 and "scene.shapes[0].material.dielectric.ior:" in run.stderr
+
+
+def test_cancel_stops_the_work(make_cluster):
+    cluster = make_cluster(task_paths=1 << 20)  # one 64x64 tile, passes doubling up to 256 spp
+    worker = cluster.add_worker()
+    job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 100000}], tile_size=64))
+    wait_until(lambda: leased_pass(cluster, worker) >= 6, 60, "a long pass (64 spp) to start")
+    assert httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}").json()["status"] == "cancelled"
+    # stopped mid-tile at its next heartbeat (300 ms), not at the end of the pass (~2 s)
+    wait_until(lambda: "job cancelled" in worker.proc.log_text(), 1.5, "the worker to stop the tile")
+    r = cluster.redis.client()
+    leases = int(r.hget(keys.job(job["id"]), "leases"))
+    other = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 4}], size=32))
+    assert cluster.wait_job(other["id"], 60)["status"] == "done"  # the worker moved on
+    assert int(r.hget(keys.job(job["id"]), "leases")) == leases  # no tile of the cancelled job leased since
+    assert r.hlen(keys.job_entries(job["id"])) == 0
+    assert all(f[b"job"].decode() != job["id"] for _, f in r.xrange(keys.TASKS))
+    m = cluster.metrics()
+    assert m["snell_tasks_leased"] == 0 and m["snell_tasks_queued"] == 0 and m['snell_jobs{status="cancelled"}'] == 1
+
+
+RENDERER_CASES = [c for c in json.loads((BAD / "cases.json").read_text())["cases"] if c["stage"] == "renderer"]
+
+
+def test_scenes_the_renderer_rejects_fail_only_their_own_jobs(make_cluster):
+    cluster = make_cluster(workers=2)
+    bad = {c["file"]: submit(cluster, {"scene": json.loads((BAD / c["file"]).read_text()),
+                                       "renders": [{"name": "pt", "integrator": "pt", "spp": 2}]})
+           for c in RENDERER_CASES}
+    corrupt = submit(cluster, {"scene": {"shapes": [{"mesh": {"file": "corrupt.obj"}}]},
+                               "renders": [{"name": "pt", "integrator": "pt", "spp": 2}]},
+                     files={"corrupt.obj": (BAD / "corrupt.obj").read_bytes()})
+    good = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 4}], size=32))
+    for case in RENDERER_CASES:
+        failed = cluster.wait_job(bad[case["file"]]["id"], 60)
+        assert failed["status"] == "failed" and failed["error"]["field"] == "scene." + case["field"], failed
+        assert case.get("message_contains", "") in failed["error"]["message"]
+    failed = cluster.wait_job(corrupt["id"], 60)
+    assert failed["status"] == "failed" and failed["error"]["field"].startswith("scene.shapes[0].mesh"), failed
+    assert cluster.wait_job(good["id"], 60)["status"] == "done"
+    assert all(w.proc.alive() for w in cluster.workers)
+
+
+def test_sigterm_hands_back_a_long_tile_and_exits_cleanly(make_cluster, references):
+    cluster = make_cluster(task_paths=1 << 20)  # one 64x64 tile, passes doubling up to 256 spp
+    worker = cluster.add_worker(extra=["--grace-s", "0.3"])
+    job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 100}], seed=4,
+                                   tile_size=64))
+    wait_until(lambda: leased_pass(cluster, worker) >= 6, 60, "the long last pass (37 spp) to start")
+    worker.proc.popen.send_signal(signal.SIGTERM)  # it has just begun: it cannot end within the grace
+    assert worker.proc.popen.wait(10) == 0
+    assert "handing back" in worker.proc.log_text()
+    assert cluster.metrics()["snell_tasks_released_total"] == 1
+    cluster.add_worker()
+    done = cluster.wait_job(job["id"], 120)
+    assert done["status"] == "done", done["error"]
+    compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 100, seed=4))
+
+
+def test_sigterm_between_tiles_exits_at_once(make_cluster):
+    cluster = make_cluster(workers=1)
+    wait_until(lambda: "started" in cluster.workers[0].proc.log_text(), 30, "the worker to start")
+    started = time.monotonic()
+    assert cluster.workers[0].stop() == 0
+    assert time.monotonic() - started < 3  # its blocking Lease was cancelled, not waited out
+
+
+def leased_pass(cluster, worker) -> int:
+    """The pass of the task the worker holds now (-1 if none)."""
+    r = cluster.redis.client()
+    for entry in r.xpending_range(keys.TASKS, keys.GROUP, "-", "+", 10, worker.name):
+        fields = r.xrange(keys.TASKS, entry["message_id"], entry["message_id"])
+        if fields:
+            return int(fields[0][1][b"pass"])
+    return -1

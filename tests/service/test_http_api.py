@@ -1,0 +1,254 @@
+"""The HTTP API on a real coordinator and redis-server: bad input gets its 4xx with
+the field path; the read endpoints have the documented shapes. No renderer needed."""
+import hashlib
+import json
+
+import httpx
+import pytest
+from cluster import Cluster, exr_from_bytes
+from queue_client import QueueClient
+
+UPLOAD_LIMIT = 64 * 1024
+QUAD = {"quad": {"corner": [0, 0, 0], "edge_u": [1, 0, 0], "edge_v": [0, 0, 1]}}
+SCENE = {"camera": {"width": 64, "height": 48}, "shapes": [QUAD]}
+TRIANGLE_OBJ = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+
+
+def body(scene=None, **render) -> dict:
+    r = {k: v for k, v in {"name": "pt", "integrator": "pt", "spp": 4, **render}.items() if v is not None}
+    return {"scene": SCENE if scene is None else scene, "renders": [r], "tile_size": 32}
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    web = tmp_path_factory.mktemp("web")
+    (web / "index.html").write_text("<title>viewer</title>")
+    with Cluster(tmp_path_factory.mktemp("logs"), lease_timeout_s=1.0, max_width=256, max_height=256,
+                 max_pixels=128 * 128, max_upload_bytes=UPLOAD_LIMIT, max_spp=4096, web_dir=web) as c:
+        yield c
+
+
+def post(cluster, payload=None, **kw) -> httpx.Response:
+    return httpx.post(f"{cluster.url}/api/v1/jobs", timeout=30, **({"json": payload} if payload is not None else kw))
+
+
+def error_of(r: httpx.Response) -> tuple[int, str]:
+    detail = r.json()["detail"]
+    assert set(detail) == {"field", "message"} and detail["message"]
+    return r.status_code, detail["field"]
+
+
+def with_scene(**changes) -> dict:
+    scene = json.loads(json.dumps(SCENE))
+    scene.update(changes)
+    return scene
+
+
+BAD_JSON = [
+    ("malformed body", dict(content=b'{"scene": {', headers={"content-type": "application/json"}), "scene"),
+    ("scene text malformed", {"json": {"scene": '{"shapes": [', "renders": body()["renders"]}}, "scene"),
+    ("NaN token", dict(content=b'{"scene": {"shapes": [{"sphere": {"radius": NaN}}]}, "renders": '
+                       b'[{"name": "a", "integrator": "pt", "spp": 1}]}', headers={"content-type": "application/json"}),
+     "scene.shapes[0].sphere.radius"),
+]
+
+
+@pytest.mark.parametrize("name, kw, field", BAD_JSON, ids=[c[0] for c in BAD_JSON])
+def test_malformed_json_is_422_at_scene(cluster, name, kw, field):
+    r = post(cluster, **kw) if "content" in kw else post(cluster, kw["json"])
+    assert error_of(r) == (422, field)
+
+
+CASES = [
+    ("unknown scene field", body(with_scene(shapes=[{**QUAD, "material": {"dielectric": {"bogus": 1}}}])),
+     "scene.shapes[0].material.dielectric.bogus"),
+    ("unknown body field", {**body(), "bogus": 1}, "bogus"),
+    ("negative ior", body(with_scene(shapes=[{**QUAD, "material": {"dielectric": {"ior": -1}}}])),
+     "scene.shapes[0].material.dielectric.ior"),
+    ("Infinity string", body(with_scene(shapes=[{**QUAD, "emission": {"radiance": [1, "Infinity", 1]}}])),
+     "scene.shapes[0].emission.radiance[1]"),
+    ("negative width", body(with_scene(camera={"width": -5})), "scene.camera.width"),
+    ("width over the service limit", body(with_scene(camera={"width": 300, "height": 10})), "scene.camera.width"),
+    ("pixels over the service limit", body(with_scene(camera={"width": 256, "height": 256})), "scene.camera.width"),
+    ("no shapes", body({"camera": {"width": 8, "height": 8}}), "scene.shapes"),
+    ("spp 0", body(spp=0), "renders[0].spp"),
+    ("spp negative", body(spp=-3), "renders[0].spp"),
+    ("spp as text", body(spp="16"), "renders[0].spp"),
+    ("spp over the service limit", body(spp=10**6), "renders[0].spp"),
+    ("unknown integrator", body(integrator="bdpt"), "renders[0].integrator"),
+    ("pm counts passes", body(integrator="pm"), "renders[0].spp"),
+    ("two budgets", body(passes=3), "renders[0]"),
+    ("no budget", body(spp=None), "renders[0]"),
+    ("unknown param", body(params={"max_depht": 3}), "renders[0].params.max_depht"),
+    ("param out of range", body(params={"split": 0}), "renders[0].params.split"),
+    ("param of the wrong type", body(params={"eta_scaling": "yes"}), "renders[0].params.eta_scaling"),
+    ("bad time budget", body(spp=None, time_budget_s=-1), "renders[0].time_budget_s"),
+    ("target error NaN", body(spp=None, target_rel_error=float("nan")), "renders[0].target_rel_error"),
+    ("unknown preset", body(spp=None, preset="best"), "renders[0].preset"),
+    ("bad render name", body(name="a/b"), "renders[0].name"),
+    ("no renders", {"scene": SCENE, "renders": []}, "renders"),
+    ("tile too small", {**body(), "tile_size": 2}, "tile_size"),
+    ("negative seed", {**body(), "seed": -1}, "seed"),
+    ("mesh file without upload", body(with_scene(shapes=[{"mesh": {"file": "/etc/passwd.obj"}}])),
+     "scene.shapes[0].mesh.file"),
+    ("unknown blob", body(with_scene(shapes=[{"mesh": {"blob": "0" * 64}}])), "scene.shapes[0].mesh.blob"),
+    ("blob not a hash", body(with_scene(shapes=[{"mesh": {"blob": "../x"}}])), "scene.shapes[0].mesh.blob"),
+]
+
+
+@pytest.mark.parametrize("name, payload, field", CASES, ids=[c[0] for c in CASES])
+def test_bad_input_is_422_with_the_field_path(cluster, name, payload, field):
+    if name == "target error NaN":
+        r = post(cluster, content=json.dumps(payload).encode(), headers={"content-type": "application/json"})
+    else:
+        r = post(cluster, payload)
+    assert error_of(r) == (422, field)
+
+
+def test_duplicate_render_names_are_rejected(cluster):
+    payload = body()
+    payload["renders"].append(dict(payload["renders"][0]))
+    assert error_of(post(cluster, payload)) == (422, "renders[1].name")
+
+
+def test_an_upload_over_the_limit_is_413(cluster):
+    big = b"v 0 0 0\n" * (UPLOAD_LIMIT // 8 + 1)
+    job = json.dumps(body(with_scene(shapes=[{"mesh": {"file": "big.obj"}}])))
+    r = post(cluster, files=[("job", (None, job)), ("files", ("big.obj", big))])
+    assert error_of(r) == (413, "upload")
+    assert error_of(httpx.post(f"{cluster.url}/api/v1/blobs", content=big)) == (413, "upload")
+
+
+def test_multipart_uploads_meshes_by_content_hash(cluster):
+    scene = with_scene(shapes=[{"mesh": {"file": "tri.obj"}}])
+    r = post(cluster, files=[("job", (None, json.dumps(body(scene)))), ("files", ("tri.obj", TRIANGLE_OBJ))])
+    assert r.status_code == 201, r.text
+    sha = hashlib.sha256(TRIANGLE_OBJ).hexdigest()
+    assert httpx.get(f"{cluster.url}/api/v1/blobs/{sha}").content == TRIANGLE_OBJ
+    # the stored content can be named by hash afterwards, without uploading again
+    again = post(cluster, body(with_scene(shapes=[{"mesh": {"blob": sha, "file": "tri.obj"}}])))
+    assert again.status_code == 201, again.text
+
+
+def test_multipart_errors_name_the_part(cluster):
+    scene = with_scene(shapes=[{"mesh": {"file": "tri.obj"}}])
+    stray = post(cluster, files=[("job", (None, json.dumps(body(scene)))), ("files", ("tri.obj", TRIANGLE_OBJ)),
+                                 ("files", ("other.obj", TRIANGLE_OBJ))])
+    assert error_of(stray) == (422, "upload")
+    assert error_of(post(cluster, files=[("files", ("tri.obj", TRIANGLE_OBJ))])) == (422, "job")
+
+
+def test_blob_upload_answers_the_hash(cluster):
+    r = httpx.post(f"{cluster.url}/api/v1/blobs", content=TRIANGLE_OBJ)
+    assert r.status_code == 201 and r.json() == {"sha256": hashlib.sha256(TRIANGLE_OBJ).hexdigest(),
+                                                 "size": len(TRIANGLE_OBJ)}
+    assert httpx.head(f"{cluster.url}/api/v1/blobs/{r.json()['sha256']}").status_code == 200
+    assert error_of(httpx.get(f"{cluster.url}/api/v1/blobs/{'1' * 64}")) == (404, "sha256")
+
+
+def test_unknown_jobs_and_renders_are_404(cluster):
+    assert error_of(httpx.get(f"{cluster.url}/api/v1/jobs/abc123")) == (404, "job_id")
+    job = post(cluster, body()).json()
+    assert error_of(httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/nope.exr")) == (404, "name")
+    assert error_of(httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt/tiles/99.exr")) == (404, "index")
+
+
+def test_a_job_shows_its_renders_with_defaults_filled(cluster):
+    r = post(cluster, {"scene": SCENE, "renders": [{"name": "d", "integrator": "pt", "preset": "draft"},
+                                                   {"name": "p", "integrator": "pm", "passes": 3,
+                                                    "params": {"photons_per_pass": 1000}}]})
+    assert r.status_code == 201, r.text
+    job = r.json()
+    assert (job["status"], job["width"], job["height"], job["tiles_x"], job["tiles_y"]) == ("queued", 64, 48, 2, 2)
+    draft, pm = job["renders"]
+    assert draft["budget"] == {"spp": 16} and draft["params"]["max_depth"] == 6 and draft["params"]["split"] == 4
+    assert pm["budget"] == {"passes": 3} and pm["passes_total"] == 3 and pm["params"]["photons_per_pass"] == 1000
+    assert pm["params"]["alpha"] == pytest.approx(0.6667)
+    assert job["id"] in [j["id"] for j in httpx.get(f"{cluster.url}/api/v1/jobs").json()["jobs"]]
+
+
+def test_open_ended_renders_have_no_pass_total(cluster):
+    job = post(cluster, body(spp=None, time_budget_s=2.5)).json()
+    assert job["renders"][0]["passes_total"] is None and job["renders"][0]["budget"] == {"time_budget_s": 2.5}
+
+
+def test_events_images_and_history_follow_the_render(make_cluster):
+    cluster = make_cluster()  # its own queue: nothing of the other tests in it
+    job = post(cluster, body(spp=7)).json()
+    worker = QueueClient(cluster.coordinator.grpc_address, "py-events")
+    task = worker.lease()
+    assert worker.report(task, 0.5).accepted
+    partial = exr_from_bytes(httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt.exr").content,
+                             cluster.log_dir)
+    assert partial["samples"].max() == 1 and partial["samples"].min() == 0  # available mid-render
+    worker.drain(0.5)
+    worker.close()
+    events = read_events(cluster, job["id"])
+    tiles = [e for e in events if e["event"] == "tile"]
+    assert len(tiles) == 4 * 3 and events[-1]["event"] == "end" and events[-1]["data"]["status"] == "done"
+    assert set(tiles[0]["data"]) == {"render", "index", "x", "y", "width", "height", "pass", "samples",
+                                     "elapsed_s", "rel_error"}
+    assert any(e["event"] == "status" for e in events)
+    resumed = read_events(cluster, job["id"], last_event_id=tiles[5]["id"])
+    assert [e["id"] for e in resumed] == [e["id"] for e in events[events.index(tiles[5]) + 1:]]
+    tile = exr_from_bytes(httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt/tiles/3.exr").content,
+                          cluster.log_dir)
+    assert (tile["x"], tile["y"], tile["full_width"], tile["full_height"]) == (32, 32, 64, 48)
+    assert tile["rgb"].shape == (16, 32, 3) and set(tile["samples"].ravel()) == {7.0}
+    points = httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt/history").json()["points"]
+    assert [p["samples"] for p in points] == [1, 3, 7] and points[0]["rel_error"] is None
+
+
+def read_events(cluster, job_id: str, last_event_id: str | None = None) -> list[dict]:
+    headers = {"Last-Event-ID": last_event_id} if last_event_id else {}
+    events, current = [], {}
+    with httpx.stream("GET", f"{cluster.url}/api/v1/jobs/{job_id}/events", headers=headers, timeout=30) as r:
+        assert r.headers["content-type"].startswith("text/event-stream")
+        for line in r.iter_lines():
+            if line.startswith(":"):
+                continue
+            if not line:
+                if current:
+                    events.append(current)
+                    if current["event"] == "end":
+                        break
+                current = {}
+                continue
+            key, _, value = line.partition(": ")
+            current[key] = json.loads(value) if key == "data" else value
+    return events
+
+
+def test_workers_params_examples_health_metrics(cluster):
+    QueueClient(cluster.coordinator.grpc_address, "py-listed").lease(wait_ms=50)
+    workers = httpx.get(f"{cluster.url}/api/v1/workers").json()["workers"]
+    assert {"worker_id", "host", "threads", "last_heartbeat_s_ago", "tiles_done", "samples_per_s", "state"} <= set(
+        workers[0]) and "py-listed" in [w["worker_id"] for w in workers]
+    params = httpx.get(f"{cluster.url}/api/v1/params").json()
+    assert [i["name"] for i in params["integrators"]] == ["pt", "pm"] and set(params["presets"]) == {
+        "draft", "preview", "final"}
+    names = [s["name"] for s in httpx.get(f"{cluster.url}/api/v1/scenes/examples").json()["scenes"]]
+    assert "cornell" in names
+    assert "shapes" in httpx.get(f"{cluster.url}/api/v1/scenes/examples/cornell").json()
+    glass = httpx.get(f"{cluster.url}/api/v1/scenes/examples/glass").json()
+    meshes = [s["mesh"] for s in glass["shapes"] if "mesh" in s]
+    assert meshes and all(len(m["blob"]) == 64 for m in meshes)  # ready to submit as it is
+    glass["camera"].update(width=16, height=16)
+    assert post(cluster, body(glass)).status_code == 201
+    assert httpx.get(f"{cluster.url}/healthz").json()["status"] == "ok"
+    text = httpx.get(f"{cluster.url}/metrics").text
+    assert "snell_tasks_queued" in text and 'snell_jobs{status="queued"}' in text
+
+
+def test_the_viewer_is_served_beside_the_api(cluster):
+    assert "viewer" in httpx.get(f"{cluster.url}/").text
+    spec = httpx.get(f"{cluster.url}/openapi.json").json()
+    assert "JobCreate" in spec["components"]["schemas"] and "/api/v1/jobs/{job_id}/events" in spec["paths"]
+    assert set(spec["paths"]["/api/v1/jobs"]["post"]["requestBody"]["content"]) == {
+        "application/json", "multipart/form-data"}
+
+
+def test_healthz_fails_without_redis(make_cluster):
+    c = make_cluster()
+    c.redis.stop()
+    assert httpx.get(f"{c.url}/healthz", timeout=10).status_code == 503
