@@ -178,7 +178,8 @@ def test_scenes_the_renderer_rejects_fail_only_their_own_jobs(make_cluster):
         assert failed["status"] == "failed" and failed["error"]["field"] == "scene." + case["field"], failed
         assert case.get("message_contains", "") in failed["error"]["message"]
     failed = cluster.wait_job(corrupt["id"], 60)
-    assert failed["status"] == "failed" and failed["error"]["field"].startswith("scene.shapes[0].mesh"), failed
+    # The field the user wrote (file), not the content hash the service added.
+    assert failed["status"] == "failed" and failed["error"]["field"] == "scene.shapes[0].mesh.file", failed
     assert cluster.wait_job(good["id"], 60)["status"] == "done"
     assert all(w.proc.alive() for w in cluster.workers)
 
