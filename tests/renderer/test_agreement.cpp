@@ -23,9 +23,27 @@ struct Scenario {
   uint32_t photons;
   double eta_off_factor;  // expected PT(no eta^2) / PM on regions lit through the water; 0: not checked
   bool diffuse_blob = false;  // the glass scene's blob made diffuse: shading normals on a photon surface
+  std::string json;           // a scene of its own instead of an example
 };
 
+// Every light type at once, so photons are emitted from an environment, a
+// point light and an area light in proportion to their power, and NEE picks
+// among them the same way.
+const char* kAllLights = R"({
+  "camera": {"position": [0, 1.6, 4.5], "look_at": [0, 0.5, 0], "fov_deg": 45, "width": 48, "height": 36},
+  "shapes": [
+    {"quad": {"corner": [-3, 0, 3], "edge_u": [6, 0, 0], "edge_v": [0, 0, -6]},
+     "material": {"diffuse": {"reflectance": [0.6, 0.6, 0.6]}}},
+    {"sphere": {"center": [-0.6, 0.5, 0], "radius": 0.5}, "material": {"diffuse": {"reflectance": [0.8, 0.3, 0.2]}}},
+    {"sphere": {"center": [0.7, 0.4, 0.4], "radius": 0.4}, "material": {"rough_conductor": {"roughness": 0.3}}},
+    {"quad": {"corner": [-3, 0, -1.5], "edge_u": [6, 0, 0], "edge_v": [0, 2.5, 0]},
+     "material": {"diffuse": {"reflectance": [0.5, 0.6, 0.7]}}},
+    {"quad": {"corner": [1, 2.2, -0.5], "edge_u": [0, 0, 1], "edge_v": [1, 0, 0]}, "emission": {"radiance": [4, 4, 4]}}],
+  "lights": [{"point": {"position": [-1, 2.5, 1.5], "intensity": [3, 3, 3]}},
+             {"environment": {"radiance": [0.25, 0.3, 0.4]}}]})";
+
 v1::Scene scenario_scene(const Scenario& s) {
+  if (!s.json.empty()) return scene_from_json(s.json);
   v1::Scene scene = example_scene(s.scene, s.width, s.height);
   if (s.diffuse_blob)
     for (auto& shape : *scene.mutable_shapes())
@@ -60,9 +78,9 @@ bool is_lit(const BatchedRegions& image, size_t region) {
   return image.regions[region].mean > 0.05 * brightest;
 }
 
-// The agreement criterion. k = 4.5 combined standard errors: with 5 scenes x
-// 12 regions = 60 comparisons, a correct pair of integrators fails the suite
-// with probability below 60 * 7e-6 = 4e-4 (normal tails; batch means of 24+
+// The agreement criterion. k = 4.5 combined standard errors: with 6 scenes x
+// 12 regions = 72 comparisons, a correct pair of integrators fails the suite
+// with probability below 72 * 7e-6 = 5e-4 (normal tails; batch means of 24+
 // batches are close to normal). On top, 3% of the region mean for the photon
 // mapper's kernel bias, which shrinks with the radius (alpha = 2/3) but is
 // first order at shadow edges and corners inside a region.
@@ -134,8 +152,10 @@ INSTANTIATE_TEST_SUITE_P(
                       Scenario{"glass", 64, 48, 24, 24, 24, 2, 40000, 0},
                       // Shading normals on a diffuse surface: the adjoint correction
                       // on photon bounces and |wi.ns|/|wi.ng| at the lookup.
-                      Scenario{"glass", 64, 48, 24, 16, 24, 2, 40000, 0, true}),
+                      Scenario{"glass", 64, 48, 24, 16, 24, 2, 40000, 0, true},
+                      Scenario{"all_lights", 48, 36, 24, 8, 24, 2, 40000, 0, false, kAllLights}),
     [](const auto& info) { return info.param.scene + (info.param.diffuse_blob ? "_diffuse_blob" : ""); });
+// (all_lights is not an example scene: its JSON is kAllLights above.)
 
 }  // namespace
 }  // namespace snell::test
