@@ -17,6 +17,17 @@ ScopedFlushDenormals::ScopedFlushDenormals() : saved_(_mm_getcsr()) {
 }
 ScopedFlushDenormals::~ScopedFlushDenormals() { _mm_setcsr(saved_); }
 
+std::optional<DirectionSample> sample_direction(const Material& material, const SurfaceHit& hit, const ShadingPoint& sp,
+                                                Vec3 wo_world, Sampler& sampler) {
+  const float u_lobe = sampler.next_1d();
+  const Vec2f u = sampler.next_2d();
+  const auto s = material.sample(sp.wo, u_lobe, u);
+  if (!s) return std::nullopt;
+  const Vec3 wi = sp.frame.to_world(s->wi);
+  if (!geometric_side_ok(hit, wo_world, wi, s->lobe & kTransmission)) return std::nullopt;
+  return DirectionSample{*s, wi};
+}
+
 Rgb estimate_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
                     Sampler& sampler, Counters& counters, DirectWeight weighting) {
   const float u_select = sampler.next_1d();

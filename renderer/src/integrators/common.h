@@ -41,6 +41,15 @@ inline bool geometric_side_ok(const SurfaceHit& hit, Vec3 wo_world, Vec3 wi_worl
   return transmission ? a * b < 0 : a * b > 0;
 }
 
+// A BSDF sample as a world direction; empty when the material declines or the
+// direction leaves on the wrong side of the geometry. Draws three dimensions.
+struct DirectionSample {
+  BsdfSample bsdf;
+  Vec3 wi;  // world
+};
+std::optional<DirectionSample> sample_direction(const Material& material, const SurfaceHit& hit, const ShadingPoint& sp,
+                                                Vec3 wo_world, Sampler& sampler);
+
 // Direct light at a diffuse or glossy hit by one light sample. With `mis` it
 // is weighted against BSDF sampling (power heuristic), and the caller must add
 // the BSDF-sampled hits on emitters with the matching weight; without, it is

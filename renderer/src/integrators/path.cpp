@@ -129,12 +129,10 @@ Rgb PathTracer::trace_from_bounce(SurfaceHit hit, Vec3 wo_world, PathState state
     if (state.depth >= max_depth_) return radiance;
 
     // Sample the next direction from the BSDF (a dielectric picks one branch).
-    const float u_lobe = sampler.next_1d();
-    const Vec2f u = sampler.next_2d();
-    const auto s = material.sample(sp.wo, u_lobe, u);
-    if (!s) return radiance;
-    const Vec3 wi_world = sp.frame.to_world(s->wi);
-    if (!geometric_side_ok(hit, wo_world, wi_world, s->lobe & kTransmission)) return radiance;
+    const auto d = sample_direction(material, hit, sp, wo_world, sampler);
+    if (!d) return radiance;
+    const BsdfSample* s = &d->bsdf;
+    const Vec3 wi_world = d->wi;
     state.beta *= s->weight * eta_factor(s->eta_ratio);
     state.rr_beta *= s->weight;
     ++state.depth;

@@ -99,35 +99,47 @@ Rgb PhotonMapper::sample_pass(int x, int y, uint32_t pass, uint64_t seed, const 
 // glossy hit, where photons (and NEE) take over.
 Rgb PhotonMapper::trace_camera(Ray ray, Sampler& sampler, const PhotonMap& map, float radius,
                                Counters& counters) const {
-  Rgb radiance, beta(1);
-  for (uint32_t depth = 1;; ++depth) {
+  Rgb radiance;
+  const auto full = [](const SurfaceHit*, Vec3) { return 1.0f; };
+  const ChainEnd end = walk_specular(ray, Rgb(1), 1, sampler, counters, full, true, radiance);
+  if (!end.reached) return radiance;
+  const ShadingPoint sp = shading_point(end.hit, end.wo);
+  return radiance +
+         end.beta * shade_first_hit(end.hit, sp, scene_->material_of(end.hit), sampler, map, radius, end.depth, counters);
+}
+
+// Follow a ray through specular surfaces, one branch each by Russian roulette
+// on Fresnel and with the eta^2 factor of radiance, to the first diffuse or
+// glossy hit with room left for another segment. Emitters and the environment
+// met on the way are added to `radiance`; the first one weighted by
+// first_weight (the MIS weight of a BSDF sample). With follow false the walk
+// stops after the first hit.
+PhotonMapper::ChainEnd PhotonMapper::walk_specular(Ray ray, Rgb beta, uint32_t depth, Sampler& sampler,
+                                                   Counters& counters, const FirstWeight& first_weight, bool follow,
+                                                   Rgb& radiance) const {
+  for (bool first = true;; first = false, ++depth) {
     // Find the next surface; the environment if there is none.
     ++counters.rays;
     SurfaceHit hit;
     if (!scene_->intersect(ray, &hit)) {
-      const Rgb* env = scene_->lights().environment();
-      return env ? radiance + beta * *env : radiance;
+      if (const Rgb* env = scene_->lights().environment())
+        radiance += beta * *env * (first ? first_weight(nullptr, ray.d) : 1.0f);
+      return {};
     }
     // Emitters seen directly or through specular surfaces.
     const Vec3 wo = -ray.d;
-    radiance += beta * scene_->emitted(hit, wo);
-    if (depth >= p_.max_depth()) return radiance;
+    const Rgb emitted = scene_->emitted(hit, wo);
+    if (!emitted.is_black()) radiance += beta * emitted * (first ? first_weight(&hit, ray.d) : 1.0f);
+    if (!follow || depth >= p_.max_depth()) return {};
     const Material& material = scene_->material_of(hit);
+    if (!material.is_specular()) return {true, hit, wo, beta, depth};
+
+    // A specular surface: one branch; the path carries radiance, so refraction scales it.
     const ShadingPoint sp = shading_point(hit, wo);
-
-    // The first diffuse or glossy hit: direct light, then photons.
-    if (!material.is_specular()) return radiance + beta * shade_first_hit(hit, sp, material, sampler, map, radius, depth, counters);
-
-    // A specular surface: one branch by Russian roulette on Fresnel; the
-    // camera path carries radiance, so refraction scales it by eta^2.
-    const float u_lobe = sampler.next_1d();
-    const Vec2f u = sampler.next_2d();
-    const auto s = material.sample(sp.wo, u_lobe, u);
-    if (!s) return radiance;
-    const Vec3 wi = sp.frame.to_world(s->wi);
-    if (!geometric_side_ok(hit, wo, wi, s->lobe & kTransmission)) return radiance;
-    beta *= s->weight * (s->eta_ratio * s->eta_ratio);
-    ray = spawn_ray(hit, wi);
+    const auto d = sample_direction(material, hit, sp, wo, sampler);
+    if (!d) return {};
+    beta *= d->bsdf.weight * (d->bsdf.eta_ratio * d->bsdf.eta_ratio);
+    ray = spawn_ray(hit, d->wi);
   }
 }
 
@@ -149,58 +161,20 @@ Rgb PhotonMapper::shade_first_hit(const SurfaceHit& hit, const ShadingPoint& sp,
   if (!nee && !gather) return radiance;
 
   // One BSDF sample: the MIS partner of the light sample, and the gather ray.
-  const float u_lobe = sampler.next_1d();
-  const Vec2f u = sampler.next_2d();
-  const auto s = material.sample(sp.wo, u_lobe, u);
-  if (!s || depth >= p_.max_depth()) return radiance;
-  Vec3 wi = sp.frame.to_world(s->wi);
-  const Vec3 wo_first = sp.frame.to_world(sp.wo);
-  if (!geometric_side_ok(hit, wo_first, wi, s->lobe & kTransmission)) return radiance;
+  const auto d = sample_direction(material, hit, sp, sp.frame.to_world(sp.wo), sampler);
+  if (!d) return radiance;
   const Vec3 side = sp.wo.z > 0 ? sp.frame.n : -sp.frame.n;
-  Rgb beta = s->weight;
-  Ray ray = spawn_ray(hit, wi);
-  ++counters.rays;
-  SurfaceHit next;
-  if (!scene_->intersect(ray, &next)) {
-    const Rgb* env = scene_->lights().environment();
-    if (!env) return radiance;
-    const float w = nee ? power_heuristic(s->pdf, scene_->lights().pdf_environment(wi, side)) : 1.0f;
-    return radiance + beta * *env * w;
-  }
-  const Rgb emitted = scene_->emitted(next, -wi);
-  if (!emitted.is_black()) {
-    const float w = nee ? power_heuristic(s->pdf, scene_->lights().pdf_area(*scene_, next, hit.p)) : 1.0f;
-    radiance += beta * emitted * w;
-  }
-  if (!gather) return radiance;
-  return radiance + beta * gather_through_specular(next, -wi, sampler, map, radius, depth + 1, counters);
-}
-
-// The final-gather ray after its first hit: through specular surfaces (whose
-// emitters it counts) to a diffuse or glossy hit, where it reads the photons.
-Rgb PhotonMapper::gather_through_specular(SurfaceHit hit, Vec3 wo, Sampler& sampler, const PhotonMap& map,
-                                          float radius, uint32_t depth, Counters& counters) const {
-  Rgb radiance, beta(1);
-  for (;; ++depth) {
-    const Material& material = scene_->material_of(hit);
-    const ShadingPoint sp = shading_point(hit, wo);
-    if (!material.is_specular()) return radiance + beta * photon_density_estimate(hit, sp, material, map, radius);
-    if (depth >= p_.max_depth()) return radiance;
-    const float u_lobe = sampler.next_1d();
-    const Vec2f u = sampler.next_2d();
-    const auto s = material.sample(sp.wo, u_lobe, u);
-    if (!s) return radiance;
-    const Vec3 wi = sp.frame.to_world(s->wi);
-    if (!geometric_side_ok(hit, wo, wi, s->lobe & kTransmission)) return radiance;
-    beta *= s->weight * (s->eta_ratio * s->eta_ratio);
-    ++counters.rays;
-    if (!scene_->intersect(spawn_ray(hit, wi), &hit)) {
-      const Rgb* env = scene_->lights().environment();
-      return env ? radiance + beta * *env : radiance;
-    }
-    wo = -wi;
-    radiance += beta * scene_->emitted(hit, wo);
-  }
+  const float pdf = d->bsdf.pdf;
+  const auto mis = [&](const SurfaceHit* emitter, Vec3 dir) {
+    if (!nee) return 1.0f;
+    const LightSet& lights = scene_->lights();
+    return power_heuristic(pdf, emitter ? lights.pdf_area(*scene_, *emitter, hit.p) : lights.pdf_environment(dir, side));
+  };
+  const ChainEnd end = walk_specular(spawn_ray(hit, d->wi), d->bsdf.weight, depth + 1, sampler, counters, mis, gather,
+                                     radiance);
+  if (!end.reached) return radiance;
+  const ShadingPoint next = shading_point(end.hit, end.wo);
+  return radiance + end.beta * photon_density_estimate(end.hit, next, scene_->material_of(end.hit), map, radius);
 }
 
 Rgb photon_density_estimate(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,

@@ -59,8 +59,17 @@ class PhotonMapper final : public Renderer {
   Rgb trace_camera(Ray ray, Sampler& sampler, const PhotonMap& map, float radius, Counters& counters) const;
   Rgb shade_first_hit(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material, Sampler& sampler,
                       const PhotonMap& map, float radius, uint32_t depth, Counters& counters) const;
-  Rgb gather_through_specular(SurfaceHit hit, Vec3 wo, Sampler& sampler, const PhotonMap& map, float radius,
-                              uint32_t depth, Counters& counters) const;
+  struct ChainEnd {
+    bool reached = false;  // a diffuse or glossy hit with room for another segment
+    SurfaceHit hit;
+    Vec3 wo;
+    Rgb beta;
+    uint32_t depth = 0;
+  };
+  // Weight of an emitter (null: the environment) met first, seen along dir.
+  using FirstWeight = std::function<float(const SurfaceHit*, Vec3)>;
+  ChainEnd walk_specular(Ray ray, Rgb beta, uint32_t depth, Sampler& sampler, Counters& counters,
+                         const FirstWeight& first_weight, bool follow, Rgb& radiance) const;
 
   v1::Integrator config_;
   v1::PhotonParams p_;

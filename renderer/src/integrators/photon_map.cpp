@@ -83,14 +83,11 @@ void trace_photon(const Scene& scene, const PhotonTraceOptions& o, uint64_t inde
     if (depth >= o.max_depth) return;
 
     // Scatter with the adjoint BSDF: no eta^2 factor, shading-normal correction.
-    const float u_lobe = sampler.next_1d();
-    const Vec2f u = sampler.next_2d();
+    const auto d = sample_direction(material, hit, sp, wo, sampler);
     const float u_rr = sampler.next_1d();
-    const auto s = material.sample(sp.wo, u_lobe, u);
-    if (!s) return;
-    const Vec3 wi = sp.frame.to_world(s->wi);
-    if (!geometric_side_ok(hit, wo, wi, s->lobe & kTransmission)) return;
-    const Rgb weight = s->weight * adjoint_shading_correction(hit, wo, wi);
+    if (!d) return;
+    const Vec3 wi = d->wi;
+    const Rgb weight = d->bsdf.weight * adjoint_shading_correction(hit, wo, wi);
 
     // Russian roulette on the scattering weight keeps photon powers even.
     const float survive = std::min(1.0f, weight.max());
