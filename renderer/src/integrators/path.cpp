@@ -4,6 +4,10 @@
 
 namespace snell {
 
+// Russian roulette never keeps a path for sure: with albedo near 1 the
+// expected path length is then bounded (1 / (1 - 0.95) = 20 bounces past rr_depth).
+constexpr float kMaxSurvival = 0.95f;
+
 PathTracer::PathTracer(std::shared_ptr<const Scene> scene, const v1::Integrator& config)
     : Renderer(std::move(scene)), config_(config) {
   const v1::PathParams& p = config_.pt();
@@ -159,7 +163,7 @@ Rgb PathTracer::trace_from_bounce(SurfaceHit hit, Vec3 wo_world, PathState state
     // Possibly end the path with Russian roulette, on the eta-free throughput.
     const float u_rr = sampler.next_1d();  // drawn every bounce, so dimensions stay aligned
     if (state.depth >= rr_depth_) {
-      const float survive = std::min(0.95f, state.rr_beta.max());
+      const float survive = std::min(kMaxSurvival, state.rr_beta.max());
       if (!(survive > 0) || u_rr >= survive) return radiance;
       state.beta *= 1.0f / survive;
       state.rr_beta *= 1.0f / survive;

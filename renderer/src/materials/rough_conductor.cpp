@@ -41,7 +41,8 @@ Vec3 RoughConductor::sample_visible_normal(Vec3 wo, Vec2f u) const {
   const float p2 = (1.0f - s) * safe_sqrt(1.0f - p1 * p1) + s * r * std::sin(phi);
   // Reproject onto the hemisphere and unstretch.
   const Vec3 nh = t1 * p1 + t2 * p2 + vh * safe_sqrt(1.0f - p1 * p1 - p2 * p2);
-  return normalize(Vec3{alpha_ * nh.x, alpha_ * nh.y, std::max(1e-7f, nh.z)});
+  // A normal on the horizon has D = 0, so sample() rejects it by its pdf.
+  return normalize(Vec3{alpha_ * nh.x, alpha_ * nh.y, std::max(0.0f, nh.z)});
 }
 
 Rgb RoughConductor::eval(Vec3 wo, Vec3 wi) const {

@@ -210,7 +210,9 @@ class SceneBuilder {
     auto& s = *scene_;
     if (bounds_.empty()) bounds_.add({0, 0, 0});
     s.center_ = (bounds_.lo + bounds_.hi) * 0.5f;
-    s.radius_ = std::max(0.5f * length(bounds_.hi - bounds_.lo), 1e-30f);
+    s.radius_ = 0.5f * length(bounds_.hi - bounds_.lo);
+    // Nothing left but a point (every primitive degenerate): frame a unit sphere around it.
+    if (!(s.radius_ > 0)) s.radius_ = 1;
     const auto& cam = desc_.camera();
     const float fov = cam.fov_deg();
     const Vec3 look_at = cam.look_at_size() ? vec3(cam.look_at()) : s.center_;

@@ -31,9 +31,11 @@ int Distribution1D::sample(float u, float* probability, float* u_remapped) const
   while (i > 0 && pmf_[i] == 0) --i;
   while (i < n - 1 && pmf_[i] == 0) ++i;
   const float lo = i > 0 ? cdf_[i - 1] : 0.0f;
-  *probability = pmf_[i];
-  *u_remapped = std::min((u - lo) / std::max(pmf_[i], 1e-30f), 0x1.fffffep-1f);
-  if (!(*u_remapped >= 0)) *u_remapped = 0;
+  *probability = pmf_[i];  // never zero: zero-weight entries were skipped above
+  // Rounding can put the remapped number a hair outside [0, 1); clamp it to
+  // the floats just inside (kOneBelow is the largest float below 1).
+  constexpr float kOneBelow = 0x1.fffffep-1f;
+  *u_remapped = std::clamp((u - lo) / pmf_[i], 0.0f, kOneBelow);
   return i;
 }
 
