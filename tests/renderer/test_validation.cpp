@@ -102,7 +102,7 @@ TEST(Cli, BadParametersExitTwoWithTheirName) {
 TEST(Cli, HelpDocumentsEveryParameterWithItsDefault) {
   std::string output;
   EXPECT_EQ(run_cli("render --help", &output), 0);
-  for (const char* p : {"max_depth (uint, default 12)", "rr_depth (uint, default 5)", "split (uint, default 4)",
+  for (const char* p : {"max_depth (uint, default 12)", "rr_depth (uint, default 8)", "split (uint, default 4)",
                         "eta_scaling (bool, default true)", "photons_per_pass (uint, default 100000)",
                         "alpha (float, default 0.6667)", "nee (bool, default true)", "--threads", "--seed",
                         "--tile-size"})

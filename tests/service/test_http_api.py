@@ -4,6 +4,8 @@ import hashlib
 import json
 
 import httpx
+
+from snell_service.presets import PRESETS
 import pytest
 from cluster import Cluster, exr_from_bytes
 from queue_client import QueueClient
@@ -159,9 +161,12 @@ def test_a_job_shows_its_renders_with_defaults_filled(cluster):
                                                     "params": {"photons_per_pass": 1000}}]})
     assert r.status_code == 201, r.text
     job = r.json()
-    assert (job["status"], job["width"], job["height"], job["tiles_x"], job["tiles_y"]) == ("queued", 64, 48, 2, 2)
+    # The default tile is 64 pixels (the benchmark's service-overhead measurement): one tile here.
+    assert (job["status"], job["width"], job["height"], job["tiles_x"], job["tiles_y"]) == ("queued", 64, 48, 1, 1)
     draft, pm = job["renders"]
-    assert draft["budget"] == {"spp": 16} and draft["params"]["max_depth"] == 6 and draft["params"]["split"] == 4
+    preset = PRESETS["draft"]["pt"]
+    assert draft["budget"] == preset["budget"] and draft["params"]["max_depth"] == preset["params"]["max_depth"]
+    assert draft["params"]["split"] == 4 and draft["params"]["rr_depth"] == 8  # proto defaults fill the rest
     assert pm["budget"] == {"passes": 3} and pm["passes_total"] == 3 and pm["params"]["photons_per_pass"] == 1000
     assert pm["params"]["alpha"] == pytest.approx(0.6667)
     assert job["id"] in [j["id"] for j in httpx.get(f"{cluster.url}/api/v1/jobs").json()["jobs"]]

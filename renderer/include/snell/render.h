@@ -55,6 +55,10 @@ class Renderer {
   // True when a sample unit is a pass over the whole image (photon mapping):
   // whole images are then rendered pass by pass rather than tile by tile.
   virtual bool passes_span_image() const { return false; }
+  // Build what sample units [first, first + count) share across tiles (the
+  // photon maps of those passes) with the threads of the calling arena, so
+  // that tiles rendered one thread each afterwards find it ready.
+  virtual void prepare(uint64_t seed, uint64_t first, uint32_t count, v1::RenderStats& stats) {}
   const Scene& scene() const { return *scene_; }
 
  protected:

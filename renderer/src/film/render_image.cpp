@@ -55,11 +55,13 @@ TileBuffer render_image(Renderer& renderer, const ImageOptions& options, v1::Ren
     if (options.on_progress) options.on_progress(progress);
   };
   run_in_arena(options.threads, [&] {
-    for (uint64_t round = 0; round < rounds; ++round)
+    for (uint64_t round = 0; round < rounds; ++round) {
+      if (pass_major) renderer.prepare(options.seed, round, 1, stats);
       tbb::parallel_for(size_t(0), tiles.size(), [&](size_t i) {
         if (pass_major) render_tile(tiles[i], round, 1);
         else render_tile(tiles[i], 0, options.samples);
       });
+    }
   });
 
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

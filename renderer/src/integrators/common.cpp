@@ -49,11 +49,13 @@ Rgb estimate_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoin
 }
 
 void run_in_arena(int threads, const std::function<void()>& f) {
-  if (threads == 1) {
+  // Even one thread gets an arena of its own: parallel work inside f (a tile
+  // loop, a photon-map build) must not spill onto every core of the machine.
+  if (threads <= 0) {
     f();
     return;
   }
-  tbb::task_arena arena(threads > 0 ? threads : tbb::task_arena::automatic);
+  tbb::task_arena arena(threads);
   arena.execute(f);
 }
 

@@ -65,7 +65,8 @@ using PixelSampleFn = std::function<Rgb(int x, int y, uint64_t index, Counters& 
 void for_each_pixel_sample(const TileSpec& spec, TileBuffer& out, int threads, const std::atomic<bool>* cancel,
                            const PixelSampleFn& sample, Counters& total);
 
-// Run f on up to `threads` threads (0: all) in an arena of its own.
+// Run f on at most `threads` threads, in an arena of its own (0: in the
+// caller's arena, by default every core).
 void run_in_arena(int threads, const std::function<void()>& f);
 
 // Flush denormals to zero on this thread for its lifetime (Embree's advice).

@@ -4,7 +4,7 @@
 // | parameter   | type | default | meaning                                                      |
 // |-------------|------|---------|--------------------------------------------------------------|
 // | max_depth   | uint | 12      | longest path in segments (1: emitters only, 2: direct light) |
-// | rr_depth    | uint | 5       | depth from which Russian roulette may end a path             |
+// | rr_depth    | uint | 8       | depth from which Russian roulette may end a path             |
 // | split       | uint | 4       | rays at the first diffuse/glossy bounce, shared by branches  |
 // | eta_scaling | bool | true    | scale radiance by (eta_t/eta_i)^2 at refraction              |
 //

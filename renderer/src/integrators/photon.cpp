@@ -59,6 +59,10 @@ std::shared_ptr<const PhotonMap> PhotonMapper::photon_map(uint64_t seed, uint32_
   return entry->map;
 }
 
+void PhotonMapper::prepare(uint64_t seed, uint64_t first, uint32_t count, v1::RenderStats& stats) {
+  for (uint64_t pass = first; pass < first + count; ++pass) photon_map(seed, uint32_t(pass), stats);
+}
+
 void PhotonMapper::render(const TileSpec& spec, TileBuffer& out, v1::RenderStats& stats, int threads,
                           const std::atomic<bool>* cancel) {
   for (uint64_t pass = spec.first; pass < spec.first + spec.count; ++pass) {

@@ -42,6 +42,7 @@ class PhotonMapper final : public Renderer {
               const std::atomic<bool>* cancel) override;
   const v1::Integrator& config() const override { return config_; }
   bool passes_span_image() const override { return true; }
+  void prepare(uint64_t seed, uint64_t first, uint32_t count, v1::RenderStats& stats) override;
 
   // The photon map of a pass: built once per (seed, pass) and cached, since a
   // worker renders many tiles of one pass. Build time goes into stats.

@@ -28,7 +28,9 @@ class JobCreate(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
     scene: dict[str, Any] | str = Field(description="snell.v1.Scene as JSON (object, or its text)")
     renders: list[RenderCreate] = Field(min_length=1)
-    tile_size: int = Field(32, ge=8, le=256)
+    # 64: at 32 and below the fixed per-task cost (lease, report, merge: 5-7 ms)
+    # is over 5% of a task's render time (tests/bench/results/summary.md).
+    tile_size: int = Field(64, ge=8, le=256)
     seed: int = Field(0, ge=0, le=2**64 - 1)
 
 

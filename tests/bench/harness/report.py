@@ -1,0 +1,304 @@
+"""summary.md, the console table, and the preset recommendation."""
+import math
+
+import numpy as np
+
+from .metrics import EPS
+
+PRESET_TARGETS = {"draft": 0.1, "preview": 0.01, "final": 0.001}  # relMSE
+PRESET_MARGIN = 1.1  # a configuration replaces the defaults in presets only when it is 10% more efficient
+
+
+def strip_images(obj):
+    if isinstance(obj, dict):
+        return {k: strip_images(v) for k, v in obj.items() if k != "image"}
+    if isinstance(obj, list):
+        return [strip_images(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return None
+    return obj
+
+
+def fmt(v, digits: int = 3) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def table(header: list[str], rows: list[list]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(fmt(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def units_for(rows: list[dict], target: float) -> float | None:
+    """Budget (spp or passes) at which a configuration reaches `target`, by a
+    power-law fit of relMSE against budget over its points; None if it levels off."""
+    pts = [(r["units"], r["relmse"]) for r in rows if r["relmse"] > 0]
+    if len(pts) < 2:
+        return None
+    x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    b, a = np.polyfit(x, y, 1)
+    if b > -0.3:
+        return None
+    return float(math.exp((math.log(target) - a) / b))
+
+
+def presets(trade: dict) -> dict:
+    """Per preset and integrator: the budget each scene needs for the preset's relMSE with
+    the integrator's best configuration over all scenes (config_ranking), and the
+    recommendation: the median over scenes, as a power of two, at least 1."""
+    out = {}
+    best = {}
+    for i in ("pt", "pm"):
+        ranked = config_ranking(trade, i)
+        top = ranked[0] if ranked else ("default", 1.0, {})
+        best[i] = top[0] if top[1] >= PRESET_MARGIN else "default"
+    for preset, target in PRESET_TARGETS.items():
+        out[preset] = {"target_relmse": target}
+        for integrator in ("pt", "pm"):
+            per_scene = {}
+            for scene, t in trade.items():
+                noise = t["reference"].get("noise_relmse")
+                rows = [r for r in t["rows"] if r["integrator"] == integrator and r["config"] == best[integrator]
+                        and resolved(r, noise)]
+                per_scene[scene] = {"config": best[integrator], "units": units_for(rows, target)}
+            vals = [v["units"] for v in per_scene.values() if v["units"]]
+            pow2 = lambda v: max(1, 2 ** round(math.log2(v)))  # noqa: E731
+            rec = pow2(float(np.median(vals))) if vals else None
+            out[preset][integrator] = {"config": best[integrator], "per_scene": per_scene, "recommended": rec,
+                                       "max": pow2(max(vals)) if vals else None}
+    return out
+
+
+def common_budget(rows: list[dict], integrator: str) -> int:
+    """The largest budget every configuration of the integrator was rendered at."""
+    by: dict[str, set] = {}
+    for x in rows:
+        if x["integrator"] == integrator:
+            by.setdefault(x["config"], set()).add(x["units"])
+    return max(set.intersection(*by.values())) if by else 0
+
+
+RESOLVED = 1.5  # a relMSE counts only where the raw value is this many times the reference's own noise
+
+
+def resolved(row: dict, noise: float | None) -> bool:
+    return noise is None or row["relmse_raw"] >= RESOLVED * noise
+
+
+def at_common_budget(rows: list[dict], integrator: str) -> dict[str, dict]:
+    units = common_budget(rows, integrator)
+    return {x["config"]: x for x in rows if x["integrator"] == integrator and x["units"] == units}
+
+
+def config_ranking(trade: dict, integrator: str) -> list[tuple[str, float, dict]]:
+    """Configurations by the geometric mean over scenes of their efficiency relative
+    to the integrator's defaults, at the budget all were rendered at: (config, mean, per scene)."""
+    per: dict[str, dict[str, float]] = {}
+    for scene, t in trade.items():
+        noise = t["reference"].get("noise_relmse")
+        tops = {c: x for c, x in at_common_budget(t["rows"], integrator).items() if resolved(x, noise)}
+        base = tops.get("default", {}).get("efficiency")
+        for config, r in tops.items():
+            if base and r["efficiency"] > 0:
+                per.setdefault(config, {})[scene] = r["efficiency"] / base
+    ranked = [(c, float(np.exp(np.mean(np.log(list(v.values()))))), v) for c, v in per.items()]
+    return sorted(ranked, key=lambda x: -x[1])
+
+
+def targets(results: dict) -> list[list]:
+    rows = []
+    peer = results.get("peer") or {}
+    if peer.get("time_ratio"):
+        rows.append(["PT reaches Mitsuba's relMSE on the Cornell box in at most half its time",
+                     f"Mitsuba {peer['variant']} time / Snell time = {peer['time_ratio']:.2f} (need >= 2)",
+                     "yes" if peer["time_ratio"] >= 2 else "no"])
+    tp = (results.get("throughput") or {}).get("ceiling") or []
+    if tp:
+        worst = min(tp, key=lambda r: r["fraction"])
+        ex = [r for r in tp if not r["scene"].startswith("torus")]
+        rows.append(["renderer rays/s >= 60% of raw Embree single-ray rate, same scene and threads",
+                     f"{100 * min(r['fraction'] for r in ex):.0f}–{100 * max(r['fraction'] for r in ex):.0f}% on the "
+                     f"example scenes (worst {worst['scene']} {worst['threads']}T {100 * worst['fraction']:.0f}%)",
+                     "yes" if worst["fraction"] >= 0.6 else "no"])
+    uw = ((results.get("trade") or {}).get("underwater") or {}).get("equal_time")
+    if uw and "pm_time_ratio" in uw:
+        r = uw["pm_time_ratio"]
+        rows.append(["underwater: PM reaches PT's equal-time error in at most 1/3 of the time",
+                     f"PM time / PT time = {fmt(r)} (need <= 0.333)", "yes" if r and r <= 1 / 3 else "no"])
+    svc = (results.get("service") or {}).get("rows") or []
+    if svc:
+        sp = [r["speedup_over_1x1"] for r in svc if r["layout"] == "2x1"]
+        ov = [r["overhead_vs_cli"] for r in svc]
+        ft = [r["first_tile_visible_s"] for r in svc if r["first_tile_visible_s"] is not None]
+        rows.append(["2 workers on 2 cores >= 1.9x one worker", f"{min(sp):.2f}–{max(sp):.2f}x over tile sizes",
+                     "yes" if min(sp) >= 1.9 else ("partly" if max(sp) >= 1.9 else "no")])
+        rows.append(["service end-to-end overhead over the CLI <= 5%",
+                     f"{100 * (min(ov) - 1):+.1f}% to {100 * (max(ov) - 1):+.1f}%",
+                     "yes" if max(ov) <= 1.05 else ("partly" if min(ov) <= 1.05 else "no")])
+        rows.append(["first tile visible within 1 s of submission", f"{min(ft):.3f}–{max(ft):.3f} s",
+                     "yes" if max(ft) <= 1 else "no"])
+    return rows
+
+
+def summary(results: dict) -> str:
+    m = results["machine"]
+    out = [f"# Snell benchmark summary{' (smoke run)' if results.get('smoke') else ''}", "",
+           f"Measured {results['date']} on {m['cpu']}, {m['cores']} cores, {m['memory_gb']} GB, {m['os']}; "
+           f"commit {m['commit']}; load average at start {', '.join(f'{x:.1f}' for x in m['load_avg'])}. "
+           "The machine is shared: every figure is a ratio to a baseline measured in the same run.", "",
+           "Parts took " + ", ".join(f"{k} {v:.0f} s" for k, v in results["timings"].items()) + "."
+           + ("".join(f" Part {k} is from the run of {d}." for k, d in results.get("earlier_parts", {}).items())),
+           ""]
+    out += ["## Targets", "", table(["target", "measured", "reached"], targets(results)), ""]
+    trade = results.get("trade")
+    if trade:
+        out += ["## 1. Error against time", "",
+                f"relMSE = mean((x-r)^2/(r^2+eps)), eps = {EPS:g}, per pixel and channel, with the reference's own "
+                "noise term subtracted (harness/metrics.py); RMSE; SMAPE; FLIP (HDR, flip-evaluator) where installed. "
+                "Efficiency = 1/(relMSE x seconds). Reference: Snell pt at high spp, checked against pm region by "
+                "region, cached by scene hash. T is the default pt's time at 32 spp; 'at T' values are read off each "
+                "configuration's log-log curve. CSV and plot per scene: sweep_<scene>.csv/.png.", ""]
+        rows = []
+        for scene, t in trade.items():
+            eq = t["equal_time"]
+            b = eq["best"]
+            ref = t["reference"]
+            chk = ref.get("check", {})
+            rows.append([scene, f"{eq['T']:.2f}", fmt(eq["at_T"].get("pt:default")), b.get("pt", {}).get("config"),
+                         fmt(b.get("pt", {}).get("relmse_at_T")), fmt(eq["at_T"].get("pm:default")),
+                         b.get("pm", {}).get("config"), fmt(b.get("pm", {}).get("relmse_at_T")),
+                         fmt(eq.get("pt_over_pm_relmse")), fmt(eq.get("pm_time_ratio")),
+                         f"{100 * chk.get('mean_rel_diff', float('nan')):.1f}% / "
+                         f"{100 * chk.get('max_rel_diff', float('nan')):.1f}% "
+                         f"({'agree' if chk.get('agree') else 'DISAGREE'})", fmt(ref.get("noise_relmse"))])
+        out += [table(["scene", "T (s)", "pt default relMSE@T", "best pt", "relMSE@T", "pm default relMSE@T",
+                       "best pm", "relMSE@T", "PT/PM relMSE at equal time", "PM time to PT-default error / T",
+                       "ref check PT vs PM (mean / max region diff)", "ref noise relMSE"], rows), "",
+                "'ref noise relMSE' is the reference's own expected error, mean(var/(r^2+eps)): it is subtracted from "
+                "every relMSE, and errors near it are not resolved (underwater: pm's best renders are).", ""]
+        eff_rows = []
+        for scene, t in trade.items():
+            for integrator in ("pt", "pm"):
+                tops = at_common_budget(t["rows"], integrator)
+                base = tops.get("default", {}).get("efficiency")
+                for config, top in tops.items():
+                    eff_rows.append([scene, integrator, config, top["units"], f"{top['seconds']:.2f}",
+                                     fmt(top["relmse"]), fmt(top["smape"]), fmt(top.get("flip")),
+                                     fmt(top["efficiency"]), fmt(top["efficiency"] / base if base else None)])
+        out += ["Efficiency at the budget every configuration was rendered at (pt 32 spp, pm 32 passes), relative "
+                "to the integrator's defaults:", "",
+                table(["scene", "int.", "config", "spp/passes", "s", "relMSE", "SMAPE", "FLIP", "efficiency",
+                       "vs default"], eff_rows), ""]
+        rank_rows = []
+        for integrator in ("pt", "pm"):
+            for config, gm, per in config_ranking(trade, integrator):
+                rank_rows.append([integrator, config, f"{gm:.2f}", ", ".join(f"{k} {v:.2f}" for k, v in per.items())])
+        out += ["Defaults: each configuration's efficiency relative to the defaults, geometric mean over the scenes where "
+                "both are resolved "
+                "(pt 32 spp, pm 32 passes; above 1 is better than the current default):", "",
+                table(["int.", "config", "geo-mean vs default", "per scene"], rank_rows), ""]
+        p = presets(trade)
+        results["presets"] = p
+        prow = []
+        for name, v in p.items():
+            prow.append([name, v["target_relmse"], f"{v['pt']['recommended']} ({v['pt']['config']}; "
+                         f"hardest scene {v['pt']['max']})",
+                         ", ".join(f"{s} {fmt(x['units'], 2)}" for s, x in v["pt"]["per_scene"].items()),
+                         f"{v['pm']['recommended']} ({v['pm']['config']}; hardest scene {v['pm']['max']})",
+                         ", ".join(f"{s} {fmt(x['units'], 2)}" for s, x in v["pm"]["per_scene"].items())])
+        out += ["Presets: the budget at which the best configuration over all scenes (first row of the ranking "
+                "above) reaches the preset's relMSE on each scene (power-law fit of relMSE against budget over its "
+                "points; '–' where it levels off above the target); recommended = median over scenes, as a power of "
+                f"two. A configuration other than the defaults is used only when its geo-mean is >= {PRESET_MARGIN}. "
+                f"Points whose raw relMSE is under {RESOLVED}x the reference's noise are left out of the ranking and "
+                "the fits (unresolved).", "",
+                table(["preset", "target relMSE", "pt spp", "pt spp per scene", "pm passes", "pm passes per scene"],
+                      prow), ""]
+    tp = results.get("throughput")
+    if tp:
+        out += ["## 2. Throughput against the ceiling", "",
+                "Raw ceiling: Bvh::intersect/occluded (rtcIntersect1/rtcOccluded1) on the same primitives, replaying "
+                "rays recorded with the path tracer's distribution (primary, bounce and shadow rays in path order), "
+                "same threads, alternating with the renderer in one process (snell-bench throughput, median of 3).", "",
+                table(["scene", "threads", "renderer Mrays/s", "Mpaths/s", "ceiling Mrays/s (int / occ)",
+                       "fraction", "rays/path (renderer / recorded)", "shadow share", "2T/1T"],
+                      [[r["scene"], r["threads"], r["renderer_mrays_s"], r["renderer_mpaths_s"],
+                        f"{r['ceiling_mrays_s']:.2f} ({r['ceiling_intersect_mrays_s']:.2f} / "
+                        f"{r['ceiling_occluded_mrays_s']:.2f})", f"{100 * r['fraction']:.0f}%",
+                        f"{r['rays_per_path_renderer']:.2f} / {r['rays_per_path_recorded']:.2f}",
+                        f"{100 * r['shadow_share']:.0f}%", r.get("scaling_2_over_1")] for r in tp["ceiling"]]), "",
+                "Photon mapper (2 threads, 4 passes at the defaults): photons traced per second of map build (wall), "
+                "camera-path lookups per second of gather per thread, photon-map memory.", "",
+                table(["scene", "Mphotons/s traced", "Mphotons/s stored", "M lookups/s/thread", "map MB",
+                       "bytes/photon", "build share of time", "s/pass"],
+                      [[r["scene"], r["traced_mphotons_s"], r["stored_mphotons_s"], r["gather_mlookups_s_per_thread"],
+                        r["photon_map_mb"], r["bytes_per_photon"], r["build_share"], r["seconds_per_pass"]]
+                       for r in tp["pm"]]), "",
+                "Peak RSS of `snell render` (wait4 ru_maxrss), per scene and integrator; torus-N are procedural "
+                "meshes written at bench time.", "",
+                table(["scene", "integrator", "triangles", "peak RSS MB", "vs cornell", "BVH MB", "scene arrays MB",
+                       "photon map MB"],
+                      [[r["scene"], r["integrator"], r["triangles"], r["peak_rss_mb"], r.get("rss_over_cornell"),
+                        r["bvh_mb"], r["scene_arrays_mb"], r["photon_map_mb"]] for r in tp["memory"]]), ""]
+        slope = next((r.get("bytes_per_triangle_slope") for r in tp["memory"] if "bytes_per_triangle_slope" in r),
+                     None)
+        if slope:
+            out += [f"Peak RSS grows by {slope:.0f} bytes per triangle (10k to 1M triangles, pt).", ""]
+    peer = results.get("peer")
+    if peer:
+        out += ["## 3. Against Mitsuba 3", ""]
+        if "rows" in peer:
+            out += [f"Mitsuba {peer['mitsuba']} (Dr.Jit {peer['drjit']}), variant **{peer['variant']}**"
+                    f"{' (LLVM ' + str(peer['llvm']) + ')' if peer.get('llvm') else ''}, `path` integrator; Snell "
+                    f"`pt`; Cornell box {peer['size']}x{peer['size']}, max_depth {peer['max_depth']}, 2 threads each, "
+                    "one shared reference (Snell pt 1024 spp, max_depth 8). Budgets run alternately, best of 2. "
+                    f"Mitsuba's first render (JIT) took {peer['jit_first_render_seconds']:.2f} s and is not counted. "
+                    f"Mitsuba vs reference region means: mean {100 * peer['agreement']['mean_rel_diff']:.2f}% apart.", "",
+                    table(["renderer", "spp", "s", "Mpaths/s", "relMSE", "RMSE", "SMAPE", "FLIP", "efficiency"],
+                          [[r["renderer"], r["spp"], r["seconds"], r["paths_per_second"] / 1e6, r["relmse"], r["rmse"],
+                            r["smape"], r.get("flip"), r["efficiency"]] for r in peer["rows"]]), "",
+                    f"Time to Mitsuba's relMSE at its largest budget ({fmt(peer['target_relmse'])}): Mitsuba "
+                    f"{fmt(peer['mitsuba_seconds'])} s, Snell {fmt(peer['snell_seconds'])} s (split=1: "
+                    f"{fmt(peer['snell_split1_seconds'])} s): Snell is **{fmt(peer['time_ratio'])}x** faster "
+                    f"(split=1: {fmt(peer['time_ratio_split1'])}x). A Snell camera path carries `split` first-bounce "
+                    "continuations, so its paths/s is not Mitsuba's paths/s; the split=1 row is path for path.", ""]
+        else:
+            out += [f"Skipped: {peer.get('skipped')}", ""]
+    svc = results.get("service")
+    if svc and svc.get("rows"):
+        out += ["## 4. Worker scaling and service overhead", "",
+                f"Cornell {svc['size']}x{svc['size']}, pt {svc['spp']} spp, through redis + coordinator + workers on "
+                "loopback (tests/cluster.py). End-to-end: POST to the SSE `end` event, client-side. Baseline: "
+                "`snell render` of the same scene/spp/seed/tile size on as many threads, run just before: its render time "
+                "(the workers are already running) and its process wall time (with start-up, scene load, EXR write).",
+                "",
+                table(["layout", "tile", "tiles", "tasks", "end-to-end s", "CLI render s", "service/CLI render",
+                       "service/CLI process", "image tiles/s",
+                       "tasks/s", "Msamples/s", "speed-up vs 1x1", "efficiency", "CLI speed-up vs 1 thread",
+                       "first tile event s",
+                       "first tile visible s"],
+                      [[r["layout"], r["tile_size"], r["tiles"], r["tile_events"], r["end_to_end_s"], r["cli_seconds"],
+                        r["overhead_vs_cli"], r["overhead_vs_cli_process"], r["tiles_per_s"], r["tasks_per_s"], r["msamples_per_s"],
+                        r.get("speedup_over_1x1"), r.get("efficiency"), r.get("cli_speedup_over_1t"),
+                        r["first_tile_event_s"],
+                        r["first_tile_visible_s"]] for r in svc["rows"]]), ""]
+    elif svc:
+        out += ["## 4. Worker scaling", "", f"Skipped: {svc.get('skipped')}", ""]
+    return "\n".join(out) + "\n"
+
+
+def console_table(results: dict) -> str:
+    rows = targets(results)
+    width = max((len(r[0]) for r in rows), default=10)
+    lines = ["Snell benchmark: targets"]
+    for t, m, ok in rows:
+        lines.append(f"  {t:<{width}}  {ok:<6} {m}")
+    for scene, t in (results.get("trade") or {}).items():
+        eq = t["equal_time"]
+        lines.append(f"  {scene:<20} T={eq['T']:.2f}s best pt {eq['best'].get('pt', {}).get('config')} "
+                     f"best pm {eq['best'].get('pm', {}).get('config')} PT/PM relMSE {fmt(eq.get('pt_over_pm_relmse'))}")
+    return "\n".join(lines)

@@ -1,0 +1,134 @@
+"""Part 4: worker scaling and service overhead, through the real service:
+redis-server, the coordinator and snell-worker processes on 127.0.0.1, started
+and stopped by PID with tests/cluster.py.
+
+For each worker layout (1 worker x 2 threads, 2 x 1, 1 x 1) one cluster is
+started, its workers connect, and the same Cornell job is submitted once per
+tile size (16, 32, 64). Times are client-side: from just before POST /api/v1/jobs
+to the SSE `end` event (end-to-end), to the first SSE `tile` event, and to that
+tile's EXR downloaded (first tile visible). The baseline is `snell render` of the
+same scene, spp, seed, tile size and thread count, run right before each job: its render time
+(stats `seconds`, as the workers' processes are already up and the job's
+overhead is queueing, transport and merging), and its whole process wall time."""
+import json
+import sys
+import threading
+import time
+from pathlib import Path
+
+import httpx
+
+from .common import REPO, Env, render, scene_variant
+
+LAYOUTS = [("1x2", 1, 2), ("2x1", 2, 1), ("1x1", 1, 1)]
+
+
+def _cluster_module():
+    sys.path.insert(0, str(REPO / "tests"))
+    import cluster  # tests/cluster.py: real processes on loopback, stopped by PID
+    return cluster
+
+
+class EventWatcher(threading.Thread):
+    """Reads a job's SSE stream; records when the first tile and the end arrive."""
+
+    def __init__(self, url: str):
+        super().__init__(daemon=True)
+        self.url, self.first_tile, self.end, self.tiles, self.error = url, None, None, 0, None
+        self.first_index = None
+
+    def run(self) -> None:
+        try:
+            with httpx.stream("GET", self.url, timeout=httpx.Timeout(600, connect=10)) as resp:
+                event = None
+                for line in resp.iter_lines():
+                    if line.startswith("event: "):
+                        event = line[7:]
+                    elif line.startswith("data: ") and event == "tile":
+                        self.tiles += 1
+                        if self.first_tile is None:
+                            self.first_tile = time.perf_counter()
+                            self.first_index = json.loads(line[6:])["index"]
+                    elif line.startswith("data: ") and event == "end":
+                        self.end = time.perf_counter()
+                        return
+        except Exception as e:  # reported by the caller
+            self.error = e
+
+
+def run_job(url: str, job: dict) -> dict:
+    t0 = time.perf_counter()
+    r = httpx.post(f"{url}/api/v1/jobs", json=job, timeout=30)
+    r.raise_for_status()
+    job_id = r.json()["id"]
+    watcher = EventWatcher(f"{url}/api/v1/jobs/{job_id}/events")
+    watcher.start()
+    while watcher.first_tile is None and watcher.is_alive():
+        time.sleep(0.002)
+    visible = None
+    if watcher.first_tile is not None:
+        render = job["renders"][0]["name"]
+        httpx.get(f"{url}/api/v1/jobs/{job_id}/renders/{render}/tiles/{watcher.first_index}.exr",
+                  timeout=30).raise_for_status()
+        visible = time.perf_counter() - t0
+    watcher.join(900)
+    if watcher.error or watcher.end is None:
+        raise RuntimeError(f"job {job_id} did not end: {watcher.error}")
+    status = httpx.get(f"{url}/api/v1/jobs/{job_id}", timeout=10).json()
+    t_exr = time.perf_counter()
+    httpx.get(f"{url}/api/v1/jobs/{job_id}/renders/{job['renders'][0]['name']}.exr", timeout=60).raise_for_status()
+    return {"job": job_id, "status": status["status"], "end_to_end_s": watcher.end - t0,
+            "first_tile_event_s": watcher.first_tile - t0, "first_tile_visible_s": visible,
+            "exr_download_s": time.perf_counter() - t_exr, "tile_events": watcher.tiles,
+            "samples": status["renders"][0]["samples"]}
+
+
+def scaling(env: Env) -> dict:
+    cluster = _cluster_module()
+    if not cluster.WORKER_BIN.exists():
+        return {"skipped": f"{cluster.WORKER_BIN} is not built"}
+    size, spp = (32, 8) if env.smoke else (256, 64)
+    tile_sizes = [16] if env.smoke else [16, 32, 64]
+    work = env.work / "service"
+    work.mkdir(parents=True, exist_ok=True)
+    scene_path = scene_variant("cornell", work, size, size)
+    scene = json.loads(scene_path.read_text())
+    logs = work / "logs"
+    logs.mkdir(exist_ok=True)
+    rows = []
+    for layout, workers, threads in LAYOUTS:
+        # The coordinator's own defaults for leases and heartbeats, not the tests' fast ones.
+        with cluster.Cluster(logs, workers=workers, threads=threads, log_level="warning", lease_timeout_s=10.0,
+                             heartbeat_ms=2000) as c:
+            cluster.wait_until(lambda: len(httpx.get(f"{c.url}/api/v1/workers", timeout=5).json()["workers"])
+                               >= workers, 30, "workers to connect")
+            for tile in tile_sizes:
+                cli_threads = workers * threads
+                cli = render(env, scene_path, "pt", spp, work / f"cli-{layout}-{tile}.exr", threads=cli_threads,
+                             seed=3, tile_size=tile)
+                job = {"scene": scene, "renders": [{"name": "pt", "integrator": "pt", "spp": spp}],
+                       "tile_size": tile, "seed": 3}
+                res = run_job(c.url, job)
+                tiles = ((size + tile - 1) // tile) ** 2
+                row = {"layout": layout, "workers": workers, "threads": threads, "tile_size": tile,
+                       "tiles": tiles, "spp": spp, "cli_seconds": cli["seconds"],
+                       "cli_wall_seconds": cli["wall_seconds"], **res,
+                       "tasks_per_s": res["tile_events"] / res["end_to_end_s"],
+                       "tiles_per_s": tiles / res["end_to_end_s"],
+                       "msamples_per_s": size * size * spp / res["end_to_end_s"] / 1e6,
+                       "overhead_vs_cli": res["end_to_end_s"] / cli["seconds"],
+                       "overhead_vs_cli_process": res["end_to_end_s"] / cli["wall_seconds"]}
+                rows.append(row)
+                env.say(f"  {layout} tile {tile}: {res['end_to_end_s']:.2f} s end to end vs CLI {cli['seconds']:.2f} s "
+                        f"(x{row['overhead_vs_cli']:.3f}), first tile visible {res['first_tile_visible_s']:.3f} s")
+    for tile in tile_sizes:
+        by = {r["layout"]: r for r in rows if r["tile_size"] == tile}
+        one = by["1x1"]["msamples_per_s"]
+        cli_one = by["1x1"]["cli_seconds"]
+        for r in by.values():
+            r["speedup_over_1x1"] = r["msamples_per_s"] / one
+            r["efficiency"] = r["speedup_over_1x1"] / (r["workers"] * r["threads"])
+            # The CLI's own 2-thread over 1-thread speed-up in the same run: what 2 cores gave
+            # here at the time, for judging the service's.
+            r["cli_speedup_over_1t"] = cli_one / r["cli_seconds"]
+    return {"size": size, "spp": spp, "rows": rows}

@@ -1,0 +1,74 @@
+"""Smoke run of the benchmark harness (make test): tiny images, tiny budgets,
+no Mitsuba, no service. It runs the trade part (reference, PT and PM sweep,
+equal-time analysis, CSV, markdown) and, when snell-bench is built, the
+throughput part, end to end in a few seconds, and checks what they wrote."""
+import csv
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+BENCH = Path(__file__).resolve().parent
+REPO = BENCH.parents[1]
+BUILD = REPO / os.environ.get("BUILD", "build")
+sys.path.insert(0, str(BENCH))
+
+from harness import analysis, metrics  # noqa: E402
+
+pytestmark = pytest.mark.skipif(not (BUILD / "renderer" / "snell").exists(), reason="snell is not built (make build)")
+
+
+def test_metrics_known_values():
+    ref = {"rgb": np.full((4, 4, 3), 0.5), "variance": np.zeros((4, 4, 3))}
+    assert metrics.relmse(ref["rgb"], ref["rgb"])[0] == 0
+    x = ref["rgb"] + 0.1
+    assert math.isclose(metrics.relmse(x, ref["rgb"])[0], 0.01 / (0.25 + metrics.EPS))
+    assert math.isclose(metrics.rmse(x, ref["rgb"]), 0.1)
+    assert math.isclose(metrics.smape(x, ref["rgb"]), 0.2 / (1.1 + metrics.EPS))
+    # The reference's own noise is subtracted.
+    noisy = {"rgb": ref["rgb"], "variance": np.full((4, 4, 3), 0.001)}
+    corrected, raw = metrics.relmse(x, noisy["rgb"], noisy["variance"])
+    assert math.isclose(raw - corrected, 0.001 / (0.25 + metrics.EPS))
+
+
+def test_equal_time_interpolation_is_exact_on_power_laws():
+    pts = [(t, 0.5 / t) for t in (1.0, 4.0, 16.0)]
+    assert math.isclose(analysis.error_at(pts, 2.0), 0.25, rel_tol=1e-9)
+    assert math.isclose(analysis.error_at(pts, 64.0), 0.5 / 64, rel_tol=1e-9)  # extrapolated
+    assert math.isclose(analysis.time_to(pts, 0.05), 10.0, rel_tol=1e-9)
+    levelled = [(1.0, 0.1), (4.0, 0.05), (16.0, 0.05)]
+    assert analysis.time_to(levelled, 0.01) is None
+
+
+def test_harness_end_to_end(tmp_path):
+    parts = "trade,throughput" if (BUILD / "tests" / "bench" / "snell-bench").exists() else "trade"
+    out = tmp_path / "results"
+    p = subprocess.run([sys.executable, "-m", "harness.bench", "--smoke", "--build", str(BUILD), "--out", str(out),
+                        "--parts", parts], cwd=BENCH, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr
+
+    rows = list(csv.DictReader(open(out / "sweep_cornell.csv")))
+    assert {r["integrator"] for r in rows} == {"pt", "pm"}
+    for r in rows:
+        assert float(r["seconds"]) > 0 and float(r["relmse_raw"]) > 0 and float(r["rmse"]) > 0
+    # The path tracer converges: 16x the samples gives well under half the error.
+    pt = {int(r["units"]): float(r["relmse"]) for r in rows if r["integrator"] == "pt" and r["config"] == "default"}
+    assert pt[16] < 0.5 * pt[1], pt
+    # The reference is cached by scene hash: a second run reuses it.
+    assert len(list((out / "cache" / "references").glob("cornell-*/pt.exr"))) == 1
+
+    summary = (out / "summary.md").read_text()
+    assert "## Targets" in summary and "## 1. Error against time" in summary and "cores" in summary
+    assert "Snell benchmark: targets" in p.stdout
+    if "throughput" in parts:
+        tp = list(csv.DictReader(open(out / "throughput.csv")))
+        assert {int(r["threads"]) for r in tp} == {1, 2}
+        for r in tp:
+            assert 0 < float(r["fraction"]) < 1.5 and int(r["bvh_mismatches"]) == 0
+            # The recorder reproduces the renderer's ray mix (same rays per camera path, within noise).
+            assert abs(float(r["rays_per_path_recorded"]) / float(r["rays_per_path_renderer"]) - 1) < 0.15
+        assert (out / "memory.csv").exists() and (out / "photon_rates.csv").exists()
