@@ -7,15 +7,62 @@
 
 namespace snell::worker {
 
+Reporter::Reporter(Client& client, double grace_s) : client_(client), grace_s_(grace_s), thread_([this] { run(); }) {}
+
+Reporter::~Reporter() {
+  {
+    std::lock_guard lock(mutex_);
+    closing_ = true;
+  }
+  changed_.notify_all();
+  thread_.join();
+}
+
+void Reporter::submit(v1::TileResult result) {
+  std::unique_lock lock(mutex_);
+  changed_.wait(lock, [&] { return !waiting_ && !busy_; });
+  waiting_ = std::move(result);
+  changed_.notify_all();
+}
+
+void Reporter::flush() {
+  std::unique_lock lock(mutex_);
+  changed_.wait(lock, [&] { return !waiting_ && !busy_; });
+}
+
+void Reporter::run() {
+  for (;;) {
+    v1::TileResult result;
+    {
+      std::unique_lock lock(mutex_);
+      changed_.wait(lock, [&] { return waiting_ || closing_; });
+      if (!waiting_) return;  // closing with nothing left to deliver
+      result = std::move(*waiting_);
+      waiting_.reset();
+      busy_ = true;
+    }
+    // While shutting down, keep trying to deliver for the grace period only.
+    const auto reply = client_.report(result, grace_s_);
+    if (reply && reply->accepted()) ++accepted_;
+    else if (reply) log("result of ", result.lease_id(), " dropped by the coordinator: ", reply->reason());
+    {
+      std::lock_guard lock(mutex_);
+      busy_ = false;
+    }
+    changed_.notify_all();
+  }
+}
+
 Worker::Worker(Client& client, Stop& stop, Options options)
-    : client_(client), stop_(stop), options_(options), caches_(client) {}
+    : client_(client), stop_(stop), options_(options), caches_(client), reporter_(client, options.grace_s) {}
 
 int Worker::run() {
   log("worker ", client_.me().worker_id(), " started with ", client_.me().threads(), " threads");
   while (!stop_.requested()) {
     if (auto task = client_.lease(options_.lease_wait_ms)) process(*task);
   }
-  log("worker ", client_.me().worker_id(), " stopped after ", tiles_done_, " tiles");
+  reporter_.flush();
+  log("worker ", client_.me().worker_id(), " stopped after ", reporter_.accepted(), " tiles");
   return 0;
 }
 
@@ -80,10 +127,7 @@ void Worker::report(const v1::TileTask& task, const Rendered& rendered) {
   result.mutable_sum_sq()->Add(rendered.buffer.sum_sq().begin(), rendered.buffer.sum_sq().end());
   result.mutable_samples()->Add(rendered.buffer.samples().begin(), rendered.buffer.samples().end());
   *result.mutable_stats() = rendered.stats;
-  // While shutting down, keep trying to deliver for the grace period only.
-  const auto reply = client_.report(result, options_.grace_s);
-  if (reply && reply->accepted()) ++tiles_done_;
-  else if (reply) log("result of ", task.lease_id(), " dropped by the coordinator: ", reply->reason());
+  reporter_.submit(std::move(result));
 }
 
 }  // namespace snell::worker
