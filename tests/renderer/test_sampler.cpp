@@ -373,3 +373,16 @@ TEST(Warps, MapTheSquareUniformly) {
 
 }  // namespace
 }  // namespace snell
+
+// The concentric map's quarter-range sin and cos against libm, over its whole
+// domain: within 2 float ulps of 1, so the warp is as good as with sincosf.
+TEST(Warps, QuarterRangeSinCosMatchesLibm) {
+  double worst = 0;
+  for (int i = -100000; i <= 100000; ++i) {
+    const float a = float(i) / 100000.0f * (snell::kPi / 4);
+    const snell::Vec2f cs = snell::cos_sin_quarter(a);
+    worst = std::max({worst, std::fabs(double(cs.x) - std::cos(double(a))), std::fabs(double(cs.y) - std::sin(double(a)))});
+  }
+  std::printf("quarter-range sin/cos: worst absolute error %.2e\n", worst);
+  EXPECT_LT(worst, 2.5e-7);
+}

@@ -90,8 +90,10 @@ ShapePoint sample_shape(const Scene& scene, const AreaLight& light, float u_sele
       return {h.p, h.p_error, h.ng};
     }
     case GeometryType::Quads: {
-      const SurfaceHit h = scene.make_hit(GeometryType::Quads, shape.first_prim, u.x, u.y, {}, {}, 0);
-      return {h.p, h.p_error, h.ng};
+      // What make_hit computes for a quad, without its shape lookup: the light knows its shape.
+      const QuadData& q = scene.quad(shape.first_prim);
+      return {q.corner + q.edge_u * u.x + q.edge_v * u.y, (abs(q.corner) + abs(q.edge_u) + abs(q.edge_v)) * gamma(7),
+              q.normal};
     }
     case GeometryType::Spheres: {
       const SphereData& s = scene.sphere(shape.first_prim);
