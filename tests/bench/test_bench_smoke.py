@@ -45,7 +45,7 @@ def test_equal_time_interpolation_is_exact_on_power_laws():
 
 
 def test_harness_end_to_end(tmp_path):
-    parts = "trade,throughput" if (BUILD / "tests" / "bench" / "snell-bench").exists() else "trade"
+    parts = ("trade,throughput" if (BUILD / "tests" / "bench" / "snell-bench").exists() else "trade") + ",viewer"
     out = tmp_path / "results"
     p = subprocess.run([sys.executable, "-m", "harness.bench", "--smoke", "--build", str(BUILD), "--out", str(out),
                         "--parts", parts], cwd=BENCH, capture_output=True, text=True, timeout=300)
@@ -72,3 +72,6 @@ def test_harness_end_to_end(tmp_path):
             # The recorder reproduces the renderer's ray mix (same rays per camera path, within noise).
             assert abs(float(r["rays_per_path_recorded"]) / float(r["rays_per_path_renderer"]) - 1) < 0.15
         assert (out / "memory.csv").exists() and (out / "photon_rates.csv").exists()
+    viewer = list(csv.DictReader(open(out / "viewer.csv")))
+    assert viewer[0]["decoder"] == "workers" and int(viewer[0]["errors"]) == 0 and int(viewer[0]["tiles_applied"]) > 0
+    assert "## 5. Viewer responsiveness" in summary

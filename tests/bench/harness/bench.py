@@ -22,7 +22,7 @@ from .common import EXAMPLES, REPO, Env, machine, scene_variant
 from .refs import reference
 from .sweep import sweep_scene, write_csv
 
-PARTS = ("trade", "throughput", "peer", "service")
+PARTS = ("trade", "throughput", "peer", "service", "viewer")
 
 
 def part_trade(env: Env, results: dict) -> None:
@@ -81,6 +81,14 @@ def part_service(env: Env, results: dict) -> None:
         write_csv(env.out / "service_scaling.csv", out["rows"], list(out["rows"][0].keys()))
 
 
+def part_viewer(env: Env, results: dict) -> None:
+    from . import viewer
+    env.say("viewer: two 1024x1024 renders updating")
+    out = viewer.responsiveness(env)
+    results["viewer"] = out
+    write_csv(env.out / "viewer.csv", out["rows"], list(out["rows"][0].keys()))
+
+
 def save_part(env: Env, part: str, results: dict) -> None:
     """results/parts/<part>.json: the part's figures with the date and machine they were measured on,
     so one part can be re-run (--parts X) and the summary still covers every part."""
@@ -124,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
         env.say(f"== {part}")
         try:
             {"refs": part_refs, "trade": part_trade, "throughput": part_throughput, "peer": part_peer,
-             "service": part_service}[part](env, results)
+             "service": part_service, "viewer": part_viewer}[part](env, results)
         except Exception as e:  # one part failing must not lose the others' results
             import traceback
             traceback.print_exc()

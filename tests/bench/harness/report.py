@@ -129,6 +129,14 @@ def targets(results: dict) -> list[list]:
         r = uw["pm_time_ratio"]
         rows.append(["underwater: PM reaches PT's equal-time error in at most 1/3 of the time",
                      f"PM time / PT time = {fmt(r)} (need <= 0.333)", "yes" if r and r <= 1 / 3 else "no"])
+    view = (results.get("viewer") or {}).get("rows") or []
+    if view:
+        v = view[0]
+        # Responsive: frames keep within twice the idle frame interval (30 fps on a 60 Hz clock).
+        ok = v["live_frame_p95_vs_idle"] <= 2 and v["drag_frame_p95_vs_idle"] <= 2
+        rows.append([f"viewer responsive at {v['size']}^2 with two renders updating",
+                     f"frame p95 {v['live_frame_p95_vs_idle']:.2f}x idle while tiles arrive, "
+                     f"{v['drag_frame_p95_vs_idle']:.2f}x while dragging exposure (need <= 2)", "yes" if ok else "no"])
     svc = (results.get("service") or {}).get("rows") or []
     if svc:
         sp = [r["speedup_over_1x1"] for r in svc if r["layout"] == "2x1"]
@@ -288,6 +296,18 @@ def summary(results: dict) -> str:
                         r["first_tile_visible_s"]] for r in svc["rows"]]), ""]
     elif svc:
         out += ["## 4. Worker scaling", "", f"Skipped: {svc.get('skipped')}", ""]
+    view = results.get("viewer")
+    if view and view.get("rows"):
+        r = view["rows"][0]
+        out += ["## 5. Viewer responsiveness", "",
+                f"web/bench.html in Debian's Chromium: two {r['size']}x{r['size']} renders, {r['tile_updates_per_s']} "
+                "tile updates per second (real 32x32 EXRs decoded in workers), then an exposure drag (a full "
+                "re-tone-map of both images per frame). Baseline, same run: the same page with no updates.", "",
+                table(["decoder", "tiles applied", "errors", "idle frame p95 ms", "live frame p95 ms", "live/idle",
+                       "live draw ms/frame", "drag frame p95 ms", "drag/idle", "drag draw ms/frame", "decode ms/tile"],
+                      [[r["decoder"], r["tiles_applied"], r["errors"], r["idle_frame_ms_p95"], r["live_frame_ms_p95"],
+                        r["live_frame_p95_vs_idle"], r["live_draw_ms_mean"], r["drag_frame_ms_p95"],
+                        r["drag_frame_p95_vs_idle"], r["drag_draw_ms_mean"], r["decode_ms_mean"]]]), ""]
     return "\n".join(out) + "\n"
 
 
