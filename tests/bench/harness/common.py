@@ -2,6 +2,7 @@
 reading EXRs, scene variants and hashes, and the machine description."""
 import hashlib
 import json
+import sys
 import os
 import platform
 import shutil
@@ -136,18 +137,14 @@ def startup_cpu(env: Env, scene: Path, repeats: int = 3) -> float:
 
 
 def read_exr(path: Path) -> dict:
-    """rgb (h, w, 3) mean, variance (h, w, 3) of the mean, samples (h, w)."""
-    import OpenImageIO as oiio
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise RuntimeError(oiio.geterror())
-    spec = inp.spec()
-    data = inp.read_image(0, 0, 0, spec.nchannels, oiio.FLOAT)
-    names = list(spec.channelnames)
-    inp.close()
-    pick = lambda *ch: np.stack([data[..., names.index(c)] for c in ch], axis=-1).astype(np.float64)  # noqa: E731
-    return {"rgb": pick("R", "G", "B"), "variance": pick("variance.R", "variance.G", "variance.B"),
-            "samples": data[..., names.index("samples")]}
+    """rgb (h, w, 3) mean, variance (h, w, 3) of the mean, samples (h, w), in float64 for the error metrics.
+    The reading itself is tests/cluster.py's, which the service tests use too."""
+    if str(REPO / "tests") not in sys.path:
+        sys.path.insert(0, str(REPO / "tests"))
+    import cluster
+    image = cluster.read_exr(path)
+    return {"rgb": image["rgb"].astype(np.float64), "variance": image["variance"].astype(np.float64),
+            "samples": image["samples"]}
 
 
 def write_exr(path: Path, rgb: np.ndarray) -> None:
