@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "fresnel_reference.h"
 #include "chi2.h"
 #include "core/fresnel.h"
 #include "materials/conductor.h"
@@ -556,28 +557,13 @@ TEST(Bsdf, EvalIsReciprocal) {
 
 // --- Delta materials ----------------------------------------------------------------
 
-// Double-precision Fresnel from cos_t^2 (test_fresnel.cpp checks the float
-// code against an independent angle-form reference; here the cosine form is
-// enough to check that the material passes the right indices and cosine).
-double fresnel_from_cos_t2(double cos_i, double n1, double n2, double cos_t2) {
-  if (cos_t2 <= 0) return 1;
-  const double ct = std::sqrt(cos_t2);
-  const double rs = (n1 * cos_i - n2 * ct) / (n1 * cos_i + n2 * ct);
-  const double rp = (n2 * cos_i - n1 * ct) / (n2 * cos_i + n1 * ct);
-  return 0.5 * (rs * rs + rp * rp);
-}
+// Double-precision Fresnel in the cosine form (fresnel_reference.h;
+// test_fresnel.cpp checks the float code against an independent angle-form
+// reference; here the cosine form is enough to check that the material passes
+// the right indices and cosine).
 double reference_fresnel(double cos_i, double n1, double n2) {
   return fresnel_from_cos_t2(cos_i, n1, n2, 1 - (n1 / n2) * (n1 / n2) * (1 - cos_i * cos_i));
 }
-// As in test_fresnel.cpp: 2e-6 plus twice the change of F when cos_t^2 moves
-// by its float rounding, 2^-23 * max(1, (n1/n2)^2).
-double fresnel_tolerance(double cos_i, double n1, double n2) {
-  const double eta2 = (n1 / n2) * (n1 / n2), ct2 = 1 - eta2 * (1 - cos_i * cos_i);
-  const double d = 0x1p-23 * std::max(1.0, eta2), f = fresnel_from_cos_t2(cos_i, n1, n2, ct2);
-  return 2e-6 + 2 * std::max(std::fabs(fresnel_from_cos_t2(cos_i, n1, n2, ct2 + d) - f),
-                             std::fabs(fresnel_from_cos_t2(cos_i, n1, n2, ct2 - d) - f));
-}
-
 TEST(Conductor, MirrorsExactlyWithSchlickWeight) {
   const Rgb r0(0.95f, 0.6f, 0.1f);
   const Conductor mirror(r0);
@@ -652,7 +638,7 @@ TEST(Dielectric, BranchesCarryFresnelSharesSnellAndEtaRatio) {
         // Shares and weights are F and 1 - F: symmetric, no eta^2 (the integrator's).
         worst_f = std::max(worst_f, std::fabs(b[0].fresnel_share - f_ref));
         EXPECT_EQ(b[0].fresnel_share, fresnel_dielectric(std::fabs(wo.z), float(eta_o), float(eta_t)));
-        EXPECT_NEAR(b[0].fresnel_share, f_ref, fresnel_tolerance(std::fabs(wo.z), eta_o, eta_t));
+        EXPECT_NEAR(b[0].fresnel_share, f_ref, float_tolerance(std::fabs(wo.z), eta_o, eta_t));
         EXPECT_EQ(b[0].weight.g, b[0].fresnel_share);
         EXPECT_EQ(b[1].weight.g, b[1].fresnel_share);
         EXPECT_EQ(b[1].weight.r, b[1].weight.b);
