@@ -440,5 +440,6 @@ def test_cancel_from_the_job_list(cluster, page):
     page.wait_for_function("id => document.querySelector(`#jobs li[data-job-id=\"${id}\"]`)?.dataset.status"
                            " === 'cancelled'", arg=job_id, timeout=15_000)
     assert cluster.job(job_id)["status"] == "cancelled"
+    assert item.locator(".job-cancel").is_hidden()  # a final job has nothing to cancel
     page.wait_for_function("() => document.querySelector('#job-view').dataset.status === 'cancelled'")
     page.screenshot(path=artifact("cancelled.png"), full_page=True)

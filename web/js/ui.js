@@ -239,29 +239,58 @@ function fraction(r) {
   return Math.min(1, (r.passes_done + inPass) / r.passes_total);
 }
 
+// A job's entry in the list. Entries are updated in place, never replaced:
+// status events arrive many times a second, and a button swapped out between
+// mouse-down and mouse-up loses the click.
 function renderJobItem(job) {
-  const li = el('li', { class: `job ${job.id === state.job?.id ? 'open' : ''}`, dataset: { jobId: job.id, status: job.status } });
+  const li = el('li', { class: 'job', dataset: { jobId: job.id } });
   const title = el('button', { type: 'button', class: 'job-open' }, `${job.id.slice(0, 8)} · ${job.width}×${job.height}`);
   title.addEventListener('click', () => openJob(job.id));
-  li.append(el('div', { class: 'job-line' }, title, el('span', { class: `status s-${job.status}` }, job.status)));
+  li.append(el('div', { class: 'job-line' }, title, el('span', { class: 'status' })));
   for (const r of job.renders ?? []) {
-    li.append(el('div', { class: 'job-render', dataset: { render: r.name } },
-      el('progress', { max: 1, value: fraction(r) }), el('span', {}, progressText(r))));
+    li.append(el('div', { class: 'job-render', dataset: { render: r.name } }, el('progress', { max: 1 }), el('span')));
   }
-  if (job.error) li.append(el('div', { class: 'form-error' }, `${job.error.field ? `${job.error.field}: ` : ''}${job.error.message}`));
-  if (!FINAL.has(job.status)) {
-    const cancel = el('button', { type: 'button', class: 'job-cancel' }, 'cancel');
-    cancel.addEventListener('click', () => cancel_(job.id));
-    li.append(cancel);
-  }
+  li.append(el('div', { class: 'form-error', hidden: true }));
+  const cancel = el('button', { type: 'button', class: 'job-cancel' }, 'cancel');
+  cancel.addEventListener('click', () => cancel_(job.id));
+  li.append(cancel);
+  updateJobItem(li, job);
   return li;
+}
+
+function updateJobItem(li, job) {
+  li.dataset.status = job.status;
+  li.classList.toggle('open', job.id === state.job?.id);
+  const status = li.querySelector('.status');
+  status.className = `status s-${job.status}`;
+  status.textContent = job.status;
+  for (const r of job.renders ?? []) {
+    const row = li.querySelector(`.job-render[data-render="${CSS.escape(r.name)}"]`);
+    if (!row) continue;
+    row.querySelector('progress').value = fraction(r);
+    row.querySelector('span').textContent = progressText(r);
+  }
+  const error = li.querySelector('.form-error');
+  error.hidden = !job.error;
+  error.textContent = job.error ? `${job.error.field ? `${job.error.field}: ` : ''}${job.error.message}` : '';
+  li.querySelector('.job-cancel').hidden = FINAL.has(job.status);
 }
 
 async function refreshJobs() {
   try {
     const { jobs } = await api.listJobs();
     jobs.sort((a, b) => String(b.created_at).localeCompare(String(a.created_at)));
-    $('#jobs').replaceChildren(...jobs.map(renderJobItem));
+    const list = $('#jobs');
+    const existing = new Map([...list.children].map((li) => [li.dataset.jobId, li]));
+    const items = jobs.map((job) => {
+      const li = existing.get(job.id);
+      if (!li) return renderJobItem(job);
+      updateJobItem(li, job);
+      return li;
+    });
+    // Reorder only when the order changed, so entries under the pointer stay put.
+    const current = [...list.children];
+    if (items.length !== current.length || items.some((li, i) => li !== current[i])) list.replaceChildren(...items);
     // Refresh slowly while some job still runs; the open job follows its stream.
     clearTimeout(state.jobsTimer);
     if (jobs.some((j) => !FINAL.has(j.status))) state.jobsTimer = setTimeout(refreshJobs, 3000);
@@ -427,7 +456,7 @@ function renderJobDetails(job) {
     el('a', { class: 'download', href: api.urls.renderExr(job.id, r.name), download: `${job.id}-${r.name}.exr`, dataset: { render: r.name } }, `${r.name}.exr`)));
   renderProgress(job);
   const li = document.querySelector(`#jobs li[data-job-id="${CSS.escape(job.id)}"]`);
-  if (li) li.replaceWith(renderJobItem(job));
+  if (li) updateJobItem(li, job);
 }
 
 function renderProgress(job) {
