@@ -1,10 +1,14 @@
 # The renderer library (libsnell) and the `snell` CLI.
 add_library(snell_renderer STATIC
   src/core/sampler.cpp
-  src/scene/rules.cpp
+  src/core/sampling.cpp
+  src/core/parallel.cpp
+  src/schema/rules.cpp
+  src/schema/json.cpp
   src/scene/parse.cpp
   src/scene/mesh_io.cpp
   src/scene/build.cpp
+  src/scene/scene.cpp
   src/scene/lights.cpp
   src/scene/camera.cpp
   src/embree/device.cpp
@@ -15,7 +19,6 @@ add_library(snell_renderer STATIC
   src/materials/dielectric.cpp
   src/materials/registry.cpp
   src/film/tile_buffer.cpp
-  src/film/render_image.cpp
   src/integrators/common.cpp
   src/integrators/split.cpp
   src/integrators/path.cpp
@@ -23,6 +26,7 @@ add_library(snell_renderer STATIC
   src/integrators/photon_map.cpp
   src/integrators/registry.cpp
   src/integrators/params.cpp
+  src/integrators/render_image.cpp
   src/io/image_io.cpp
 )
 target_include_directories(snell_renderer

@@ -1,5 +1,8 @@
-// Warps from the unit square to directions and points, with their densities.
+// Warps from the unit square to directions and points, with their densities,
+// and discrete distributions by weight.
 #pragma once
+
+#include <vector>
 
 #include "core/math.h"
 #include "core/sampler.h"
@@ -67,5 +70,23 @@ inline float power_heuristic(float pdf_a, float pdf_b) {
   if (std::isinf(a)) return 1.0f;
   return a + b > 0 ? a / (a + b) : 0.0f;
 }
+
+// Discrete distribution by weight, for choosing lights and triangles.
+class Distribution1D {
+ public:
+  Distribution1D() = default;
+  explicit Distribution1D(const std::vector<double>& weights);
+  bool empty() const { return cdf_.empty(); }
+  // Index for u in [0, 1), the probability of that index, and u remapped to
+  // [0, 1) within the chosen entry so it can be used again.
+  int sample(float u, float* probability, float* u_remapped) const;
+  float probability(int index) const { return pmf_[index]; }
+  double total() const { return total_; }
+  size_t bytes() const { return cdf_.capacity() * sizeof(float) + pmf_.capacity() * sizeof(float); }
+
+ private:
+  std::vector<float> cdf_, pmf_;
+  double total_ = 0;
+};
 
 }  // namespace snell

@@ -1,21 +1,13 @@
 #include "integrators/common.h"
 
-#include <xmmintrin.h>
-
 #include <mutex>
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
-#include <tbb/task_arena.h>
 
 #include "core/sampling.h"
 
 namespace snell {
-
-ScopedFlushDenormals::ScopedFlushDenormals() : saved_(_mm_getcsr()) {
-  _mm_setcsr(saved_ | 0x8040u);  // FTZ and DAZ
-}
-ScopedFlushDenormals::~ScopedFlushDenormals() { _mm_setcsr(saved_); }
 
 std::optional<DirectionSample> sample_direction(const Material& material, const SurfaceHit& hit, const ShadingPoint& sp,
                                                 Vec3 wo_world, Sampler& sampler) {
@@ -46,17 +38,6 @@ Rgb estimate_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoin
   const bool mis = weighting == DirectWeight::Mis && !light->delta;
   const float weight = mis ? power_heuristic(light->pdf, material.pdf(sp.wo, wi)) : 1.0f;
   return f * light->radiance * (weight / light->pdf);
-}
-
-void run_in_arena(int threads, const std::function<void()>& f) {
-  // Even one thread gets an arena of its own: parallel work inside f (a tile
-  // loop, a photon-map build) must not spill onto every core of the machine.
-  if (threads <= 0) {
-    f();
-    return;
-  }
-  tbb::task_arena arena(threads);
-  arena.execute(f);
 }
 
 void for_each_pixel_sample(const TileSpec& spec, TileBuffer& out, int threads, const std::atomic<bool>* cancel,

@@ -7,6 +7,7 @@
 #include <functional>
 
 #include "core/math.h"
+#include "core/parallel.h"
 #include "core/sampler.h"
 #include "materials/material.h"
 #include "scene/scene.h"
@@ -64,19 +65,5 @@ Rgb estimate_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoin
 using PixelSampleFn = std::function<Rgb(int x, int y, uint64_t index, Counters& counters)>;
 void for_each_pixel_sample(const TileSpec& spec, TileBuffer& out, int threads, const std::atomic<bool>* cancel,
                            const PixelSampleFn& sample, Counters& total);
-
-// Run f on at most `threads` threads, in an arena of its own (0: in the
-// caller's arena, by default every core).
-void run_in_arena(int threads, const std::function<void()>& f);
-
-// Flush denormals to zero on this thread for its lifetime (Embree's advice).
-class ScopedFlushDenormals {
- public:
-  ScopedFlushDenormals();
-  ~ScopedFlushDenormals();
-
- private:
-  unsigned saved_;
-};
 
 }  // namespace snell

@@ -3,8 +3,8 @@
 #include <sstream>
 
 #include "integrators/registry.h"
-#include "scene/parse.h"
-#include "scene/rules.h"
+#include "schema/json.h"
+#include "schema/rules.h"
 
 namespace snell {
 namespace {

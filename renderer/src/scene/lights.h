@@ -10,29 +10,12 @@
 
 #include "core/math.h"
 #include "core/sampler.h"
+#include "core/sampling.h"
 #include "scene/hit.h"
 
 namespace snell {
 
 class Scene;
-
-// Discrete distribution by weight, for choosing lights and triangles.
-class Distribution1D {
- public:
-  Distribution1D() = default;
-  explicit Distribution1D(const std::vector<double>& weights);
-  bool empty() const { return cdf_.empty(); }
-  // Index for u in [0, 1), the probability of that index, and u remapped to
-  // [0, 1) within the chosen entry so it can be used again.
-  int sample(float u, float* probability, float* u_remapped) const;
-  float probability(int index) const { return pmf_[index]; }
-  double total() const { return total_; }
-  size_t bytes() const { return cdf_.capacity() * sizeof(float) + pmf_.capacity() * sizeof(float); }
-
- private:
-  std::vector<float> cdf_, pmf_;
-  double total_ = 0;
-};
 
 struct AreaLight {
   uint32_t shape;

@@ -1,6 +1,6 @@
 """The `(rule)` options of scene.proto, read in Python: defaults, ranges, docs.
 
-The C++ renderer reads the same options (renderer/src/scene/rules.cpp), and
+The C++ renderer reads the same options (renderer/src/schema/rules.cpp), and
 tests/data/bad_scenes/cases.json holds the cases both must reject with the same
 field path. Rules: default_value (JSON text) fills an absent field; required;
 len (exact element count, when any are given); len_multiple; min / gt / max on

@@ -1,4 +1,4 @@
-// Whole images on all cores: the CLI's loop, and the reference every
+// The whole-image driver: every tile on all cores, the CLI's loop and the reference every
 // distributed render is compared with.
 #include <algorithm>
 #include <chrono>

@@ -1,4 +1,4 @@
-#include "scene/rules.h"
+#include "schema/rules.h"
 
 #include <cmath>
 #include <sstream>

@@ -1,5 +1,5 @@
 // Strict JSON parsing for any message, with errors turned into InputError
-// carrying the field path.
+// carrying the field path. Protobuf machinery, free of anything scene-specific.
 #pragma once
 
 #include <string>
