@@ -170,12 +170,12 @@ class Coordinator:
 
 class Worker:
     def __init__(self, coordinator: Coordinator, log_dir: Path, threads: int = 1, name: str | None = None,
-                 extra: list[str] | None = None):
+                 extra: list[str] | None = None, token_file: Path | None = None):
         if not WORKER_BIN.exists():
             raise FileNotFoundError(f"{WORKER_BIN} is not built (make build)")
         self.name = name or f"worker-{free_port()}"
         argv = [str(WORKER_BIN), "--coordinator", coordinator.grpc_address, "--threads", str(threads),
-                "--id", self.name] + (extra or [])
+                "--id", self.name] + (["--token-file", str(token_file)] if token_file else []) + (extra or [])
         self.proc = Process(self.name, argv, log_dir)
 
     def stop(self, timeout: float = 10.0) -> int | None:
@@ -185,11 +185,31 @@ class Worker:
         self.proc.kill()
 
 
+# The principals every test cluster knows, by name: (role, token). Tokens are
+# made per cluster; their hashes go in the cluster's tokens file.
+PRINCIPALS = {"admin": "admin", "alice": "user", "bob": "user", "worker": "worker"}
+
+
+def make_tokens(directory: Path) -> tuple[Path, dict[str, str]]:
+    """A tokens file with one fresh token per principal of PRINCIPALS; returns (file, tokens by principal)."""
+    from snell_service.core.auth import Role
+    from snell_service.tokens import add_token
+    path = directory / "tokens.json"
+    tokens = {name: add_token(path, name, Role(role)) for name, role in PRINCIPALS.items()}
+    (directory / "worker.token").write_text(tokens["worker"] + "\n")
+    return path, tokens
+
+
 class Cluster:
-    """Redis, coordinators and workers for one test; stop() ends exactly those processes."""
+    """Redis, coordinators and workers for one test; stop() ends exactly those processes.
+
+    Every cluster has tokens for the PRINCIPALS: HTTP helpers act as `alice`
+    (a user) unless told otherwise, workers present the worker token."""
 
     def __init__(self, log_dir: Path, coordinators: int = 1, workers: int = 0, threads: int = 1, **settings):
         self.log_dir = log_dir
+        self.tokens_file, self.tokens = make_tokens(log_dir)
+        settings.setdefault("tokens_file", self.tokens_file)
         self.redis = RedisServer(log_dir)
         self.coordinators: list[Coordinator] = []
         self.workers: list[Worker] = []
@@ -215,6 +235,7 @@ class Cluster:
         return self.coordinators[-1]
 
     def add_worker(self, coordinator: Coordinator | None = None, threads: int = 1, **kw) -> Worker:
+        kw.setdefault("token_file", self.log_dir / "worker.token")
         self.workers.append(Worker(coordinator or self.coordinator, self.log_dir, threads, **kw))
         return self.workers[-1]
 
@@ -233,32 +254,37 @@ class Cluster:
 
     # --- HTTP helpers ---------------------------------------------------------
 
-    def submit(self, job: dict, files: dict[str, bytes] | None = None, url: str | None = None) -> httpx.Response:
+    def headers(self, who: str = "alice") -> dict[str, str]:
+        """The Authorization header of a principal of PRINCIPALS."""
+        return {"Authorization": f"Bearer {self.tokens[who]}"}
+
+    def submit(self, job: dict, files: dict[str, bytes] | None = None, url: str | None = None,
+               who: str = "alice") -> httpx.Response:
         url = f"{url or self.url}/api/v1/jobs"
         if files:
             parts = [("job", (None, json.dumps(job), "application/json"))]
             parts += [("files", (name, data, "application/octet-stream")) for name, data in files.items()]
-            return httpx.post(url, files=parts, timeout=30)
-        return httpx.post(url, json=job, timeout=30)
+            return httpx.post(url, files=parts, timeout=30, headers=self.headers(who))
+        return httpx.post(url, json=job, timeout=30, headers=self.headers(who))
 
-    def job(self, job_id: str, url: str | None = None) -> dict:
-        r = httpx.get(f"{url or self.url}/api/v1/jobs/{job_id}", timeout=10)
+    def job(self, job_id: str, url: str | None = None, who: str = "alice") -> dict:
+        r = httpx.get(f"{url or self.url}/api/v1/jobs/{job_id}", timeout=10, headers=self.headers(who))
         r.raise_for_status()
         return r.json()
 
-    def wait_job(self, job_id: str, timeout: float, url: str | None = None) -> dict:
+    def wait_job(self, job_id: str, timeout: float, url: str | None = None, who: str = "alice") -> dict:
         def final():
-            j = self.job(job_id, url)
+            j = self.job(job_id, url, who)
             return j if j["status"] in ("done", "failed", "cancelled") else None
         return wait_until(final, timeout, f"job {job_id} to end", interval=0.1)
 
-    def exr(self, job_id: str, render: str, path: Path | None = None) -> dict:
-        r = httpx.get(f"{self.url}/api/v1/jobs/{job_id}/renders/{render}.exr", timeout=30)
+    def exr(self, job_id: str, render: str, path: Path | None = None, who: str = "alice") -> dict:
+        r = httpx.get(f"{self.url}/api/v1/jobs/{job_id}/renders/{render}.exr", timeout=30, headers=self.headers(who))
         r.raise_for_status()
         return exr_from_bytes(r.content, self.log_dir)
 
     def metrics(self) -> dict[str, float]:
-        text = httpx.get(f"{self.url}/metrics", timeout=10).text
+        text = httpx.get(f"{self.url}/metrics", timeout=10, headers=self.headers("admin")).text
         return parse_metrics(text)
 
 

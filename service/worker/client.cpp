@@ -3,6 +3,9 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
+#include <cstdlib>
+#include <fstream>
 #include <random>
 #include <stdexcept>
 #include <thread>
@@ -46,16 +49,21 @@ void set_deadline(grpc::ClientContext& ctx, std::chrono::milliseconds d) {
 
 }  // namespace
 
-Client::Client(const std::string& target, v1::WorkerInfo me, Stop& stop)
+Client::Client(const std::string& target, v1::WorkerInfo me, Stop& stop, std::string token)
     : me_(std::move(me)), stop_(stop), channel_(make_channel(target)), stub_(v1::TileQueue::NewStub(channel_)),
-      target_(target) {}
+      target_(target), token_(std::move(token)) {}
+
+void Client::prepare(grpc::ClientContext& ctx, std::chrono::milliseconds deadline) const {
+  set_deadline(ctx, deadline);
+  if (!token_.empty()) ctx.AddMetadata("authorization", "Bearer " + token_);
+}
 
 template <typename Call>
 grpc::Status Client::with_retry(Call call, double give_up_after_stop_s, std::chrono::milliseconds deadline) {
   auto backoff = std::chrono::duration_cast<std::chrono::milliseconds>(kFirstBackoff);
   while (true) {
     grpc::ClientContext ctx;
-    set_deadline(ctx, deadline);
+    prepare(ctx, deadline);
     const grpc::Status status = call(ctx);
     note(status);
     if (status.ok() || !retryable(status)) return status;
@@ -148,7 +156,7 @@ std::optional<v1::HeartbeatReply> Client::heartbeat(const v1::TileTask& task) {
   *request.mutable_worker() = me_;
   v1::HeartbeatReply reply;
   grpc::ClientContext ctx;
-  set_deadline(ctx, std::chrono::milliseconds(std::max<uint32_t>(task.heartbeat_ms(), 1000)));
+  prepare(ctx, std::chrono::milliseconds(std::max<uint32_t>(task.heartbeat_ms(), 1000)));
   const auto status = stub_->Heartbeat(&ctx, request, &reply);
   note(status);
   if (!status.ok()) return std::nullopt;
@@ -187,6 +195,19 @@ void Client::fail(const v1::TileTask& task, const std::string& field, const std:
   *request.mutable_worker() = me_;
   v1::FailReply reply;
   with_retry([&](grpc::ClientContext& ctx) { return stub_->Fail(&ctx, request, &reply); }, 2.0, 10s);
+}
+
+std::string read_worker_token(const std::string& path) {
+  if (path.empty()) {
+    const char* env = std::getenv("SNELL_WORKER_TOKEN");
+    return env ? env : "";
+  }
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error("cannot read the worker token file " + path);
+  std::string token;
+  std::getline(in, token);
+  while (!token.empty() && std::isspace(static_cast<unsigned char>(token.back()))) token.pop_back();
+  return token;
 }
 
 std::string host_name() {

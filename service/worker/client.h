@@ -17,7 +17,9 @@ namespace snell::worker {
 
 class Client {
  public:
-  Client(const std::string& target, v1::WorkerInfo me, Stop& stop);
+  // `token`: the worker token sent as `authorization: Bearer <token>` on every
+  // call (empty: none, for a coordinator without authentication).
+  Client(const std::string& target, v1::WorkerInfo me, Stop& stop, std::string token = "");
 
   // A task, or nothing when none was queued within wait_ms or the worker is stopping.
   std::optional<v1::TileTask> lease(uint32_t wait_ms);
@@ -42,6 +44,8 @@ class Client {
   template <typename Call>
   grpc::Status with_retry(Call call, double give_up_after_stop_s, std::chrono::milliseconds deadline);
   void note(const grpc::Status& status);
+  // A fresh call's deadline and credentials.
+  void prepare(grpc::ClientContext& ctx, std::chrono::milliseconds deadline) const;
 
   v1::WorkerInfo me_;
   Stop& stop_;
@@ -51,10 +55,13 @@ class Client {
   grpc::ClientContext* lease_context_ = nullptr;  // guarded by mutex_
   bool reachable_ = true;                          // guarded by mutex_
   std::string target_;
+  std::string token_;
 };
 
 // Worker ids are unique per process: host, pid and a random suffix.
 std::string make_worker_id(const std::string& host);
 std::string host_name();
+// The worker token: the first line of `path` when given, else $SNELL_WORKER_TOKEN, else "".
+std::string read_worker_token(const std::string& path);
 
 }  // namespace snell::worker

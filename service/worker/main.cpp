@@ -1,4 +1,4 @@
-// snell-worker --coordinator HOST:PORT [--threads N] [--id NAME]
+// snell-worker --coordinator HOST:PORT [--threads N] [--id NAME] [--token-file PATH]
 // Leases tile tasks from a Snell coordinator and renders them until SIGTERM.
 #include <CLI/CLI.hpp>
 
@@ -16,11 +16,13 @@ int main(int argc, char** argv) {
   watch_signals(stop);  // first: every thread started later inherits the blocked signals
 
   CLI::App app{"snell-worker: renders tile tasks leased from a Snell coordinator over gRPC"};
-  std::string coordinator, id;
+  std::string coordinator, id, token_file;
   Options options;
   options.threads = int(std::thread::hardware_concurrency());
   app.add_option("--coordinator", coordinator, "coordinator gRPC address HOST:PORT")->required();
   app.add_option("--threads", options.threads, "render threads")->check(CLI::Range(1, 1024));
+  app.add_option("--token-file", token_file,
+                 "file whose first line is the worker token (default: $SNELL_WORKER_TOKEN)");
   app.add_option("--id", id, "worker id (default: host-pid-random, unique per process)");
   app.add_option("--lease-wait-ms", options.lease_wait_ms, "how long one Lease call blocks when nothing is queued");
   app.add_option("--grace-s", options.grace_s,
@@ -33,7 +35,7 @@ int main(int argc, char** argv) {
   me.set_threads(uint32_t(options.threads));
   me.set_version("0.1.0");
 
-  Client client(coordinator, me, stop);
+  Client client(coordinator, me, stop, read_worker_token(token_file));
   stop.on_request([&client] { client.cancel_lease(); });
   return Worker(client, stop, options).run();
 }

@@ -17,6 +17,17 @@ class Settings(BaseSettings):
     grpc_port: int = 50051
     log_level: str = "info"
 
+    # Who may call (core/auth.py): a tokens file and/or the same JSON inline.
+    # Without any token, only loopback binds are allowed, unless `insecure`.
+    tokens_file: Path | None = None
+    tokens: str = ""
+    insecure: bool = False
+    # TLS for HTTP and gRPC: certificate chain and key (PEM). With
+    # grpc_client_ca_file, workers must also present a client certificate (mTLS).
+    tls_cert_file: Path | None = None
+    tls_key_file: Path | None = None
+    grpc_client_ca_file: Path | None = None
+
     # A lease not heartbeated for this long is reclaimed and handed to another worker.
     lease_timeout_s: float = 10.0
     # Workers heartbeat this often; a few heartbeats fit in one lease timeout.
