@@ -3,9 +3,10 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from .queue.status import JobStatus
+
 Integrator = Literal["pt", "pm"]
 Preset = Literal["draft", "preview", "final"]
-JobStatus = Literal["queued", "running", "done", "failed", "cancelled"]
 
 
 class RenderCreate(BaseModel):
@@ -66,6 +67,7 @@ class RenderPublic(BaseModel):
 
 class JobPublic(BaseModel):
     id: str
+    owner: str
     status: JobStatus
     error: ErrorDetail | None
     created_at: float

@@ -133,6 +133,7 @@ def _mark_final(pipe, s: Settings, job: Job, status: str, field: str = "", messa
                                          "finished_at": repr(time.time())})
     pipe.hincrby(keys.JOB_STATUS_COUNTS, job.status, -1)
     pipe.hincrby(keys.JOB_STATUS_COUNTS, status, 1)
+    pipe.srem(keys.active_jobs_of(job.owner), job.id)
     events.add(pipe, job.id, "end")
     if s.job_retention_s:
         for key in keys.job_keys(job.id, job.renders, job.tiles):

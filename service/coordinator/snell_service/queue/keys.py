@@ -18,6 +18,16 @@ def job(job_id: str) -> str:
     return f"{PREFIX}job:{job_id}"
 
 
+def jobs_of(owner: str) -> str:
+    """Zset: the job ids of one principal by created_at (what a user may list)."""
+    return f"{PREFIX}owner:{owner}:jobs"
+
+
+def active_jobs_of(owner: str) -> str:
+    """Set: one principal's jobs not yet final (the concurrent-jobs quota)."""
+    return f"{PREFIX}owner:{owner}:active"
+
+
 def job_entries(job_id: str) -> str:
     """Hash: stream entry id -> task id of the job's queued and leased tasks, so cancel can remove them."""
     return f"{PREFIX}job:{job_id}:entries"

@@ -5,6 +5,7 @@ import time
 from redis.asyncio import Redis
 
 from . import keys, workers
+from .status import JobStatus
 
 COUNTERS = {  # name in the METRICS hash -> help text
     "tasks_enqueued": "tile tasks queued",
@@ -17,7 +18,7 @@ COUNTERS = {  # name in the METRICS hash -> help text
     "tasks_dropped": "queued or leased tasks dropped because their job was cancelled or failed",
     "results_stale_dropped": "results dropped: stale attempt, duplicate, or job over",
 }
-STATUSES = ("queued", "running", "done", "failed", "cancelled")
+STATUSES = tuple(s.value for s in JobStatus)
 RATE_WINDOW_S = 60
 
 

@@ -4,8 +4,7 @@ import math
 from dataclasses import dataclass, field
 
 from .schedule import FIXED, Progress, Schedule
-
-FINAL = ("done", "failed", "cancelled")
+from .status import FINAL, JobStatus  # noqa: F401  (FINAL re-exported)
 
 
 def text(fields: dict, name: str, default: str = "") -> str:
@@ -37,6 +36,7 @@ class Job:
     error_field: str = ""
     error_message: str = ""
     leases: int = 0
+    owner: str = ""  # the principal that submitted the job (core/auth.py)
 
     @property
     def tiles_x(self) -> int:
@@ -64,14 +64,14 @@ class Job:
         return {"id": self.id, "status": self.status, "created_at": repr(self.created_at), "width": self.width,
                 "height": self.height, "tile_size": self.tile_size, "seed": self.seed, "scene_id": self.scene_id,
                 "renders": json.dumps(self.renders), "error_field": self.error_field,
-                "error_message": self.error_message, "leases": self.leases}
+                "error_message": self.error_message, "leases": self.leases, "owner": self.owner}
 
     @classmethod
     def from_redis(cls, f: dict) -> "Job":
         return cls(text(f, "id"), text(f, "status"), number(f, "created_at"), int(number(f, "width")),
                    int(number(f, "height")), int(number(f, "tile_size")), int(number(f, "seed")),
                    text(f, "scene_id"), json.loads(text(f, "renders", "[]")), text(f, "error_field"),
-                   text(f, "error_message"), int(number(f, "leases")))
+                   text(f, "error_message"), int(number(f, "leases")), text(f, "owner"))
 
 
 @dataclass

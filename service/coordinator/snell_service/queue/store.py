@@ -10,6 +10,7 @@ from ..core.config import Settings
 from ..job_request import JobSpec
 from . import events, keys
 from .records import Job, Render
+from .status import JobStatus
 from .schedule import MIN_UNITS_FOR_TARGET, Progress, pass_cap, plan
 from .tasks import apply_plan
 
@@ -23,9 +24,9 @@ async def ensure_group(r: Redis) -> None:
             raise
 
 
-def new_job(spec: JobSpec, scene_id: str) -> Job:
-    return Job(secrets.token_hex(8), "queued", time.time(), spec.width, spec.height, spec.tile_size, spec.seed,
-               scene_id, [r.name for r in spec.renders])
+def new_job(spec: JobSpec, scene_id: str, owner: str) -> Job:
+    return Job(secrets.token_hex(8), JobStatus.QUEUED, time.time(), spec.width, spec.height, spec.tile_size,
+               spec.seed, scene_id, [r.name for r in spec.renders], owner=owner)
 
 
 def new_render(job: Job, index: int, spec, settings: Settings) -> Render:
@@ -34,10 +35,10 @@ def new_render(job: Job, index: int, spec, settings: Settings) -> Render:
                   job.tiles, err_unknown=job.tiles, pixels=job.width * job.height)
 
 
-async def create_job(r: Redis, settings: Settings, spec: JobSpec) -> Job:
+async def create_job(r: Redis, settings: Settings, spec: JobSpec, owner: str = "") -> Job:
     """Store the scene, blobs and records, and queue each render's first passes, in one MULTI."""
     scene_bytes = spec.scene.SerializeToString(deterministic=True)
-    job = new_job(spec, hashlib.sha256(scene_bytes).hexdigest())
+    job = new_job(spec, hashlib.sha256(scene_bytes).hexdigest(), owner)
     renders = [new_render(job, i, s, settings) for i, s in enumerate(spec.renders)]
     async with r.pipeline(transaction=True) as pipe:
         pipe.set(keys.scene(job.scene_id), scene_bytes)
@@ -45,8 +46,11 @@ async def create_job(r: Redis, settings: Settings, spec: JobSpec) -> Job:
             pipe.set(keys.blob(sha), content)
         pipe.hset(keys.job(job.id), mapping=job.to_redis())
         pipe.zadd(keys.JOBS, {job.id: job.created_at})
-        if settings.job_retention_s:  # their keys have expired: forget them in the listing too
+        pipe.zadd(keys.jobs_of(owner), {job.id: job.created_at})
+        pipe.sadd(keys.active_jobs_of(owner), job.id)
+        if settings.job_retention_s:  # their keys have expired: forget them in the listings too
             pipe.zremrangebyscore(keys.JOBS, 0, job.created_at - settings.job_retention_s)
+            pipe.zremrangebyscore(keys.jobs_of(owner), 0, job.created_at - settings.job_retention_s)
         pipe.hincrby(keys.JOB_STATUS_COUNTS, "queued", 1)
         for render in renders:
             pipe.hset(keys.render(job.id, render.name), mapping=render.to_redis())
@@ -75,8 +79,10 @@ async def load_renders(r: Redis, job: Job) -> list[Render]:
         return [Render.from_redis(f) for f in await pipe.execute()]
 
 
-async def recent_job_ids(r: Redis, limit: int = 200) -> list[str]:
-    return [i.decode() for i in await r.zrevrange(keys.JOBS, 0, limit - 1)]
+async def recent_job_ids(r: Redis, limit: int = 200, owner: str | None = None) -> list[str]:
+    """Newest first: every job, or one principal's (owner)."""
+    key = keys.JOBS if owner is None else keys.jobs_of(owner)
+    return [i.decode() for i in await r.zrevrange(key, 0, limit - 1)]
 
 
 async def missing_blob(r: Redis, refs: list[tuple[str, str]]) -> tuple[str, str] | None:
