@@ -10,7 +10,16 @@ REPO = Path(__file__).resolve().parents[4]
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="SNELL_")
 
+    # redis://[user:password@]host:port/db, or rediss:// for TLS (core/redis.py).
     redis_url: str = "redis://127.0.0.1:6379/0"
+    # Connections per purpose (core/redis.py); a full pool waits this long, then the call fails.
+    redis_pool_http: int = 64
+    redis_pool_grpc: int = 64
+    redis_pool_blocking: int = 256
+    redis_pool_timeout_s: float = 5.0
+    # Socket timeout beyond the longest blocking read (redis_block_max_ms).
+    redis_socket_timeout_s: float = 5.0
+    redis_block_max_ms: int = 10_000
     http_host: str = "127.0.0.1"
     http_port: int = 8080
     grpc_host: str = "127.0.0.1"
