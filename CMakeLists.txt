@@ -8,15 +8,16 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
-# Release builds are what users and benchmarks run: full optimisation, for this
-# CPU unless SNELL_NATIVE is off (container images that run on other machines).
-option(SNELL_NATIVE "optimise for the build machine's CPU (-march=native)" ON)
-if(SNELL_NATIVE)
-  set(CMAKE_CXX_FLAGS_RELEASE "-O3 -march=native -DNDEBUG")
-else()
-  set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
-endif()
-add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# Release builds are what users and benchmarks run. They target baseline
+# x86-64 and never the build machine (-march=native): the binaries run on every
+# worker of a cluster, and the path tracer's SIMD kernels pick the widest vector
+# unit at run time (Highway's dynamic dispatch, renderer/src/integrators/path_kernels.cpp).
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+# No fused multiply-add unless written: a contracted a * b + c rounds once, so
+# the same source would give different bits on a target with FMA (the AVX2 and
+# AVX-512 kernels) and one without (SSE4, scalar), and an image must not depend
+# on the worker that rendered it. GCC contracts by default outside ISO mode.
+add_compile_options(-Wall -Wextra -Wno-unused-parameter -ffp-contract=off)
 
 find_package(embree 3 REQUIRED CONFIG)
 find_package(TBB REQUIRED CONFIG)
@@ -27,6 +28,7 @@ find_package(GTest REQUIRED CONFIG)
 find_package(assimp REQUIRED CONFIG)
 find_package(CLI11 REQUIRED CONFIG)
 find_package(nanoflann REQUIRED CONFIG PATHS /usr/share/nanoflann/cmake)
+find_package(hwy REQUIRED CONFIG)
 
 # OpenImageIO's exported config names /usr/include/opencv4, which Debian does not ship
 # unless OpenCV is installed; CMake refuses a missing include directory, so drop it.

@@ -9,12 +9,13 @@ FROM debian:12 AS build
 RUN apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
       g++ cmake ninja-build pkg-config libembree-dev libtbb-dev libopenimageio-dev \
       libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc libssl-dev \
-      libgtest-dev nlohmann-json3-dev libassimp-dev libcli11-dev libnanoflann-dev \
+      libgtest-dev nlohmann-json3-dev libassimp-dev libcli11-dev libnanoflann-dev libhwy-dev \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
-# SNELL_NATIVE=OFF: the image must run on CPUs other than the build host's.
-RUN cmake -S . -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release -DSNELL_BUILD_TESTS=OFF -DSNELL_NATIVE=OFF \
+# Release builds target baseline x86-64 and dispatch their SIMD kernels at run
+# time, so the image runs on CPUs other than the build host's.
+RUN cmake -S . -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release -DSNELL_BUILD_TESTS=OFF \
     && cmake --build /build --target snell-worker snell
 
 # The worker runs in the build image: it has every shared library the binary needs.

@@ -9,7 +9,7 @@ APT_PACKAGES=(
   g++ cmake ninja-build pkg-config
   libembree-dev libtbb-dev libopenimageio-dev openimageio-tools
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
-  libgtest-dev nlohmann-json3-dev libassimp-dev libcli11-dev libnanoflann-dev libssl-dev
+  libgtest-dev nlohmann-json3-dev libassimp-dev libcli11-dev libnanoflann-dev libssl-dev libhwy-dev
   redis-server chromium python3-venv
 )
 

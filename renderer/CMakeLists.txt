@@ -21,6 +21,12 @@ add_library(snell_renderer STATIC
   src/film/tile_buffer.cpp
   src/integrators/common.cpp
   src/integrators/split.cpp
+  src/integrators/ray_queue.cpp
+  src/integrators/path_lanes.cpp
+  src/integrators/path_batch.cpp
+  src/integrators/kernel_scene.cpp
+  src/integrators/path_kernels.cpp
+  src/integrators/path_reference.cpp
   src/integrators/path.cpp
   src/integrators/photon.cpp
   src/integrators/photon_map.cpp
@@ -33,8 +39,15 @@ target_include_directories(snell_renderer
   PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(snell_renderer
-  PUBLIC snell_proto TBB::tbb
+  PUBLIC snell_proto TBB::tbb hwy::hwy
   PRIVATE embree OpenImageIO::OpenImageIO assimp::assimp nanoflann::nanoflann)
+
+# The vector kernels are compiled for AVX-512, AVX2, SSE4 and Highway's
+# portable fallback, and dispatched at run time. SSSE3-only CPUs take the
+# fallback: a target of their own would cost build time for machines from
+# before 2008.
+set_source_files_properties(src/integrators/path_kernels.cpp PROPERTIES
+  COMPILE_DEFINITIONS "HWY_DISABLED_TARGETS=HWY_SSSE3")
 
 # Tests reach internals (materials, sampler, split budget) through this target.
 add_library(snell_renderer_internal INTERFACE)

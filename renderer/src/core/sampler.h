@@ -82,6 +82,18 @@ constexpr uint32_t dim2(uint32_t index) {
          kDim2.by_byte[2][(index >> 16) & 0xFF] ^ kDim2.by_byte[3][index >> 24];
 }
 
+// reverse_bits(dim2(index)) without the table, for vector code: the index's
+// bits are the coefficients of a polynomial B(y), dimension 2 is B(1 + x) in
+// reversed bit order (v_k = (1 + x)^k), and the shift to y + 1 over GF(2) is
+// five masked xor-shifts.
+constexpr uint32_t dim2_reversed(uint32_t v) {
+  v ^= (v >> 1) & 0x55555555u;
+  v ^= (v >> 2) & 0x33333333u;
+  v ^= (v >> 4) & 0x0F0F0F0Fu;
+  v ^= (v >> 8) & 0x00FF00FFu;
+  return v ^ ((v >> 16) & 0x0000FFFFu);
+}
+
 // 24 bits fill a float's mantissa exactly; the result is always < 1.
 constexpr float to_unit_float(uint32_t bits) { return static_cast<float>(bits >> 8) * 0x1p-24f; }
 
@@ -124,6 +136,13 @@ class Sampler {
   void set_dimension(uint32_t dim) { dim_ = dim; }
   uint32_t dimension() const { return dim_; }
   uint64_t index() const { return index_; }
+
+  // The whole state, so that a batch of paths can keep it in arrays:
+  // Sampler::resume(s.scramble_key(), s.index(), s.dimension()) continues s.
+  uint64_t scramble_key() const { return key_; }
+  static Sampler resume(uint64_t scramble_key, uint64_t index, uint32_t dim) {
+    return Sampler(scramble_key, index, dim);
+  }
 
  private:
   Sampler(uint64_t scramble_key, uint64_t index, uint32_t dim) : key_(scramble_key), index_(index), dim_(dim) {}

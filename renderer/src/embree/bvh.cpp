@@ -2,10 +2,102 @@
 
 #include <embree3/rtcore.h>
 
+#include <algorithm>
+#include <cstring>
 #include <stdexcept>
 
 namespace snell {
 namespace {
+
+// Packet types by width.
+template <int K> struct Packet;
+template <> struct Packet<4> { using RayHit = RTCRayHit4; using Ray = RTCRay4; };
+template <> struct Packet<8> { using RayHit = RTCRayHit8; using Ray = RTCRay8; };
+template <> struct Packet<16> { using RayHit = RTCRayHit16; using Ray = RTCRay16; };
+
+inline void intersect_packet(const int* valid, RTCScene s, RTCIntersectContext* c, RTCRayHit4* r) { rtcIntersect4(valid, s, c, r); }
+inline void intersect_packet(const int* valid, RTCScene s, RTCIntersectContext* c, RTCRayHit8* r) { rtcIntersect8(valid, s, c, r); }
+inline void intersect_packet(const int* valid, RTCScene s, RTCIntersectContext* c, RTCRayHit16* r) { rtcIntersect16(valid, s, c, r); }
+inline void occluded_packet(const int* valid, RTCScene s, RTCIntersectContext* c, RTCRay4* r) { rtcOccluded4(valid, s, c, r); }
+inline void occluded_packet(const int* valid, RTCScene s, RTCIntersectContext* c, RTCRay8* r) { rtcOccluded8(valid, s, c, r); }
+inline void occluded_packet(const int* valid, RTCScene s, RTCIntersectContext* c, RTCRay16* r) { rtcOccluded16(valid, s, c, r); }
+
+// The stream's rays i .. i + K into a packet; lanes past n are invalid. The
+// fields Snell never varies (tnear, time, mask, id, flags) were set once.
+template <int K, typename R>
+void load_packet(const RayStream& s, size_t i, size_t n, R& ray, int* valid) {
+  constexpr size_t bytes = K * sizeof(float);
+  std::memcpy(ray.org_x, s.ox + i, bytes);
+  std::memcpy(ray.org_y, s.oy + i, bytes);
+  std::memcpy(ray.org_z, s.oz + i, bytes);
+  std::memcpy(ray.dir_x, s.dx + i, bytes);
+  std::memcpy(ray.dir_y, s.dy + i, bytes);
+  std::memcpy(ray.dir_z, s.dz + i, bytes);
+  std::memcpy(ray.tfar, s.t_far + i, bytes);
+  for (int k = 0; k < K; ++k) valid[k] = i + size_t(k) < n ? -1 : 0;
+}
+
+template <int K, typename R>
+void init_constant_fields(R& ray) {
+  for (int k = 0; k < K; ++k) {
+    ray.tnear[k] = 0.0f;  // origins are already offset off the surface by its error bound
+    ray.time[k] = 0.0f;
+    ray.mask[k] = 0xFFFFFFFFu;
+    ray.id[k] = 0;
+    ray.flags[k] = 0;
+  }
+}
+
+// Rays of a stream are sorted by direction octant and origin cell before they
+// come here, so the rays of one packet are alike; Embree's coherent packet
+// traversal then beats both its incoherent (hybrid) traversal and single rays.
+// On the path tracer's recorded rays (Cornell box, 1024-ray batches sorted so,
+// thread CPU time, this machine's AVX-512 Embree): rtcIntersect16 coherent 17.9
+// Mrays/s, incoherent 9.4, rtcIntersect1 8.0; rtcOccluded16 coherent 31.9,
+// incoherent 27.4, rtcOccluded1 11.1. Unsorted, the coherent flag halves the
+// rate instead (4.9 Mrays/s), which is why the sort and the flag go together.
+// The stream calls rtcIntersectNp/NM ran no faster than these packets
+// (16.7 / 33.7 Mrays/s) and copy no less.
+template <int K>
+void intersect_packets(RTCScene scene, const uint32_t* geom_type, const RayStream& s, size_t n, const HitStream& h) {
+  alignas(64) typename Packet<K>::RayHit rh;
+  alignas(64) int valid[K];
+  init_constant_fields<K>(rh.ray);
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  for (size_t i = 0; i < n; i += K) {
+    load_packet<K>(s, i, n, rh.ray, valid);
+    for (int k = 0; k < K; ++k) {
+      rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;
+      rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
+    }
+    intersect_packet(valid, scene, &context, &rh);
+    const int m = int(std::min<size_t>(K, n - i));
+    for (int k = 0; k < m; ++k) {
+      const unsigned g = rh.hit.geomID[k];
+      h.prim[i + k] = g == RTC_INVALID_GEOMETRY_ID ? kNoHit : rh.hit.primID[k];
+      h.type[i + k] = g == RTC_INVALID_GEOMETRY_ID ? 0 : uint8_t(geom_type[g]);
+      h.t[i + k] = rh.ray.tfar[k];
+    }
+  }
+}
+
+template <int K>
+void occluded_packets(RTCScene scene, const RayStream& s, size_t n, uint8_t* occluded) {
+  alignas(64) typename Packet<K>::Ray ray;
+  alignas(64) int valid[K];
+  init_constant_fields<K>(ray);
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  for (size_t i = 0; i < n; i += K) {
+    load_packet<K>(s, i, n, ray, valid);
+    occluded_packet(valid, scene, &context, &ray);
+    const int m = int(std::min<size_t>(K, n - i));
+    for (int k = 0; k < m; ++k) occluded[i + k] = ray.tfar[k] < 0 ? 1 : 0;  // Embree sets tfar to -inf on a hit
+  }
+}
 
 RTCGeometry new_shared_geometry(RTCDevice device, RTCGeometryType type, RTCFormat vertex_format, size_t vertex_stride,
                                 std::span<const float> vertices, RTCFormat index_format, size_t index_stride,
@@ -57,6 +149,10 @@ Bvh::Bvh(Device& device, const GeometryArrays& a) {
   }
   scene_ = scene;
   bytes_ = device.bytes_in_use() - before;
+  // Packets as wide as Embree's kernels on this CPU: narrower ones leave lanes
+  // idle, wider ones are emulated by splitting.
+  if (rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_NATIVE_RAY16_SUPPORTED)) packet_width_ = 16;
+  else if (rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_NATIVE_RAY8_SUPPORTED)) packet_width_ = 8;
 }
 
 Bvh::~Bvh() {
@@ -110,6 +206,28 @@ bool Bvh::occluded(Vec3 o, Vec3 d, float t_far) const {
   ray.flags = 0;
   rtcOccluded1(static_cast<RTCScene>(scene_), &context, &ray);
   return ray.tfar < 0;  // Embree sets tfar to -inf on a hit
+}
+
+}  // namespace snell
+
+namespace snell {
+
+void Bvh::intersect_stream(const RayStream& rays, size_t n, const HitStream& hits) const {
+  auto scene = static_cast<RTCScene>(scene_);
+  switch (packet_width_) {
+    case 16: return intersect_packets<16>(scene, geom_type_, rays, n, hits);
+    case 8: return intersect_packets<8>(scene, geom_type_, rays, n, hits);
+    default: return intersect_packets<4>(scene, geom_type_, rays, n, hits);
+  }
+}
+
+void Bvh::occluded_stream(const RayStream& rays, size_t n, uint8_t* occluded) const {
+  auto scene = static_cast<RTCScene>(scene_);
+  switch (packet_width_) {
+    case 16: return occluded_packets<16>(scene, rays, n, occluded);
+    case 8: return occluded_packets<8>(scene, rays, n, occluded);
+    default: return occluded_packets<4>(scene, rays, n, occluded);
+  }
 }
 
 }  // namespace snell

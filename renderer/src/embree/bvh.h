@@ -29,6 +29,31 @@ struct RayHit {
   Vec3 ng;            // Embree's unnormalised geometric normal
 };
 
+// A stream of rays for the packet queries, in structure-of-arrays form: ray i
+// starts at (ox[i], oy[i], oz[i]), goes along (dx[i], dy[i], dz[i]) and covers
+// t in [0, t_far[i]]. Every array is 64-byte aligned and holds a multiple of 16
+// entries, so whole packets are read without a tail case.
+struct RayStream {
+  float* ox;
+  float* oy;
+  float* oz;
+  float* dx;
+  float* dy;
+  float* dz;
+  float* t_far;
+};
+
+// Closest hits of a stream: prim[i] is kNoHit for a miss. Only the primitive
+// (and a t to tell a sphere's two crossings apart) is returned: Embree's t, u
+// and v differ in their last bits between the ISAs it dispatches to, so the
+// renderer recomputes them in arithmetic of its own (scene/scene.cpp).
+inline constexpr uint32_t kNoHit = 0xFFFFFFFFu;
+struct HitStream {
+  uint32_t* prim;
+  uint8_t* type;  // GeometryType
+  float* t;
+};
+
 class Bvh {
  public:
   Bvh(Device& device, const GeometryArrays& arrays);
@@ -41,6 +66,16 @@ class Bvh {
   // Any hit with t in [0, t_far].
   bool occluded(Vec3 origin, Vec3 dir, float t_far) const;
 
+  // The same queries for the first n rays of a stream, in packets of
+  // packet_width() rays taken in stream order. The caller sorts the stream so
+  // that neighbours are alike (integrators/ray_queue.h): Embree's coherent
+  // packet traversal then pays (see the .cpp for the measurements).
+  void intersect_stream(const RayStream& rays, size_t n, const HitStream& hits) const;
+  // occluded[i] = 1 when ray i is blocked, 0 when it is not.
+  void occluded_stream(const RayStream& rays, size_t n, uint8_t* occluded) const;
+  // 16, 8 or 4: the widest packet Embree traces natively on this CPU.
+  int packet_width() const { return packet_width_; }
+
   int64_t bytes() const { return bytes_; }
   int geometry_count() const { return geometries_; }
 
@@ -48,6 +83,7 @@ class Bvh {
   void* scene_ = nullptr;  // RTCScene
   int64_t bytes_ = 0;
   int geometries_ = 0;
+  int packet_width_ = 4;
   uint32_t geom_type_[3] = {0, 0, 0};  // Embree geometry id -> GeometryType
 };
 

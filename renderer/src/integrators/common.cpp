@@ -20,24 +20,32 @@ std::optional<DirectionSample> sample_direction(const Material& material, const 
   return DirectionSample{*s, wi};
 }
 
-Rgb estimate_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
-                    Sampler& sampler, Counters& counters, DirectWeight weighting) {
+bool prepare_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
+                    Sampler& sampler, DirectWeight weighting, Ray* shadow, Rgb* value) {
   const float u_select = sampler.next_1d();
   const Vec2f u = sampler.next_2d();
   const Vec3 wo_world = sp.frame.to_world(sp.wo);
   const Vec3 side = sp.wo.z > 0 ? sp.frame.n : -sp.frame.n;
   const auto light = scene.lights().sample(scene, hit, side, u_select, u);
-  if (!light || light->radiance.is_black() || !(light->pdf > 0)) return {};
-  if (!geometric_side_ok(hit, wo_world, light->wi, false)) return {};
+  if (!light || light->radiance.is_black() || !(light->pdf > 0)) return false;
+  if (!geometric_side_ok(hit, wo_world, light->wi, false)) return false;
   const Vec3 wi = sp.frame.to_local(light->wi);
   const Rgb f = material.eval(sp.wo, wi) * abs_cos_theta(wi);
-  if (f.is_black()) return {};
-  ++counters.rays;
-  const Ray shadow = light->infinite ? spawn_ray(hit, light->wi) : spawn_shadow_ray(hit, light->p);
-  if (scene.occluded(shadow)) return {};
+  if (f.is_black()) return false;
+  *shadow = light->infinite ? spawn_ray(hit, light->wi) : spawn_shadow_ray(hit, light->p);
   const bool mis = weighting == DirectWeight::Mis && !light->delta;
   const float weight = mis ? power_heuristic(light->pdf, material.pdf(sp.wo, wi)) : 1.0f;
-  return f * light->radiance * (weight / light->pdf);
+  *value = f * light->radiance * (weight / light->pdf);
+  return true;
+}
+
+Rgb estimate_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
+                    Sampler& sampler, Counters& counters, DirectWeight weighting) {
+  Ray shadow;
+  Rgb value;
+  if (!prepare_direct(scene, hit, sp, material, sampler, weighting, &shadow, &value)) return {};
+  ++counters.rays;
+  return scene.occluded(shadow) ? Rgb{} : value;
 }
 
 void for_each_pixel_sample(const TileSpec& spec, TileBuffer& out, int threads, const std::atomic<bool>* cancel,
@@ -60,9 +68,9 @@ void for_each_pixel_sample(const TileSpec& spec, TileBuffer& out, int threads, c
           out.add(x, y, v.r, v.g, v.b);
         }
     }
+    local.nonfinite += nonfinite;
     std::lock_guard lock(merge);
-    total.camera_paths += local.camera_paths;
-    total.rays += local.rays;
+    total += local;
     out.count_nonfinite(nonfinite);
   };
   const tbb::blocked_range<int> all(spec.rect.y, spec.rect.y + spec.rect.height, 1);

@@ -19,6 +19,13 @@ namespace snell {
 struct Counters {
   uint64_t camera_paths = 0;
   uint64_t rays = 0;
+  uint64_t nonfinite = 0;  // samples replaced by zero at the film
+  Counters& operator+=(const Counters& o) {
+    camera_paths += o.camera_paths;
+    rays += o.rays;
+    nonfinite += o.nonfinite;
+    return *this;
+  }
 };
 
 // The shading frame at a hit, with wo in it. Falls back to the geometric normal
@@ -58,6 +65,11 @@ std::optional<DirectionSample> sample_direction(const Material& material, const 
 enum class DirectWeight { Mis, Full };
 Rgb estimate_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
                     Sampler& sampler, Counters& counters, DirectWeight weighting);
+// estimate_direct without its shadow ray's test, for callers that trace shadow
+// rays in batches: false when there is no ray to trace (the estimate is 0);
+// otherwise *shadow is the ray and *value the estimate if it is unblocked.
+bool prepare_direct(const Scene& scene, const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
+                    Sampler& sampler, DirectWeight weighting, Ray* shadow, Rgb* value);
 
 // Render `spec` pixel by pixel: for each pixel and sample unit call
 // sample(x, y, index, counters) and add the value to out. Rows run in parallel

@@ -19,41 +19,38 @@
 // side) into medium b its throughput is scaled by (eta_a / eta_b)^2 (Veach
 // §5.2). Russian roulette looks at the throughput with that factor divided out,
 // so crossing water does not change which paths survive.
+//
+// Paths are traced in batches, a bounce at a time (path_batch.h); the same
+// algorithm one path at a time is path_reference.h, which tests compare with.
 #pragma once
 
+#include <memory>
+
 #include "integrators/common.h"
-#include "integrators/split.h"
+#include "integrators/path_batch.h"
 #include "scene.pb.h"
 
 namespace snell {
 
 class PathTracer final : public Renderer {
  public:
-  PathTracer(std::shared_ptr<const Scene> scene, const v1::Integrator& config);
+  PathTracer(std::shared_ptr<const Scene> scene, const v1::Integrator& config, const BatchOptions& batch = {});
+  ~PathTracer() override;
   void render(const TileSpec& spec, TileBuffer& out, v1::RenderStats& stats, int threads,
               const std::atomic<bool>* cancel) override;
   const v1::Integrator& config() const override { return config_; }
-
-  // One camera sample of pixel (x, y): exposed for tests.
-  Rgb sample_pixel(int x, int y, uint64_t index, uint64_t seed, Counters& counters) const;
+  const PathSettings& settings() const { return settings_; }
 
  private:
-  struct PathState {
-    Rgb beta;     // throughput, radiance scaling included
-    Rgb rr_beta;  // throughput without the eta^2 factors, for Russian roulette
-    uint32_t depth;  // segments traced so far
-  };
-  Rgb trace_camera_chain(Ray ray, PathState state, uint32_t budget, uint32_t slot, uint64_t sample_index,
-                         Sampler& sampler, Counters& counters) const;
-  Rgb split_at_first_bounce(const SurfaceHit& hit, Vec3 wo, const PathState& state, uint32_t budget, uint32_t slot,
-                            uint64_t sample_index, const Sampler& sampler, Counters& counters) const;
-  Rgb trace_from_bounce(SurfaceHit hit, Vec3 wo, PathState state, Sampler& sampler, Counters& counters) const;
-  Rgb environment_hit(Vec3 dir) const;
-  float eta_factor(float eta_ratio) const { return eta_scaling_ ? eta_ratio * eta_ratio : 1.0f; }
-
+  struct Batches;
   v1::Integrator config_;
-  uint32_t max_depth_, rr_depth_, split_;
-  bool eta_scaling_;
+  PathSettings settings_;
+  BatchOptions batch_;
+  KernelScene kernel_scene_;
+  std::unique_ptr<Batches> batches_;  // one per thread, made on first use
 };
+
+// The settings a validated Integrator config asks for.
+PathSettings path_settings(const v1::Integrator& config);
 
 }  // namespace snell

@@ -21,6 +21,7 @@ void accumulate_stats(v1::RenderStats& into, const v1::RenderStats& from) {
   into.set_photon_build_seconds(into.photon_build_seconds() + from.photon_build_seconds());
   into.set_gather_seconds(into.gather_seconds() + from.gather_seconds());
   into.set_photon_maps_built(into.photon_maps_built() + from.photon_maps_built());
+  into.set_path_state_bytes(std::max(into.path_state_bytes(), from.path_state_bytes()));
 }
 
 std::vector<Rect> image_tiles(int width, int height, int tile_size) {

@@ -15,6 +15,7 @@ class Conductor final : public Material {
  public:
   explicit Conductor(Rgb reflectance) : reflectance_(reflectance) {}
   std::string_view kind() const override { return "conductor"; }
+  MaterialParams params() const override { return {MaterialKind::Conductor, reflectance_}; }
   bool is_specular() const override { return true; }
   Rgb eval(Vec3, Vec3) const override { return {}; }
   float pdf(Vec3, Vec3) const override { return 0; }

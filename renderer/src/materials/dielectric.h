@@ -17,6 +17,7 @@ class Dielectric final : public Material {
  public:
   Dielectric(float interior_ior, float exterior_ior) : interior_(interior_ior), exterior_(exterior_ior) {}
   std::string_view kind() const override { return "dielectric"; }
+  MaterialParams params() const override { return {MaterialKind::Dielectric, Rgb(1), 0, interior_, exterior_}; }
   bool is_specular() const override { return true; }
   Rgb eval(Vec3, Vec3) const override { return {}; }
   float pdf(Vec3, Vec3) const override { return 0; }

@@ -15,11 +15,11 @@ class Diffuse final : public Material {
  public:
   explicit Diffuse(Rgb reflectance) : reflectance_(reflectance) {}
   std::string_view kind() const override { return "diffuse"; }
+  MaterialParams params() const override { return {MaterialKind::Diffuse, reflectance_}; }
   bool is_specular() const override { return false; }
   Rgb eval(Vec3 wo, Vec3 wi) const override;
   float pdf(Vec3 wo, Vec3 wi) const override;
   std::optional<BsdfSample> sample(Vec3 wo, float u_lobe, Vec2f u) const override;
-  Rgb reflectance() const { return reflectance_; }
 
  private:
   Rgb reflectance_;

@@ -47,10 +47,29 @@ struct SpecularBranch {
   float eta_ratio = 1;
 };
 
+// Every material kind and its parameters as plain data, for the path tracer's
+// vector kernels (integrators/path_kernels.h), which evaluate a whole batch of
+// hits on one kind at once.
+enum class MaterialKind : uint8_t {
+  Diffuse,
+  Conductor,
+  RoughConductor,
+  Dielectric,
+  Other,  // a material the kernels do not know: shaded by its scalar code
+};
+struct MaterialParams {
+  MaterialKind kind = MaterialKind::Other;
+  Rgb reflectance;           // diffuse albedo, or a conductor's reflectance at normal incidence
+  float alpha = 0;           // rough conductor: GGX alpha
+  float interior_ior = 1;    // dielectric: index behind the surface
+  float exterior_ior = 1;    // dielectric: index in front of it
+};
+
 class Material {
  public:
   virtual ~Material() = default;
   virtual std::string_view kind() const = 0;
+  virtual MaterialParams params() const { return {}; }
   // True for delta distributions (mirror, smooth dielectric): no eval, no NEE,
   // no photon storage.
   virtual bool is_specular() const = 0;

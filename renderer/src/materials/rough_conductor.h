@@ -17,6 +17,7 @@ class RoughConductor final : public Material {
  public:
   RoughConductor(Rgb reflectance, float alpha) : reflectance_(reflectance), alpha_(alpha) {}
   std::string_view kind() const override { return "rough_conductor"; }
+  MaterialParams params() const override { return {MaterialKind::RoughConductor, reflectance_, alpha_}; }
   bool is_specular() const override { return false; }
   Rgb eval(Vec3 wo, Vec3 wi) const override;
   float pdf(Vec3 wo, Vec3 wi) const override;

@@ -19,6 +19,10 @@ class Camera {
   int width() const { return width_; }
   int height() const { return height_; }
   Vec3 position() const { return position_; }
+  // The frame generate() uses, for vector code that repeats it.
+  Vec3 forward() const { return forward_; }
+  Vec3 right() const { return right_; }
+  Vec3 up() const { return up_; }
 
  private:
   Vec3 position_, forward_, right_, up_;  // right_ and up_ span half the image plane at distance 1

@@ -68,6 +68,10 @@ class LightSet {
   float pdf_environment(Vec3 wi, Vec3 side_normal) const;
   const Rgb* environment() const { return has_environment_ ? &environment_ : nullptr; }
   int area_light_of_shape(uint32_t shape) const;
+  // The probability that sample() picks area light `a` (pdf_area's factor).
+  float area_selection_probability(uint32_t a) const { return selection_probability(ref_of_area_[a]); }
+  const std::vector<LightRef>& refs() const { return refs_; }
+  const std::vector<PointLight>& point_lights() const { return points_; }
   const std::vector<AreaLight>& area_lights() const { return area_; }
 
   // Photon emission: a light chosen by power, a point and a direction on it.

@@ -74,10 +74,60 @@ SurfaceHit Scene::make_hit(GeometryType type, uint32_t prim, float u, float v, V
   return h;
 }
 
+SurfaceHit Scene::hit_along(const Ray& ray, GeometryType type, uint32_t prim, float t_embree) const {
+  const Vec3 o = ray.o, d = ray.d;
+  float u = 0, v = 0, t = t_embree;
+  switch (type) {
+    case GeometryType::Triangles: {
+      // Moller-Trumbore relative to the first vertex.
+      Vec3 p0, p1, p2;
+      triangle(prim, &p0, &p1, &p2);
+      const Vec3 e1 = p1 - p0, e2 = p2 - p0;
+      const Vec3 pv = cross(d, e2);
+      const float inv_det = 1.0f / dot(e1, pv);
+      const Vec3 tv = o - p0;
+      const Vec3 qv = cross(tv, e1);
+      u = dot(tv, pv) * inv_det;
+      v = dot(d, qv) * inv_det;
+      t = dot(e2, qv) * inv_det;
+      // A ray Embree hit but that lies in the triangle's plane: its centre, not a NaN.
+      if (!(std::isfinite(u) && std::isfinite(v))) u = v = 1.0f / 3.0f;
+      break;
+    }
+    case GeometryType::Quads: {
+      // The plane's crossing, in the parallelogram's coordinates.
+      const QuadData& q = quads_[prim];
+      t = dot(q.corner - o, q.normal) / dot(d, q.normal);
+      const Vec3 w = (o + d * t) - q.corner;
+      const Vec3 n = cross(q.edge_u, q.edge_v);
+      const float inv = 1.0f / dot(n, n);
+      u = dot(cross(w, q.edge_v), n) * inv;
+      v = dot(cross(q.edge_u, w), n) * inv;
+      if (!(std::isfinite(u) && std::isfinite(v))) u = v = 0.5f;
+      break;
+    }
+    case GeometryType::Spheres: {
+      // The crossing nearer Embree's; make_hit reprojects onto the sphere.
+      const SphereData& s = sphere_data_[prim];
+      const Vec3 f = o - s.center;
+      const float a = dot(d, d), b = dot(f, d);
+      // |f - (b/a) d|^2 instead of |f|^2 - b^2/a: no cancellation for distant origins.
+      const Vec3 g = f - d * (b / a);
+      const float disc = a * (s.radius * s.radius - dot(g, g));
+      const float root = std::sqrt(std::max(0.0f, disc));
+      const float q = b < 0 ? -b + root : -b - root;  // the crossing without cancellation
+      const float t0 = q / a, t1 = q != 0 ? (dot(f, f) - s.radius * s.radius) / q : t0;
+      t = std::fabs(t0 - t_embree) <= std::fabs(t1 - t_embree) ? t0 : t1;
+      break;
+    }
+  }
+  return make_hit(type, prim, u, v, o, d, t);
+}
+
 bool Scene::intersect(const Ray& ray, SurfaceHit* hit) const {
   RayHit raw;
   if (!bvh_->intersect(ray.o, ray.d, ray.t_far, &raw)) return false;
-  *hit = make_hit(raw.type, raw.prim, raw.u, raw.v, ray.o, ray.d, raw.t);
+  *hit = hit_along(ray, raw.type, raw.prim, raw.t);
   return true;
 }
 

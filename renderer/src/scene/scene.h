@@ -40,6 +40,15 @@ class Scene {
  public:
   bool intersect(const Ray& ray, SurfaceHit* hit) const;
   bool occluded(const Ray& ray) const { return bvh_->occluded(ray.o, ray.d, ray.t_far); }
+  // The BVH, for the batched queries of the path tracer.
+  const Bvh& bvh() const { return *bvh_; }
+  // The hit record of a ray that Embree found crossing primitive `prim`, with
+  // t, u and v recomputed here in plain float arithmetic (no FMA): Embree's own
+  // differ in their last bits between the ISAs it dispatches to and between
+  // its single-ray and packet kernels, and an image must not depend on the
+  // machine or on the packet a ray was traced in. `t_embree` only picks a
+  // sphere's near or far crossing.
+  SurfaceHit hit_along(const Ray& ray, GeometryType type, uint32_t prim, float t_embree) const;
 
   const Material& material_of(const SurfaceHit& hit) const { return *materials_[shapes_[hit.shape].material]; }
   const ShapeData& shape(uint32_t index) const { return shapes_[index]; }
@@ -59,6 +68,12 @@ class Scene {
   void triangle(uint32_t tri, Vec3* p0, Vec3* p1, Vec3* p2) const;
   const QuadData& quad(uint32_t q) const { return quads_[q]; }
   const SphereData& sphere(uint32_t s) const { return sphere_data_[s]; }
+  // The raw arrays, for vector code that gathers from them.
+  const float* triangle_vertices() const { return vertices_.data(); }
+  const uint32_t* triangle_indices() const { return indices_.data(); }
+  const float* vertex_normals() const { return normals_.data(); }
+  size_t shape_count() const { return shapes_.size(); }
+  const Material& material_of_shape(uint32_t shape) const { return *materials_[shapes_[shape].material]; }
   // A hit record for a point given by primitive and parameters, as a ray would produce it.
   SurfaceHit make_hit(GeometryType type, uint32_t prim, float u, float v, Vec3 ray_o, Vec3 ray_d, float t) const;
 

@@ -1,15 +1,12 @@
-// Rays distributed like the path tracer's, recorded for replay against the
-// bare BVH. The recorder follows the path tracer's algorithm (camera chain
-// through specular surfaces with the split budget shared at dielectrics, `split`
-// continuations at the first diffuse or glossy hit, one NEE shadow ray and one
-// BSDF ray per vertex, Russian roulette from rr_depth on) but computes no
-// radiance, so the recorded mix of primary, bounce and shadow rays, their
-// origins and directions, and their order match what the renderer traces.
+// The rays the path tracer really traces, recorded through its own batched
+// loop (the RayLog hook of integrators/ray_queue.h) in the order and in the
+// streams it hands them to Embree, for replay against the bare BVH.
 #pragma once
 
 #include <cstdint>
 #include <vector>
 
+#include "integrators/ray_queue.h"
 #include "scene/scene.h"
 
 namespace snell::bench {
@@ -19,20 +16,29 @@ struct RecordedRay {
   float t_far;
 };
 
+// One stream as the renderer passed it to Embree: rays [first, first + count)
+// of `intersect` or `occluded`.
+struct RecordedStream {
+  RayKind kind;
+  size_t first, count;
+};
+
 struct RecordedRays {
-  std::vector<RecordedRay> intersect;  // closest-hit rays, in path order
-  std::vector<RecordedRay> occluded;   // shadow rays, in path order
-  uint64_t primary = 0;                // of which camera rays
+  std::vector<RecordedRay> intersect;  // closest-hit rays, in trace order
+  std::vector<RecordedRay> occluded;   // shadow rays, in trace order
+  std::vector<RecordedStream> streams;
   uint64_t camera_paths = 0;
+  uint64_t rays = 0;  // as the renderer counted them
 };
 
 struct RecorderOptions {
-  uint32_t max_depth = 12, rr_depth = 5, split = 4;
-  uint32_t spp = 1;  // camera samples per pixel recorded
+  uint32_t spp = 1;  // camera samples per pixel recorded, over the whole image
   uint64_t seed = 0;
-  int pixel_stride = 1;  // record every n-th pixel of every row and column
+  int tile_size = 32;  // render_image's default
 };
 
-RecordedRays record_rays(const Scene& scene, const RecorderOptions& options);
+// Render the image with the path tracer, tile by tile on one thread, and record every ray.
+RecordedRays record_rays(const std::shared_ptr<const Scene>& scene, const v1::Integrator& config,
+                         const RecorderOptions& options);
 
 }  // namespace snell::bench

@@ -5,11 +5,14 @@
 //       default radius is 2% of it).
 //   snell-bench throughput SCENE [--threads T] [--spp N] [--repeats R] [--param k=v]...
 //       The path tracer's rays/s and paths/s (render_image, as the CLI runs it)
-//       and, in the same process and alternating with it, the raw single-ray
-//       Embree rate (Bvh::intersect / Bvh::occluded, thin wrappers of
-//       rtcIntersect1 / rtcOccluded1) on a BVH built the same way over the same
-//       primitives, replaying rays recorded with the path tracer's distribution
-//       (ray_recorder.h), on the same number of threads. Prints JSON.
+//       and, in the same process and alternating with it: the one-path-at-a-
+//       time reference loop on the same samples; the raw single-ray Embree
+//       rate (Bvh::intersect / Bvh::occluded, thin wrappers of rtcIntersect1 /
+//       rtcOccluded1) and the packet rate (Bvh::intersect_stream /
+//       occluded_stream, the calls the renderer makes) on a BVH built the same
+//       way over the same primitives, replaying the rays the renderer traced
+//       (recorded through its own loop, ray_recorder.h), on the same number of
+//       threads. Prints JSON.
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -25,6 +28,8 @@
 
 #include "embree/bvh.h"
 #include "integrators/common.h"
+#include "integrators/path.h"
+#include "integrators/path_reference.h"
 #include "ray_recorder.h"
 #include "scene/scene.h"
 #include "snell/render.h"
@@ -117,25 +122,88 @@ struct CeilingGeometry {
   }
 };
 
-// Replay rays on `threads` threads in chunks, as the renderer's rows are
-// spread; returns the wall time and the hits seen (so nothing is optimised away).
+// Replay single rays on `threads` threads in chunks; returns the CPU seconds
+// per thread and the hits seen (so nothing is optimised away).
 template <typename F>
-double replay(const std::vector<bench::RecordedRay>& rays, int threads, F&& trace, uint64_t* hits) {
+double replay_single(const std::vector<bench::RecordedRay>& rays, int threads, F&& trace, uint64_t* hits) {
   std::atomic<uint64_t> total{0};
-  const auto start = Clock::now();
   tbb::task_arena arena(threads);
-  arena.execute([&] {
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 4096), [&](const tbb::blocked_range<size_t>& r) {
-      ScopedFlushDenormals ftz;
-      uint64_t n = 0;
-      for (size_t i = r.begin(); i != r.end(); ++i) n += trace(rays[i]);
-      total += n;
+  const auto [wall, cpu] = timed([&] {
+    arena.execute([&] {
+      tbb::parallel_for(tbb::blocked_range<size_t>(0, rays.size(), 4096), [&](const tbb::blocked_range<size_t>& r) {
+        ScopedFlushDenormals ftz;
+        uint64_t n = 0;
+        for (size_t i = r.begin(); i != r.end(); ++i) n += trace(rays[i]);
+        total += n;
+      });
     });
   });
-  const double t = since(start);
   *hits = total;
-  return t;
+  return cpu / threads;
 }
+
+// The recorded streams as the renderer handed them to Embree, in the SoA
+// arrays Bvh::intersect_stream / occluded_stream read.
+struct PacketReplay {
+  struct Stream {
+    RayKind kind;
+    size_t n;
+    LaneArray<float> ox, oy, oz, dx, dy, dz, t_far;
+    RayStream view() {
+      return {ox.data(), oy.data(), oz.data(), dx.data(), dy.data(), dz.data(), t_far.data()};
+    }
+  };
+  std::vector<std::unique_ptr<Stream>> streams;
+  size_t longest = 0;
+
+  explicit PacketReplay(const bench::RecordedRays& rays) {
+    for (const bench::RecordedStream& r : rays.streams) {
+      auto s = std::make_unique<Stream>();
+      s->kind = r.kind;
+      s->n = r.count;
+      for (LaneArray<float>* a : {&s->ox, &s->oy, &s->oz, &s->dx, &s->dy, &s->dz, &s->t_far}) a->reset(r.count);
+      const auto& from = r.kind == RayKind::Closest ? rays.intersect : rays.occluded;
+      for (size_t i = 0; i < r.count; ++i) {
+        const bench::RecordedRay& ray = from[r.first + i];
+        s->ox[i] = ray.o.x, s->oy[i] = ray.o.y, s->oz[i] = ray.o.z;
+        s->dx[i] = ray.d.x, s->dy[i] = ray.d.y, s->dz[i] = ray.d.z;
+        s->t_far[i] = ray.t_far;
+      }
+      longest = std::max(longest, r.count);
+      streams.push_back(std::move(s));
+    }
+  }
+  // CPU seconds per thread for every stream of `kind`, streams spread over threads.
+  double run(const Bvh& bvh, RayKind kind, int threads, uint64_t* hits) {
+    std::atomic<uint64_t> total{0};
+    tbb::task_arena arena(threads);
+    const auto [wall, cpu] = timed([&] {
+      arena.execute([&] {
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, streams.size(), 16), [&](const tbb::blocked_range<size_t>& r) {
+          ScopedFlushDenormals ftz;
+          LaneArray<uint32_t> prim(longest);
+          LaneArray<uint8_t> type(longest), blocked(longest);
+          LaneArray<float> t(longest);
+          uint64_t n = 0;
+          for (size_t i = r.begin(); i != r.end(); ++i) {
+            Stream& s = *streams[i];
+            if (s.kind != kind) continue;
+            if (kind == RayKind::Closest) {
+              bvh.intersect_stream(s.view(), s.n, {prim.data(), type.data(), t.data()});
+              for (size_t k = 0; k < s.n; ++k) n += prim[k] != kNoHit;
+            } else {
+              bvh.occluded_stream(s.view(), s.n, blocked.data());
+              for (size_t k = 0; k < s.n; ++k) n += blocked[k];
+            }
+          }
+          total += n;
+        });
+      });
+    });
+    *hits = total;
+    return cpu / threads;
+  }
+};
 
 int info(const std::string& path) {
   Loaded l = load(path);
@@ -148,6 +216,9 @@ int info(const std::string& path) {
   return 0;
 }
 
+// Every rate is per CPU second of the process divided by its threads (the rate
+// on dedicated cores): the machine is shared, and wall time counts the time
+// other processes hold the cores.
 int throughput(const std::string& path, int threads, uint64_t spp, int repeats,
                const std::vector<std::pair<std::string, std::string>>& params) {
   Loaded l = load(path);
@@ -156,11 +227,9 @@ int throughput(const std::string& path, int threads, uint64_t spp, int repeats,
   const v1::PathParams& pt = renderer->config().pt();
 
   bench::RecorderOptions ro;
-  ro.max_depth = pt.max_depth();
-  ro.rr_depth = pt.rr_depth();
-  ro.split = pt.split();
   ro.seed = 12345;
-  const bench::RecordedRays rays = bench::record_rays(scene, ro);
+  const bench::RecordedRays rays = bench::record_rays(l.scene, renderer->config(), ro);
+  PacketReplay packets(rays);
 
   const CeilingGeometry geometry(scene);
   const Bvh bvh(*l.device, geometry.arrays());
@@ -175,73 +244,80 @@ int throughput(const std::string& path, int threads, uint64_t spp, int repeats,
     if (a != b || (a && std::fabs(h.t - rh.t) > 1e-4f * std::max(1.0f, h.t))) ++mismatches;
   }
 
-  std::vector<double> render_s, rays_per_s, paths_per_s, ceil_int_s, ceil_occ_s, ceil_rate;
-  std::vector<double> rays_per_cpu_s, paths_per_cpu_s, ceil_rate_cpu, ceil_int_cpu, ceil_occ_cpu;
-  uint64_t render_rays = 0, render_paths = 0, hits = 0;
+  std::vector<double> render_cpu, ref_cpu, ceil_int, ceil_occ, packet_int, packet_occ;
+  uint64_t render_rays = 0, render_paths = 0, ref_rays = 0, hits = 0, path_state_bytes = 0;
   const double n_int = double(rays.intersect.size()), n_occ = double(rays.occluded.size());
   ImageOptions options;
   options.samples = spp;
   options.threads = threads;
   options.seed = 1;
+  const ReferencePathTracer reference(scene, path_settings(renderer->config()));
+  const int w = image_width(scene), h = image_height(scene);
   for (int rep = 0; rep < repeats; ++rep) {
+    // The renderer as the CLI runs it. render_image(threads = 1) runs its tile
+    // loop in the caller's arena, which is the whole machine unless the caller
+    // is in a smaller one: this arena makes "1 thread" mean one thread.
     v1::RenderStats stats;
-    // render_image(threads = 1) runs its tile loop in the caller's arena, which is
-    // the whole machine unless the caller is in a smaller one: this arena makes
-    // "1 thread" mean one thread (snell render --threads 1 uses every core).
     tbb::task_arena arena(threads);
     const auto [wall, cpu] = timed([&] { arena.execute([&] { render_image(*renderer, options, stats); }); });
-    render_s.push_back(stats.seconds());
-    rays_per_s.push_back(double(stats.rays()) / stats.seconds());
-    paths_per_s.push_back(double(stats.camera_paths()) / stats.seconds());
-    rays_per_cpu_s.push_back(double(stats.rays()) / (cpu / threads));
-    paths_per_cpu_s.push_back(double(stats.camera_paths()) / (cpu / threads));
+    render_cpu.push_back(cpu / threads);
     render_rays = stats.rays();
     render_paths = stats.camera_paths();
+    path_state_bytes = stats.path_state_bytes();
 
-    uint64_t h1 = 0, h2 = 0;
-    double ti = 0, to = 0;
-    const auto [iw, ic] = timed([&] {
-      ti = replay(rays.intersect, threads, [&](const bench::RecordedRay& r) {
-        RayHit rh;
-        return bvh.intersect(r.o, r.d, r.t_far, &rh) ? 1 : 0;
-      }, &h1);
+    // The one-path-at-a-time reference loop on the same samples: what the
+    // renderer was before it was batched.
+    const auto [rwall, rcpu] = timed([&] {
+      TileBuffer image({0, 0, w, h});
+      Counters counters;
+      reference.render({{0, 0, w, h}, 0, uint32_t(spp), 1}, image, threads, counters);
+      ref_rays = counters.rays;
     });
-    const auto [ow, oc] = timed([&] {
-      to = replay(rays.occluded, threads, [&](const bench::RecordedRay& r) {
-        return bvh.occluded(r.o, r.d, r.t_far) ? 1 : 0;
-      }, &h2);
-    });
+    ref_cpu.push_back(rcpu / threads);
+
+    uint64_t h1 = 0, h2 = 0, h3 = 0, h4 = 0;
+    ceil_int.push_back(replay_single(rays.intersect, threads, [&](const bench::RecordedRay& r) {
+      RayHit rh;
+      return bvh.intersect(r.o, r.d, r.t_far, &rh) ? 1 : 0;
+    }, &h1));
+    ceil_occ.push_back(replay_single(rays.occluded, threads, [&](const bench::RecordedRay& r) {
+      return bvh.occluded(r.o, r.d, r.t_far) ? 1 : 0;
+    }, &h2));
+    packet_int.push_back(packets.run(bvh, RayKind::Closest, threads, &h3));
+    packet_occ.push_back(packets.run(bvh, RayKind::Shadow, threads, &h4));
     hits = h1 + h2;
-    ceil_int_s.push_back(ti);
-    ceil_occ_s.push_back(to);
-    ceil_int_cpu.push_back(ic / threads);
-    ceil_occ_cpu.push_back(oc / threads);
-    ceil_rate.push_back((n_int + n_occ) / (ti + to));
-    ceil_rate_cpu.push_back((n_int + n_occ) / ((ic + oc) / threads));
+    if (h3 != h1 || h4 != h2) ++mismatches;  // the packet calls must find what single rays find
   }
+  const double renderer_rate = double(render_rays) / median(render_cpu);
+  const double single_rate = (n_int + n_occ) / (median(ceil_int) + median(ceil_occ));
+  const double packet_rate = (n_int + n_occ) / (median(packet_int) + median(packet_occ));
   std::printf("{\n  \"scene\": \"%s\", \"threads\": %d, \"spp\": %llu, \"repeats\": %d,\n", path.c_str(), threads,
               (unsigned long long)spp, repeats);
   std::printf("  \"params\": {\"max_depth\": %u, \"rr_depth\": %u, \"split\": %u},\n", pt.max_depth(), pt.rr_depth(),
               pt.split());
-  std::printf("  \"renderer\": {\"seconds\": %s, \"rays\": %llu, \"camera_paths\": %llu, "
-              "\"rays_per_second\": %.6g, \"paths_per_second\": %.6g, \"rays_per_cpu_second\": %.6g, "
-              "\"paths_per_cpu_second\": %.6g, \"rays_per_path\": %.4f},\n",
-              json_list(render_s).c_str(), (unsigned long long)render_rays, (unsigned long long)render_paths,
-              median(rays_per_s), median(paths_per_s), median(rays_per_cpu_s), median(paths_per_cpu_s),
-              double(render_rays) / double(render_paths));
-  std::printf("  \"recorded\": {\"intersect\": %.0f, \"occluded\": %.0f, \"primary\": %llu, \"camera_paths\": %llu, "
+  std::printf("  \"renderer\": {\"cpu_seconds\": %s, \"rays\": %llu, \"camera_paths\": %llu, "
+              "\"rays_per_cpu_second\": %.6g, \"paths_per_cpu_second\": %.6g, \"rays_per_path\": %.4f, "
+              "\"path_state_bytes\": %llu, \"packet_width\": %d},\n",
+              json_list(render_cpu).c_str(), (unsigned long long)render_rays, (unsigned long long)render_paths,
+              renderer_rate, double(render_paths) / median(render_cpu), double(render_rays) / double(render_paths),
+              (unsigned long long)path_state_bytes, scene.bvh().packet_width());
+  std::printf("  \"reference_loop\": {\"cpu_seconds\": %s, \"rays\": %llu, \"rays_per_cpu_second\": %.6g},\n",
+              json_list(ref_cpu).c_str(), (unsigned long long)ref_rays, double(ref_rays) / median(ref_cpu));
+  std::printf("  \"recorded\": {\"intersect\": %.0f, \"occluded\": %.0f, \"streams\": %zu, \"camera_paths\": %llu, "
               "\"rays_per_path\": %.4f, \"bvh_check\": {\"checked\": %llu, \"mismatches\": %llu}, \"hits\": %llu},\n",
-              n_int, n_occ, (unsigned long long)rays.primary, (unsigned long long)rays.camera_paths,
+              n_int, n_occ, rays.streams.size(), (unsigned long long)rays.camera_paths,
               (n_int + n_occ) / double(rays.camera_paths), (unsigned long long)checked,
               (unsigned long long)mismatches, (unsigned long long)hits);
-  std::printf("  \"ceiling\": {\"intersect_rays_per_second\": %.6g, \"occluded_rays_per_second\": %.6g, "
-              "\"rays_per_second\": %.6g, \"rays_per_cpu_second\": %.6g, \"intersect_rays_per_cpu_second\": %.6g, "
-              "\"occluded_rays_per_cpu_second\": %.6g, \"intersect_seconds\": %s, \"occluded_seconds\": %s},\n",
-              n_int / median(ceil_int_s), n_occ / median(ceil_occ_s), median(ceil_rate), median(ceil_rate_cpu),
-              n_int / median(ceil_int_cpu), n_occ / std::max(median(ceil_occ_cpu), 1e-9),
-              json_list(ceil_int_s).c_str(), json_list(ceil_occ_s).c_str());
-  std::printf("  \"fraction_of_ceiling\": %.4f, \"fraction_of_ceiling_cpu\": %.4f\n}\n",
-              median(rays_per_s) / median(ceil_rate), median(rays_per_cpu_s) / median(ceil_rate_cpu));
+  std::printf("  \"ceiling\": {\"rays_per_cpu_second\": %.6g, \"intersect_rays_per_cpu_second\": %.6g, "
+              "\"occluded_rays_per_cpu_second\": %.6g, \"intersect_cpu_seconds\": %s, \"occluded_cpu_seconds\": %s},\n",
+              single_rate, n_int / median(ceil_int), n_occ / std::max(median(ceil_occ), 1e-9),
+              json_list(ceil_int).c_str(), json_list(ceil_occ).c_str());
+  std::printf("  \"packet_ceiling\": {\"rays_per_cpu_second\": %.6g, \"intersect_rays_per_cpu_second\": %.6g, "
+              "\"occluded_rays_per_cpu_second\": %.6g},\n",
+              packet_rate, n_int / median(packet_int), n_occ / std::max(median(packet_occ), 1e-9));
+  std::printf("  \"fraction_of_ceiling\": %.4f, \"fraction_of_packet_ceiling\": %.4f, "
+              "\"speedup_over_reference_loop\": %.4f\n}\n",
+              renderer_rate / single_rate, renderer_rate / packet_rate, median(ref_cpu) / median(render_cpu));
   return 0;
 }
 

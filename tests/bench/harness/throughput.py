@@ -2,11 +2,13 @@
 and peak memory against triangle count.
 
 - snell-bench throughput renders with the path tracer and, alternating with it in
-  the same process, replays rays recorded with the renderer's distribution
+  the same process, replays the rays it traced (recorded through its own loop)
   through Bvh::intersect / Bvh::occluded (thin wrappers of rtcIntersect1 /
-  rtcOccluded1) on the same threads; the figure is the ratio of the two rates.
-  Rates are per CPU second of the process times its threads (the rate on
-  dedicated cores); the wall-clock ratio is kept beside it (fraction_wall).
+  rtcOccluded1: the single-ray ceiling) and through Bvh::intersect_stream /
+  occluded_stream in the renderer's own streams (the packet ceiling), on the
+  same threads, and runs the one-path-at-a-time reference loop on the same
+  samples; the figures are ratios of the rates. Rates are per CPU second of the
+  process over its threads (the rate on dedicated cores: the machine is shared).
 - PM: photons traced per second of photon-map build (wall), camera-path lookups
   per second of gather (per thread: gather_seconds sums the tiles' times), and
   the photon map's bytes.
@@ -91,20 +93,27 @@ def renderer_vs_ceiling(env: Env, scenes: dict[str, Path]) -> list[dict]:
                 "renderer_mrays_s": d["renderer"]["rays_per_cpu_second"] / 1e6,
                 "renderer_mpaths_s": d["renderer"]["paths_per_cpu_second"] / 1e6,
                 "ceiling_mrays_s": d["ceiling"]["rays_per_cpu_second"] / 1e6,
-                "renderer_mrays_wall_s": d["renderer"]["rays_per_second"] / 1e6,
-                "ceiling_mrays_wall_s": d["ceiling"]["rays_per_second"] / 1e6,
                 "ceiling_intersect_mrays_s": d["ceiling"]["intersect_rays_per_cpu_second"] / 1e6,
                 "ceiling_occluded_mrays_s": d["ceiling"]["occluded_rays_per_cpu_second"] / 1e6,
-                "fraction": d["fraction_of_ceiling_cpu"],
-                "fraction_wall": d["fraction_of_ceiling"],
+                "packet_ceiling_mrays_s": d["packet_ceiling"]["rays_per_cpu_second"] / 1e6,
+                "packet_intersect_mrays_s": d["packet_ceiling"]["intersect_rays_per_cpu_second"] / 1e6,
+                "packet_occluded_mrays_s": d["packet_ceiling"]["occluded_rays_per_cpu_second"] / 1e6,
+                "fraction": d["fraction_of_ceiling"],
+                "fraction_packet": d["fraction_of_packet_ceiling"],
+                "reference_loop_mrays_s": d["reference_loop"]["rays_per_cpu_second"] / 1e6,
+                "speedup_over_reference_loop": d["speedup_over_reference_loop"],
                 "rays_per_path_renderer": d["renderer"]["rays_per_path"],
                 "rays_per_path_recorded": d["recorded"]["rays_per_path"],
                 "shadow_share": d["recorded"]["occluded"] / (d["recorded"]["intersect"] + d["recorded"]["occluded"]),
                 "bvh_mismatches": d["recorded"]["bvh_check"]["mismatches"],
+                "path_state_kb": d["renderer"]["path_state_bytes"] / 1024,
+                "packet_width": d["renderer"]["packet_width"],
             })
             r = rows[-1]
-            env.say(f"  {name} {threads}T: renderer {r['renderer_mrays_s']:.2f} Mrays/s, ceiling "
-                    f"{r['ceiling_mrays_s']:.2f} -> {100 * r['fraction']:.0f}%, {r['renderer_mpaths_s']:.3f} Mpaths/s")
+            env.say(f"  {name} {threads}T: renderer {r['renderer_mrays_s']:.2f} Mrays/s, single-ray ceiling "
+                    f"{r['ceiling_mrays_s']:.2f} -> {r['fraction']:.2f}x, packet ceiling {r['packet_ceiling_mrays_s']:.2f}"
+                    f" -> {r['fraction_packet']:.2f}x, {r['renderer_mpaths_s']:.3f} Mpaths/s, "
+                    f"{r['speedup_over_reference_loop']:.2f}x the one-path loop")
     for t1 in [r for r in rows if r["threads"] == 1]:
         t2 = next(r for r in rows if r["scene"] == t1["scene"] and r["threads"] == 2)
         t1["scaling_2_over_1"] = t2["scaling_2_over_1"] = t2["renderer_mrays_s"] / t1["renderer_mrays_s"]

@@ -1,0 +1,126 @@
+// The path tracer's batched loop: one thread advances a batch of paths a
+// bounce at a time, so that Embree sees packets and shading runs over arrays.
+//
+// Each iteration of PathBatch::run
+//   1. admits new camera samples into free lanes and generates their rays;
+//   2. intersects every lane's ray (RayQueue: sorted, in packets);
+//   3. resolves the hits: emission (MIS-weighted after a BSDF sample), Russian
+//      roulette, the camera segment's specular branches and, at its first
+//      diffuse or glossy hit, the split into `split` lanes of their own;
+//   4. shades the lanes at a diffuse or glossy vertex, grouped by material
+//      kind: a light sample for next-event estimation and a BSDF sample for
+//      the next ray (path_lanes.h);
+//   5. traces the shadow rays as one batch and adds the unblocked ones;
+//   6. compacts finished lanes away and hands finished samples to the film in
+//      the order they were admitted.
+//
+// Memory is fixed when the batch is made: `lanes` path states, and rings of
+// sample records and of per-ray radiance slots; nothing grows with the image.
+//
+// Determinism: a lane's arithmetic depends only on its own path, never on its
+// neighbours, and each camera sample keeps one radiance slot per first-bounce
+// ray (`split` of them). A lane adds only to the slot it owns, and a slot's
+// owner passes it on only to its own continuation, so every slot is summed in
+// path order. A finished sample sums its slots in slot order, and samples
+// reach the film in admission order, which per pixel is sample-index order.
+// So an image does not depend on the batch size, the tile size, the thread
+// count or on which rays shared a packet.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+
+#include "core/lanes.h"
+#include "integrators/common.h"
+#include "integrators/kernel_scene.h"
+#include "integrators/path_kernels.h"
+#include "integrators/path_lanes.h"
+#include "integrators/ray_queue.h"
+
+namespace snell {
+
+// What the path tracer's parameters say (path.h documents them).
+struct PathSettings {
+  uint32_t max_depth = 12, rr_depth = 8, split = 4;
+  bool eta_scaling = true;
+};
+
+// Russian roulette never keeps a path for sure: with albedo near 1 the
+// expected path length is then bounded (1 / (1 - 0.95) = 20 bounces past rr_depth).
+inline constexpr float kMaxSurvival = 0.95f;
+
+struct BatchOptions {
+  // Paths in flight per thread (rounded up to a multiple of 16 and to at least
+  // `split`). The default is the measured best on the example scenes
+  // (path_batch.cpp).
+  uint32_t lanes = 1024;
+  RayLog* log = nullptr;  // sees every ray stream before Embree does (benchmarks)
+};
+
+// The pixel samples a batch renders: every pixel of rect, sample indices
+// [first, first + count), pixels row by row and each pixel's samples in order.
+struct BatchWork {
+  Rect rect;
+  uint64_t first = 0;
+  uint32_t count = 1;
+  uint64_t seed = 0;
+};
+
+class PathBatch {
+ public:
+  // `kernel_scene` is the scene's flat view, shared by the batches of every thread.
+  PathBatch(const Scene& scene, const KernelScene& kernel_scene, const PathSettings& settings,
+            const BatchOptions& options);
+  ~PathBatch();
+  PathBatch(const PathBatch&) = delete;
+  PathBatch& operator=(const PathBatch&) = delete;
+
+  // Render `work` into out (which covers work.rect). Returns early, leaving out
+  // partial, when *cancel becomes true.
+  void run(const BatchWork& work, TileBuffer& out, const std::atomic<bool>* cancel, Counters& counters);
+  // The batch's fixed memory: path states, ray queues and sample rings.
+  size_t bytes() const;
+  uint32_t lanes() const { return capacity_; }
+
+ private:
+  struct Rings;
+  bool admit(const BatchWork& work);
+  void trace_closest();
+  void resolve_hits();
+  void chain_hit(uint32_t lane);
+  void expand_at_first_bounce(uint32_t lane);
+  void specular_branches(uint32_t lane);
+  void shade();
+  void shade_scalar(uint32_t lane);
+  void trace_shadows();
+  void compact();
+  void retire(TileBuffer& out);
+  uint32_t new_lane_like(uint32_t lane);
+  void finish(uint32_t lane);
+  void finish_slots(uint32_t record, uint32_t slots);
+  void deposit(uint32_t lane);
+
+  const Scene& scene_;
+  const KernelScene& kscene_;
+  const PathSettings settings_;
+  RayLog* log_;
+  uint32_t capacity_;
+  PathLanes lanes_;
+  RayQueue closest_, shadow_;
+  std::unique_ptr<Rings> rings_;
+  LaneArray<uint32_t> shade_list_;
+  LaneArray<uint32_t> bounce_list_, diffuse_list_, specular_list_, ended_;
+  LaneArray<uint8_t> dead_;
+  uint32_t active_ = 0;     // lanes [0, active_) hold paths
+  uint32_t reserved_ = 0;   // first-bounce rays the live lanes stand for; never above capacity_
+  uint32_t shading_ = 0;    // entries of shade_list_
+  // Where admission stands in the work.
+  int cursor_x_ = 0, cursor_y_ = 0;
+  uint64_t cursor_i_ = 0;
+  bool cursor_done_ = false;
+  Counters* counters_ = nullptr;
+  uint64_t seed_ = 0;
+};
+
+}  // namespace snell

@@ -1,0 +1,90 @@
+// The rays one bounce of a batch of paths traces, sorted so that Embree's
+// packet queries pay, and the hook that records them for the benchmark.
+//
+// Sorting: rays are ordered by the octant of their direction, then by the cell
+// of their origin along a Morton curve over the scene's bounding box (16 cells
+// per axis), with a two-pass radix sort of the 15-bit keys. Neighbours in a
+// packet then mostly share a direction octant and a region of space, which is
+// what Embree's coherent packet traversal needs (embree/bvh.cpp has the
+// measured rates). The order only decides which rays share a packet: each
+// ray's hit is recomputed from its primitive (Scene::hit_along), so the image
+// does not depend on it.
+#pragma once
+
+#include <cstdint>
+
+#include "core/lanes.h"
+#include "embree/bvh.h"
+#include "integrators/path_kernels.h"
+
+namespace snell {
+
+enum class RayKind : uint8_t { Closest, Shadow };
+
+// Sees every stream of rays in the order it goes to Embree (tests/bench
+// records them to replay through Embree alone).
+class RayLog {
+ public:
+  virtual ~RayLog() = default;
+  virtual void record(RayKind kind, const RayStream& rays, size_t n) = 0;
+};
+
+class RayQueue {
+ public:
+  RayQueue(size_t capacity, Vec3 scene_center, float scene_radius);
+
+  void clear() { n_ = 0; }
+  size_t size() const { return n_; }
+  // Append a ray on behalf of `owner` (a lane); entries keep the push order.
+  void push(uint32_t owner, Vec3 o, Vec3 d, float t_far) {
+    const size_t i = n_++;
+    owner_[i] = owner;
+    ox_[i] = o.x;
+    oy_[i] = o.y;
+    oz_[i] = o.z;
+    dx_[i] = d.x;
+    dy_[i] = d.y;
+    dz_[i] = d.z;
+    t_far_[i] = t_far;
+  }
+  uint32_t owner(size_t entry) const { return owner_[entry]; }
+  // The arrays behind push, for kernels that append whole vectors (which may
+  // write a vector past the new end: the arrays have that padding).
+  ShadowSink sink() {
+    return {owner_.data(), ox_.data(), oy_.data(), oz_.data(), dx_.data(), dy_.data(), dz_.data(), t_far_.data(), n_};
+  }
+  void set_size(size_t n) { n_ = n; }
+
+  // Closest hits of every entry: prim(entry) is kNoHit for a miss.
+  void intersect(const Bvh& bvh, RayLog* log);
+  uint32_t prim(size_t entry) const { return prim_[entry]; }
+  GeometryType type(size_t entry) const { return GeometryType(type_[entry]); }
+  float t(size_t entry) const { return t_hit_[entry]; }
+  // Whether each entry is blocked.
+  void occluded(const Bvh& bvh, RayLog* log);
+  bool blocked(size_t entry) const { return blocked_[entry] != 0; }
+
+  size_t bytes() const;
+
+ private:
+  // Fill the sorted stream (and order_) from the entries.
+  void sort();
+  RayStream sorted_stream();
+
+  size_t n_ = 0;
+  Vec3 lo_;
+  float cells_per_unit_ = 1;
+  LaneArray<uint32_t> owner_;
+  LaneArray<float> ox_, oy_, oz_, dx_, dy_, dz_, t_far_;  // entries, push order
+  LaneArray<uint16_t> key_, key_tmp_;
+  LaneArray<uint32_t> order_, order_tmp_;                 // sorted position -> entry
+  LaneArray<float> sx_, sy_, sz_, sdx_, sdy_, sdz_, st_;  // the sorted stream
+  LaneArray<uint32_t> sprim_;
+  LaneArray<uint8_t> stype_, sblocked_;
+  LaneArray<float> st_hit_;
+  LaneArray<uint32_t> prim_;  // results, push order
+  LaneArray<uint8_t> type_, blocked_;
+  LaneArray<float> t_hit_;
+};
+
+}  // namespace snell
