@@ -331,7 +331,7 @@ inline VU High32(const Wide& w) {
 // The sampler of a vector of lanes, each Sampler::resume(key, index, dim).
 class LaneSampler {
  public:
-  LaneSampler(const Wide& key, const Wide& index, VU dim) : key_(key), index_(index), dim_(dim) {
+  HWY_INLINE LaneSampler(const Wide& key, const Wide& index, VU dim) : key_(key), index_(index), dim_(dim) {
     index_lo_ = Low32(index_);
     const VU index_hi = High32(index_);
     // Indices beyond 2^32 fold their high bits into the shuffle; mix64(0) = 0.
@@ -341,7 +341,7 @@ class LaneSampler {
   }
   VU dim() const { return dim_; }
 
-  VF Next1D() {
+  HWY_INLINE VF Next1D() {
     const DU d;
     const MF sobol = hn::RebindMask(DF(), hn::Lt(dim_, hn::Set(d, kSobolDimensions)));
     VF value = hn::Zero(DF());
@@ -354,7 +354,7 @@ class LaneSampler {
     dim_ = hn::Add(dim_, hn::Set(d, 1u));
     return value;
   }
-  void Next2D(VF* x, VF* y) {
+  HWY_INLINE void Next2D(VF* x, VF* y) {
     const DU d;
     const MF sobol = hn::RebindMask(DF(), hn::Lt(dim_, hn::Set(d, kSobolDimensions)));
     *x = *y = hn::Zero(DF());

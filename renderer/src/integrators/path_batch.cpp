@@ -143,16 +143,9 @@ bool PathBatch::admit(const BatchWork& work) {
 // --- 2. Closest hits -------------------------------------------------------------
 
 void PathBatch::trace_closest() {
-  closest_.clear();
-  for (uint32_t lane = 0; lane < active_; ++lane) closest_.push(lane, lanes_.o.get(lane), lanes_.d.get(lane), kInf);
-  closest_.intersect(scene_.bvh(), log_);
+  closest_.intersect_dense(scene_.bvh(), log_, lanes_.o, lanes_.d, active_, lanes_.prim.data(), lanes_.type.data(),
+                           lanes_.t_hit.data());
   counters_->rays += active_;
-  for (uint32_t e = 0; e < active_; ++e) {
-    const uint32_t lane = closest_.owner(e);
-    lanes_.prim[lane] = closest_.prim(e);
-    lanes_.type[lane] = uint8_t(closest_.type(e));
-    lanes_.t_hit[lane] = closest_.t(e);
-  }
 }
 
 // --- 3. Hits ---------------------------------------------------------------------
@@ -380,7 +373,7 @@ void PathBatch::compact() {
     finish(lane);
     const uint32_t last = --active_;
     if (lane != last) {
-      lanes_.copy(lane, last);
+      lanes_.move(lane, last);
       dead_[lane] = dead_[last];
     }
   }

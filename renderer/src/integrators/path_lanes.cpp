@@ -3,13 +3,21 @@
 namespace snell {
 namespace {
 
-// Every array of the state, once: reset, bytes and copy all walk this list.
+// Every array of the state, once: reset, bytes, copy and move walk these lists.
+// The arrays a path carries from one iteration to the next:
+template <typename L, typename F>
+void for_each_lasting(L& l, F&& f) {
+  f(l.key), f(l.index), f(l.dim), f(l.record), f(l.slot), f(l.slots), f(l.chain), f(l.depth), f(l.px), f(l.py);
+  for (auto* c : {&l.beta, &l.rr, &l.acc}) f(c->r), f(c->g), f(c->b);
+  for (auto* v : {&l.o, &l.d, &l.prev_p, &l.side}) f(v->x), f(v->y), f(v->z);
+  f(l.bsdf_pdf), f(l.delta);
+}
+// and those of the current hit, rewritten every iteration:
 template <typename L, typename F>
 void for_each_array(L& l, F&& f) {
-  f(l.key), f(l.index), f(l.dim), f(l.record), f(l.slot), f(l.slots), f(l.chain), f(l.depth), f(l.px), f(l.py);
-  for (auto* c : {&l.beta, &l.rr, &l.acc, &l.nee}) f(c->r), f(c->g), f(c->b);
-  for (auto* v : {&l.o, &l.d, &l.p, &l.p_error, &l.ng, &l.ns, &l.prev_p, &l.side}) f(v->x), f(v->y), f(v->z);
-  f(l.prim), f(l.type), f(l.t_hit), f(l.shape), f(l.bsdf_pdf), f(l.delta);
+  for_each_lasting(l, f);
+  for (auto* v : {&l.p, &l.p_error, &l.ng, &l.ns}) f(v->x), f(v->y), f(v->z);
+  f(l.nee.r), f(l.nee.g), f(l.nee.b), f(l.prim), f(l.type), f(l.t_hit), f(l.shape);
 }
 
 }  // namespace
@@ -26,6 +34,10 @@ size_t PathLanes::bytes() const {
 
 void PathLanes::copy(uint32_t to, uint32_t from) {
   for_each_array(*this, [to, from](auto& a) { a[to] = a[from]; });
+}
+
+void PathLanes::move(uint32_t to, uint32_t from) {
+  for_each_lasting(*this, [to, from](auto& a) { a[to] = a[from]; });
 }
 
 }  // namespace snell

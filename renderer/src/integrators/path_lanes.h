@@ -40,6 +40,9 @@ struct PathLanes {
   size_t bytes() const;
   // Lane `to` becomes a copy of lane `from`.
   void copy(uint32_t to, uint32_t from);
+  // The same for the fields that outlive an iteration (not the last hit and
+  // its light sample, which the next one recomputes): compaction's move.
+  void move(uint32_t to, uint32_t from);
 
   Sampler sampler(uint32_t i) const { return Sampler::resume(key[i], index[i], dim[i]); }
   void set_sampler(uint32_t i, const Sampler& s) {

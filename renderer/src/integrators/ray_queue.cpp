@@ -5,21 +5,18 @@
 namespace snell {
 namespace {
 
-constexpr int kCellBits = 4;  // per axis: 16 x 16 x 16 origin cells
+constexpr int kCellBits = 2;  // per axis: 4 x 4 x 4 origin cells
 constexpr uint32_t kCells = 1u << kCellBits;
+constexpr uint32_t kKeys = 8u << (3 * kCellBits);  // direction octant x origin cell
 
-// Interleave the low 4 bits of x, y and z (Morton order).
-uint32_t morton3(uint32_t x, uint32_t y, uint32_t z) {
-  uint32_t m = 0;
-  for (int b = 0; b < kCellBits; ++b)
-    m |= (((x >> b) & 1u) << (3 * b)) | (((y >> b) & 1u) << (3 * b + 1)) | (((z >> b) & 1u) << (3 * b + 2));
-  return m;
-}
+// The 2 bits of a cell index spread to every third bit (Morton order).
+constexpr uint32_t kSpread[4] = {0b000000, 0b000001, 0b001000, 0b001001};
 
+// Branch-free: cells are looked up for every ray of every bounce, and the
+// comparisons of a clamp would mispredict. NaN falls into cell 0.
 uint32_t cell(float v, float lo, float scale) {
-  const float c = (v - lo) * scale;
-  // NaN and out-of-box origins fall into the border cells.
-  return c >= float(kCells - 1) ? kCells - 1 : (c > 0 ? uint32_t(c) : 0u);
+  const float c = std::min(float(kCells - 1), std::max(0.0f, (v - lo) * scale));
+  return uint32_t(c);
 }
 
 }  // namespace
@@ -33,10 +30,9 @@ RayQueue::RayQueue(size_t capacity, Vec3 scene_center, float scene_radius) {
   for (LaneArray<float>* a : {&ox_, &oy_, &oz_, &dx_, &dy_, &dz_, &t_far_, &sx_, &sy_, &sz_, &sdx_, &sdy_, &sdz_, &st_,
                               &st_hit_, &t_hit_})
     a->reset(capacity);
-  for (LaneArray<uint32_t>* a : {&owner_, &order_, &order_tmp_, &sprim_, &prim_}) a->reset(capacity);
+  for (LaneArray<uint32_t>* a : {&owner_, &order_, &sprim_, &prim_}) a->reset(capacity);
   for (LaneArray<uint8_t>* a : {&stype_, &sblocked_, &type_, &blocked_}) a->reset(capacity);
   key_.reset(capacity);
-  key_tmp_.reset(capacity);
 }
 
 size_t RayQueue::bytes() const {
@@ -44,46 +40,34 @@ size_t RayQueue::bytes() const {
   for (const LaneArray<float>* a : {&ox_, &oy_, &oz_, &dx_, &dy_, &dz_, &t_far_, &sx_, &sy_, &sz_, &sdx_, &sdy_, &sdz_,
                                     &st_, &st_hit_, &t_hit_})
     b += a->bytes();
-  for (const LaneArray<uint32_t>* a : {&owner_, &order_, &order_tmp_, &sprim_, &prim_}) b += a->bytes();
+  for (const LaneArray<uint32_t>* a : {&owner_, &order_, &sprim_, &prim_}) b += a->bytes();
   for (const LaneArray<uint8_t>* a : {&stype_, &sblocked_, &type_, &blocked_}) b += a->bytes();
-  return b + key_.bytes() + key_tmp_.bytes();
+  return b + key_.bytes();
 }
 
-void RayQueue::sort() {
-  for (size_t i = 0; i < n_; ++i) {
-    const uint32_t octant = (dx_[i] < 0 ? 1u : 0u) | (dy_[i] < 0 ? 2u : 0u) | (dz_[i] < 0 ? 4u : 0u);
-    const uint32_t m = morton3(cell(ox_[i], lo_.x, cells_per_unit_), cell(oy_[i], lo_.y, cells_per_unit_),
-                               cell(oz_[i], lo_.z, cells_per_unit_));
-    key_[i] = uint16_t((octant << (3 * kCellBits)) | m);
-    order_[i] = uint32_t(i);
+void RayQueue::sort(const Source& r, size_t n) {
+  uint32_t count[kKeys + 1] = {};
+  for (size_t i = 0; i < n; ++i) {
+    const uint32_t octant = uint32_t(r.dx[i] < 0) | uint32_t(r.dy[i] < 0) << 1 | uint32_t(r.dz[i] < 0) << 2;
+    const uint32_t m = kSpread[cell(r.ox[i], lo_.x, cells_per_unit_)] |
+                       kSpread[cell(r.oy[i], lo_.y, cells_per_unit_)] << 1 |
+                       kSpread[cell(r.oz[i], lo_.z, cells_per_unit_)] << 2;
+    const uint32_t key = octant << (3 * kCellBits) | m;
+    key_[i] = uint16_t(key);
+    ++count[key + 1];
   }
-  // Two stable counting passes over 8-bit digits.
-  uint16_t* keys = key_.data();
-  uint16_t* keys_out = key_tmp_.data();
-  uint32_t* order = order_.data();
-  uint32_t* order_out = order_tmp_.data();
-  for (int shift = 0; shift < 16; shift += 8) {
-    uint32_t count[257] = {};
-    for (size_t i = 0; i < n_; ++i) ++count[((keys[i] >> shift) & 0xFF) + 1];
-    for (int d = 0; d < 256; ++d) count[d + 1] += count[d];
-    for (size_t i = 0; i < n_; ++i) {
-      const uint32_t at = count[(keys[i] >> shift) & 0xFF]++;
-      keys_out[at] = keys[i];
-      order_out[at] = order[i];
-    }
-    std::swap(keys, keys_out);
-    std::swap(order, order_out);
-  }
-  // After two passes the sorted order is back in order_.
-  for (size_t j = 0; j < n_; ++j) {
+  for (uint32_t k = 0; k < kKeys; ++k) count[k + 1] += count[k];
+  // One stable counting pass, then the stream in that order.
+  for (size_t i = 0; i < n; ++i) order_[count[key_[i]]++] = uint32_t(i);
+  for (size_t j = 0; j < n; ++j) {
     const uint32_t e = order_[j];
-    sx_[j] = ox_[e];
-    sy_[j] = oy_[e];
-    sz_[j] = oz_[e];
-    sdx_[j] = dx_[e];
-    sdy_[j] = dy_[e];
-    sdz_[j] = dz_[e];
-    st_[j] = t_far_[e];
+    sx_[j] = r.ox[e];
+    sy_[j] = r.oy[e];
+    sz_[j] = r.oz[e];
+    sdx_[j] = r.dx[e];
+    sdy_[j] = r.dy[e];
+    sdz_[j] = r.dz[e];
+    st_[j] = r.t_far ? r.t_far[e] : kInf;
   }
 }
 
@@ -93,7 +77,7 @@ RayStream RayQueue::sorted_stream() {
 
 void RayQueue::intersect(const Bvh& bvh, RayLog* log) {
   if (n_ == 0) return;
-  sort();
+  sort(entries(), n_);
   const RayStream s = sorted_stream();
   if (log) log->record(RayKind::Closest, s, n_);
   bvh.intersect_stream(s, n_, {sprim_.data(), stype_.data(), st_hit_.data()});
@@ -107,11 +91,30 @@ void RayQueue::intersect(const Bvh& bvh, RayLog* log) {
 
 void RayQueue::occluded(const Bvh& bvh, RayLog* log) {
   if (n_ == 0) return;
-  sort();
+  sort(entries(), n_);
   const RayStream s = sorted_stream();
   if (log) log->record(RayKind::Shadow, s, n_);
   bvh.occluded_stream(s, n_, sblocked_.data());
   for (size_t j = 0; j < n_; ++j) blocked_[order_[j]] = sblocked_[j];
+}
+
+}  // namespace snell
+
+namespace snell {
+
+void RayQueue::intersect_dense(const Bvh& bvh, RayLog* log, const Vec3Lanes& o, const Vec3Lanes& d, size_t n,
+                               uint32_t* prim, uint32_t* type, float* t) {
+  if (n == 0) return;
+  sort({o.x.data(), o.y.data(), o.z.data(), d.x.data(), d.y.data(), d.z.data(), nullptr}, n);
+  const RayStream s = sorted_stream();
+  if (log) log->record(RayKind::Closest, s, n);
+  bvh.intersect_stream(s, n, {sprim_.data(), stype_.data(), st_hit_.data()});
+  for (size_t j = 0; j < n; ++j) {
+    const uint32_t lane = order_[j];
+    prim[lane] = sprim_[j];
+    type[lane] = stype_[j];
+    t[lane] = st_hit_[j];
+  }
 }
 
 }  // namespace snell

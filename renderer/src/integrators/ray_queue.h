@@ -2,11 +2,13 @@
 // packet queries pay, and the hook that records them for the benchmark.
 //
 // Sorting: rays are ordered by the octant of their direction, then by the cell
-// of their origin along a Morton curve over the scene's bounding box (16 cells
-// per axis), with a two-pass radix sort of the 15-bit keys. Neighbours in a
-// packet then mostly share a direction octant and a region of space, which is
-// what Embree's coherent packet traversal needs (embree/bvh.cpp has the
-// measured rates). The order only decides which rays share a packet: each
+// of their origin along a Morton curve over the scene's bounding box, with one
+// counting pass over the keys. Neighbours in a packet then mostly share a
+// direction octant and a region of space, which is what Embree's coherent
+// packet traversal needs (embree/bvh.cpp has the measured rates). Four cells
+// per axis (9-bit keys, one pass) traced as fast as sixteen (15-bit keys, two
+// passes) on the example scenes and sort in a third of the time; unsorted
+// incoherent packets made the renderer 20% slower (Cornell box, 1 thread). The order only decides which rays share a packet: each
 // ray's hit is recomputed from its primitive (Scene::hit_along), so the image
 // does not depend on it.
 #pragma once
@@ -57,6 +59,10 @@ class RayQueue {
 
   // Closest hits of every entry: prim(entry) is kNoHit for a miss.
   void intersect(const Bvh& bvh, RayLog* log);
+  // Closest hits of the rays (o[i], d[i]) over t in [0, inf), i < n, straight
+  // from a batch's arrays, into prim[i], type[i] and t[i].
+  void intersect_dense(const Bvh& bvh, RayLog* log, const Vec3Lanes& o, const Vec3Lanes& d, size_t n, uint32_t* prim,
+                       uint32_t* type, float* t);
   uint32_t prim(size_t entry) const { return prim_[entry]; }
   GeometryType type(size_t entry) const { return GeometryType(type_[entry]); }
   float t(size_t entry) const { return t_hit_[entry]; }
@@ -67,8 +73,14 @@ class RayQueue {
   size_t bytes() const;
 
  private:
-  // Fill the sorted stream (and order_) from the entries.
-  void sort();
+  // Fill the sorted stream (and order_) from rays in arrays (entries, or a batch's lanes).
+  struct Source {
+    const float *ox, *oy, *oz, *dx, *dy, *dz, *t_far;
+  };
+  void sort(const Source& rays, size_t n);
+  Source entries() const {
+    return {ox_.data(), oy_.data(), oz_.data(), dx_.data(), dy_.data(), dz_.data(), t_far_.data()};
+  }
   RayStream sorted_stream();
 
   size_t n_ = 0;
@@ -76,8 +88,8 @@ class RayQueue {
   float cells_per_unit_ = 1;
   LaneArray<uint32_t> owner_;
   LaneArray<float> ox_, oy_, oz_, dx_, dy_, dz_, t_far_;  // entries, push order
-  LaneArray<uint16_t> key_, key_tmp_;
-  LaneArray<uint32_t> order_, order_tmp_;                 // sorted position -> entry
+  LaneArray<uint16_t> key_;
+  LaneArray<uint32_t> order_;                             // sorted position -> entry
   LaneArray<float> sx_, sy_, sz_, sdx_, sdy_, sdz_, st_;  // the sorted stream
   LaneArray<uint32_t> sprim_;
   LaneArray<uint8_t> stype_, sblocked_;
