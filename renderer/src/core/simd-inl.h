@@ -306,6 +306,10 @@ class LaneSampler {
 struct Wide {
   V64 lo, hi;  // lanes [0, N/2) and [N/2, N)
 };
+inline Wide LoadWide(const uint64_t* p) {
+  const D64 d;
+  return {hn::Load(d, p), hn::Load(d, p + hn::Lanes(d))};
+}
 inline Wide PromoteWide(VU v) {
   const D64 d;
   const hn::Half<DU> dh;

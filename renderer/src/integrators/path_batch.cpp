@@ -54,18 +54,17 @@ PathBatch::PathBatch(const Scene& scene, const KernelScene& kernel_scene, const 
   // One lane more than the batch: lane capacity_ is the scratch lane that
   // the kernels' padding entries write to.
   lanes_.reset(capacity_ + 1);
-  for (LaneArray<uint32_t>* a : {&shade_list_, &bounce_list_, &diffuse_list_, &specular_list_, &ended_})
+  for (LaneArray<uint32_t>* a : {&scalar_list_, &diffuse_list_, &specular_list_, &scalar_shade_list_})
     a->reset(capacity_ + kLanePadding);
-  dead_.reset(capacity_);
 }
 
 PathBatch::~PathBatch() = default;
 
 size_t PathBatch::bytes() const {
   size_t lists = 0;
-  for (const LaneArray<uint32_t>* a : {&shade_list_, &bounce_list_, &diffuse_list_, &specular_list_, &ended_})
+  for (const LaneArray<uint32_t>* a : {&scalar_list_, &diffuse_list_, &specular_list_, &scalar_shade_list_})
     lists += a->bytes();
-  return lanes_.bytes() + closest_.bytes() + shadow_.bytes() + rings_->bytes() + lists + dead_.bytes();
+  return lanes_.bytes() + closest_.bytes() + shadow_.bytes() + rings_->bytes() + lists;
 }
 
 void PathBatch::run(const BatchWork& work, TileBuffer& out, const std::atomic<bool>* cancel, Counters& counters) {
@@ -150,40 +149,30 @@ void PathBatch::trace_closest() {
 
 // --- 3. Hits ---------------------------------------------------------------------
 
+// The kernel reconstructs every hit, adds emission and plays Russian roulette
+// past the first bounce and gives each lane its role; the scalar code then
+// takes the environment and the camera segment's surfaces.
 void PathBatch::resolve_hits() {
-  shading_ = 0;
   PathLanes& l = lanes_;
+  lists_ = {scalar_list_.data(), 0, diffuse_list_.data(), 0, specular_list_.data(), 0, scalar_shade_list_.data(), 0};
+  kernel_hits(kscene_, settings_, l, active_, lists_);
   const LightSet& lights = scene_.lights();
   const Rgb* env = lights.environment();
-  const uint32_t n = active_;  // lanes added below are resolved already
-  kernel_resolve_hits(kscene_, l, n);
-  uint32_t bounces = 0;
-  for (uint32_t lane = 0; lane < n; ++lane) {
-    dead_[lane] = 0;
-    if (l.prim[lane] == kNoHit) {
-      // The environment, seen through specular surfaces in full, after a
-      // BSDF sample weighted against light sampling.
-      if (env && !env->is_black()) {
-        float w = 1.0f;
-        if (!l.chain[lane] && !l.delta[lane])
-          w = power_heuristic(l.bsdf_pdf[lane], lights.pdf_environment(l.d.get(lane), l.side.get(lane)));
-        l.acc.set(lane, l.acc.get(lane) + l.beta.get(lane) * *env * w);
-      }
-      dead_[lane] = 1;
-    } else if (l.chain[lane]) {
+  for (uint32_t e = 0; e < lists_.scalar_count; ++e) {
+    const uint32_t lane = scalar_list_[e];
+    if (l.role[lane] == kRoleChain) {
       chain_hit(lane);
-    } else {
-      bounce_list_[bounces++] = lane;
+      continue;
     }
-  }
-  // Emission met by a BSDF sample, MIS-weighted, and Russian roulette on the
-  // eta-free throughput.
-  pad_list(bounce_list_.data(), bounces, capacity_);
-  kernel_bounce_hits(kscene_, settings_, l, bounce_list_.data(), bounces, ended_.data());
-  for (uint32_t e = 0; e < bounces; ++e) {
-    const uint32_t lane = bounce_list_[e];
-    if (ended_[e]) dead_[lane] = 1;
-    else shade_list_[shading_++] = lane;
+    // The environment, seen through specular surfaces in full, after a
+    // BSDF sample weighted against light sampling.
+    if (env && !env->is_black()) {
+      float w = 1.0f;
+      if (!l.chain[lane] && !l.delta[lane])
+        w = power_heuristic(l.bsdf_pdf[lane], lights.pdf_environment(l.d.get(lane), l.side.get(lane)));
+      l.acc.set(lane, l.acc.get(lane) + l.beta.get(lane) * *env * w);
+    }
+    l.role[lane] = kRoleEnded;
   }
 }
 
@@ -195,11 +184,26 @@ void PathBatch::chain_hit(uint32_t lane) {
   const Vec3 wo = -l.d.get(lane);
   l.acc.set(lane, l.acc.get(lane) + l.beta.get(lane) * scene_.emitted(hit, wo));
   if (l.depth[lane] >= settings_.max_depth) {
-    dead_[lane] = 1;
+    l.role[lane] = kRoleEnded;
     return;
   }
   if (scene_.material_of(hit).is_specular()) specular_branches(lane);
   else expand_at_first_bounce(lane);
+}
+
+// The role and the list a lane shading at its current hit takes.
+void PathBatch::queue_for_shading(uint32_t lane) {
+  const auto kind = MaterialKind(kscene_.kind[lanes_.shape[lane]]);
+  if (kind == MaterialKind::Diffuse && kscene_.single_quad_light) {
+    lanes_.role[lane] = kRoleDiffuse;
+    diffuse_list_[lists_.diffuse_count++] = lane;
+  } else if (kind == MaterialKind::Conductor || kind == MaterialKind::Dielectric) {
+    lanes_.role[lane] = kRoleSpecular;
+    specular_list_[lists_.specular_count++] = lane;
+  } else {
+    lanes_.role[lane] = kRoleScalarShade;
+    scalar_shade_list_[lists_.scalar_shade_count++] = lane;
+  }
 }
 
 // `slots` independent continuations, each with its own light sample; their
@@ -220,7 +224,7 @@ void PathBatch::expand_at_first_bounce(uint32_t lane) {
     l.slot[j] = l.slot[lane] + k;
     l.set_sampler(j, s.at_index(first_index + k));
     l.beta.set(j, beta);
-    shade_list_[shading_++] = j;
+    queue_for_shading(j);
   }
 }
 
@@ -234,7 +238,7 @@ void PathBatch::specular_branches(uint32_t lane) {
   SpecularBranch branches[2];
   const int n = scene_.material_of(hit).specular_branches(sp.wo, branches);
   if (n == 0) {
-    dead_[lane] = 1;
+    l.role[lane] = kRoleEnded;
     return;
   }
   const float shares[2] = {branches[0].fresnel_share, n == 2 ? branches[1].fresnel_share : 0.0f};
@@ -265,6 +269,7 @@ void PathBatch::specular_branches(uint32_t lane) {
     l.depth[j] = depth + 1;
     l.slot[j] = branch_slot;
     l.slots[j] = rays;
+    l.role[j] = kRoleContinue;
     const Ray next = spawn_ray(hit, wi);
     l.o.set(j, next.o);
     l.d.set(j, next.d);
@@ -272,35 +277,31 @@ void PathBatch::specular_branches(uint32_t lane) {
   }
   if (!lane_used) {
     l.slots[lane] = 0;  // every branch's rays were finished above
-    dead_[lane] = 1;
+    l.role[lane] = kRoleEnded;
   }
 }
 
 // --- 4. Shading ------------------------------------------------------------------
 
-// Vertices are grouped by material kind: diffuse ones (in a scene the kernels
-// can light) and smooth specular ones go to the vector kernels, the rest to
-// the scalar code, lane by lane.
+// Grouped by material kind: diffuse vertices (in a scene the kernels can
+// light) and smooth specular ones go to the vector kernels, the rest to the
+// scalar code, lane by lane.
 void PathBatch::shade() {
   shadow_.clear();
-  uint32_t diffuse = 0, specular = 0;
-  for (uint32_t e = 0; e < shading_; ++e) {
-    const uint32_t lane = shade_list_[e];
-    const auto kind = MaterialKind(kscene_.kind[lanes_.shape[lane]]);
-    if (kind == MaterialKind::Diffuse && kscene_.single_quad_light) diffuse_list_[diffuse++] = lane;
-    else if (kind == MaterialKind::Conductor || kind == MaterialKind::Dielectric) specular_list_[specular++] = lane;
-    else shade_scalar(lane);
-  }
   ShadowSink sink = shadow_.sink();
-  pad_list(diffuse_list_.data(), diffuse, capacity_);
-  kernel_shade_diffuse(kscene_, settings_, lanes_, diffuse_list_.data(), diffuse, sink, ended_.data());
+  // Dense when at least half the lanes shade diffuse (path_kernels.h): on the
+  // example scenes that is the Cornell box and both pools at most bounces.
+  const uint32_t diffuse = lists_.diffuse_count;
+  if (2 * diffuse >= active_) {
+    kernel_shade_diffuse(kscene_, settings_, lanes_, nullptr, 0, active_, sink);
+  } else {
+    pad_list(diffuse_list_.data(), diffuse);
+    kernel_shade_diffuse(kscene_, settings_, lanes_, diffuse_list_.data(), diffuse, 0, sink);
+  }
   shadow_.set_size(sink.count);
-  for (uint32_t e = 0; e < diffuse; ++e)
-    if (ended_[e]) dead_[diffuse_list_[e]] = 1;
-  pad_list(specular_list_.data(), specular, capacity_);
-  kernel_shade_specular(kscene_, settings_, lanes_, specular_list_.data(), specular, ended_.data());
-  for (uint32_t e = 0; e < specular; ++e)
-    if (ended_[e]) dead_[specular_list_[e]] = 1;
+  pad_list(specular_list_.data(), lists_.specular_count);
+  kernel_shade_specular(kscene_, settings_, lanes_, specular_list_.data(), lists_.specular_count);
+  for (uint32_t e = 0; e < lists_.scalar_shade_count; ++e) shade_scalar(scalar_shade_list_[e]);
 }
 
 // A vertex the kernels do not cover (several lights, or other light shapes,
@@ -325,14 +326,14 @@ void PathBatch::shade_scalar(uint32_t lane) {
   }
   if (depth >= settings_.max_depth) {
     l.set_sampler(lane, sampler);
-    dead_[lane] = 1;
+    l.role[lane] = kRoleEnded;
     return;
   }
   // Sample the next direction from the BSDF (a dielectric picks one branch).
   const auto d = sample_direction(material, hit, sp, wo_world, sampler);
   l.set_sampler(lane, sampler);
   if (!d) {
-    dead_[lane] = 1;
+    l.role[lane] = kRoleEnded;
     return;
   }
   const BsdfSample& s = d->bsdf;
@@ -366,16 +367,13 @@ void PathBatch::trace_shadows() {
 void PathBatch::compact() {
   uint32_t lane = 0;
   while (lane < active_) {
-    if (!dead_[lane]) {
+    if (lanes_.role[lane] != kRoleEnded) {
       ++lane;
       continue;
     }
     finish(lane);
     const uint32_t last = --active_;
-    if (lane != last) {
-      lanes_.move(lane, last);
-      dead_[lane] = dead_[last];
-    }
+    if (lane != last) lanes_.move(lane, last);
   }
 }
 
@@ -404,8 +402,12 @@ void PathBatch::retire(TileBuffer& out) {
 uint32_t PathBatch::new_lane_like(uint32_t lane) {
   const uint32_t j = active_++;
   lanes_.copy(j, lane);
-  dead_[j] = 0;
   return j;
+}
+
+// The kernels read a vector past a list's end: the tail repeats the scratch lane.
+void PathBatch::pad_list(uint32_t* list, uint32_t n) const {
+  for (uint32_t i = n; i < n + uint32_t(kLanePadding); ++i) list[i] = capacity_;
 }
 
 // The lane's radiance goes to the first slot it owns (and only it adds there).

@@ -91,8 +91,10 @@ class PathBatch {
   void chain_hit(uint32_t lane);
   void expand_at_first_bounce(uint32_t lane);
   void specular_branches(uint32_t lane);
+  void queue_for_shading(uint32_t lane);
   void shade();
   void shade_scalar(uint32_t lane);
+  void pad_list(uint32_t* list, uint32_t n) const;
   void trace_shadows();
   void compact();
   void retire(TileBuffer& out);
@@ -109,12 +111,10 @@ class PathBatch {
   PathLanes lanes_;
   RayQueue closest_, shadow_;
   std::unique_ptr<Rings> rings_;
-  LaneArray<uint32_t> shade_list_;
-  LaneArray<uint32_t> bounce_list_, diffuse_list_, specular_list_, ended_;
-  LaneArray<uint8_t> dead_;
+  LaneArray<uint32_t> scalar_list_, diffuse_list_, specular_list_, scalar_shade_list_;
+  LaneLists lists_;
   uint32_t active_ = 0;     // lanes [0, active_) hold paths
   uint32_t reserved_ = 0;   // first-bounce rays the live lanes stand for; never above capacity_
-  uint32_t shading_ = 0;    // entries of shade_list_
   // Where admission stands in the work.
   int cursor_x_ = 0, cursor_y_ = 0;
   uint64_t cursor_i_ = 0;

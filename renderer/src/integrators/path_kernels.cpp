@@ -13,20 +13,17 @@
 HWY_BEFORE_NAMESPACE();
 namespace snell::HWY_NAMESPACE {
 
-// --- Lane access ------------------------------------------------------------------
+inline MF AsMask(hn::Mask<DU> m) { return hn::RebindMask(DF(), m); }
+inline MF AsMaskI(hn::Mask<DI> m) { return hn::RebindMask(DF(), m); }
+inline hn::Mask<DU> UMask(MF m) { return hn::RebindMask(DU(), m); }
+inline VU Flag(MF m) { return hn::IfThenElseZero(UMask(m), hn::Set(DU(), 1u)); }
 
-inline V3 Gather3(const Vec3Lanes& v, VI idx) { return Gather3(v.x.data(), v.y.data(), v.z.data(), idx); }
-inline void Scatter3(const V3& value, Vec3Lanes& v, VI idx) { Scatter3(value, v.x.data(), v.y.data(), v.z.data(), idx); }
-inline V3 Gather3(const RgbLanes& v, VI idx) { return Gather3(v.r.data(), v.g.data(), v.b.data(), idx); }
-inline void Scatter3(const V3& value, RgbLanes& v, VI idx) { Scatter3(value, v.r.data(), v.g.data(), v.b.data(), idx); }
-inline V3 Gather3(const std::vector<float>* v, VI idx) { return Gather3(v[0].data(), v[1].data(), v[2].data(), idx); }
-inline V3 Load3(const Vec3Lanes& v, size_t i) { return Load3(v.x.data(), v.y.data(), v.z.data(), i); }
-inline void Store3(const V3& value, Vec3Lanes& v, size_t i) { Store3(value, v.x.data(), v.y.data(), v.z.data(), i); }
-
-inline VU GatherU(const uint32_t* p, VI idx) { return hn::BitCast(DU(), hn::GatherIndex(DI(), reinterpret_cast<const int32_t*>(p), idx)); }
+inline VU GatherU(const uint32_t* p, VI idx) {
+  return hn::BitCast(DU(), hn::GatherIndex(DI(), reinterpret_cast<const int32_t*>(p), idx));
+}
 inline VI GatherI(const int32_t* p, VI idx) { return hn::GatherIndex(DI(), p, idx); }
 inline VF GatherF(const float* p, VI idx) { return hn::GatherIndex(DF(), p, idx); }
-inline void ScatterU(VU v, uint32_t* p, VI idx) { hn::ScatterIndex(hn::BitCast(DI(), v), DI(), reinterpret_cast<int32_t*>(p), idx); }
+inline V3 Gather3(const std::vector<float>* v, VI idx) { return Gather3(v[0].data(), v[1].data(), v[2].data(), idx); }
 // Bytes per shape, widened.
 inline VU GatherBytes(const uint8_t* p, VI idx) {
   alignas(64) int32_t i[HWY_MAX_BYTES / 4];
@@ -36,12 +33,67 @@ inline VU GatherBytes(const uint8_t* p, VI idx) {
   return hn::Load(DU(), out);
 }
 
-inline LaneSampler GatherSampler(const PathLanes& l, VI idx) {
-  return LaneSampler(GatherWide(l.key.data(), idx), GatherWide(l.index.data(), idx), GatherU(l.dim.data(), idx));
+// --- Access to a batch's lanes -----------------------------------------------------
+
+// A run of lanes [i, i + N): whole-vector loads, stores masked to the lanes given.
+struct Dense {
+  size_t i;
+  VF GetF(const LaneArray<float>& a) const { return hn::Load(DF(), a.data() + i); }
+  VU GetU(const LaneArray<uint32_t>& a) const { return hn::Load(DU(), a.data() + i); }
+  V3 Get3(const Vec3Lanes& v) const { return Load3(v.x.data(), v.y.data(), v.z.data(), i); }
+  V3 Get3(const RgbLanes& v) const { return Load3(v.r.data(), v.g.data(), v.b.data(), i); }
+  void PutF(LaneArray<float>& a, VF v, MF m) const { hn::BlendedStore(v, m, DF(), a.data() + i); }
+  void PutU(LaneArray<uint32_t>& a, VU v, MF m) const { hn::BlendedStore(v, UMask(m), DU(), a.data() + i); }
+  void Put3(Vec3Lanes& a, const V3& v, MF m) const {
+    PutF(a.x, v.x, m);
+    PutF(a.y, v.y, m);
+    PutF(a.z, v.z, m);
+  }
+  void Put3(RgbLanes& a, const V3& v, MF m) const {
+    PutF(a.r, v.x, m);
+    PutF(a.g, v.y, m);
+    PutF(a.b, v.z, m);
+  }
+  VI Lanes() const { return hn::Iota(DI(), int32_t(i)); }
+  LaneSampler Sampler(const PathLanes& l) const {
+#if HWY_TARGET == HWY_SCALAR
+    return LaneSampler({l.key[i]}, {l.index[i]}, GetU(l.dim));
+#else
+    return LaneSampler(LoadWide(l.key.data() + i), LoadWide(l.index.data() + i), GetU(l.dim));
+#endif
+  }
+};
+
+// The lanes of a list: gathers, and scatters in which lanes outside the mask
+// write to the batch's scratch lane instead.
+struct Listed {
+  VI idx;
+  VI scratch;
+  VF GetF(const LaneArray<float>& a) const { return GatherF(a.data(), idx); }
+  VU GetU(const LaneArray<uint32_t>& a) const { return GatherU(a.data(), idx); }
+  V3 Get3(const Vec3Lanes& v) const { return Gather3(v.x.data(), v.y.data(), v.z.data(), idx); }
+  V3 Get3(const RgbLanes& v) const { return Gather3(v.r.data(), v.g.data(), v.b.data(), idx); }
+  VI To(MF m) const { return hn::IfThenElse(hn::RebindMask(DI(), m), idx, scratch); }
+  void PutF(LaneArray<float>& a, VF v, MF m) const { hn::ScatterIndex(v, DF(), a.data(), To(m)); }
+  void PutU(LaneArray<uint32_t>& a, VU v, MF m) const {
+    hn::ScatterIndex(hn::BitCast(DI(), v), DI(), reinterpret_cast<int32_t*>(a.data()), To(m));
+  }
+  void Put3(Vec3Lanes& a, const V3& v, MF m) const { Scatter3(v, a.x.data(), a.y.data(), a.z.data(), To(m)); }
+  void Put3(RgbLanes& a, const V3& v, MF m) const { Scatter3(v, a.r.data(), a.g.data(), a.b.data(), To(m)); }
+  VI Lanes() const { return idx; }
+  LaneSampler Sampler(const PathLanes& l) const {
+    return LaneSampler(GatherWide(l.key.data(), idx), GatherWide(l.index.data(), idx), GetU(l.dim));
+  }
+};
+
+inline Listed ListedAt(const uint32_t* list, uint32_t e, uint32_t scratch) {
+  return {hn::BitCast(DI(), hn::LoadU(DU(), list + e)), hn::Set(DI(), int32_t(scratch))};
 }
 
-inline MF AsMask(hn::Mask<DU> m) { return hn::RebindMask(DF(), m); }
-inline MF AsMaskI(hn::Mask<DI> m) { return hn::RebindMask(DF(), m); }
+// Append the lanes of m to a list.
+inline void Append(uint32_t* list, uint32_t& count, VI lanes, MF m) {
+  count += uint32_t(hn::CompressStore(hn::BitCast(DU(), lanes), UMask(m), DU(), list + count));
+}
 
 // --- Camera rays ------------------------------------------------------------------
 
@@ -54,19 +106,21 @@ void CameraRays(const Camera& camera, PathLanes& l, uint32_t first, uint32_t n) 
   const VF width = hn::Set(d, float(camera.width())), height = hn::Set(d, float(camera.height()));
   const VF one = hn::Set(d, 1.0f), two = hn::Set(d, 2.0f);
   for (uint32_t e = 0; e < n; e += uint32_t(N)) {
-    const VI idx = hn::Add(hn::Iota(di, int32_t(first + e)), hn::Zero(di));
-    LaneSampler sampler = GatherSampler(l, idx);
+    // Lanes past n are free: writing them is harmless.
+    const Listed at{hn::Iota(di, int32_t(first + e)), hn::Zero(di)};
+    const MF all = hn::FirstN(d, N);
+    LaneSampler sampler = at.Sampler(l);
     VF jx, jy;
     sampler.Next2D(&jx, &jy);
-    const VF x = hn::Add(hn::ConvertTo(d, GatherI(l.px.data(), idx)), jx);
-    const VF y = hn::Add(hn::ConvertTo(d, GatherI(l.py.data(), idx)), jy);
+    const VF x = hn::Add(hn::ConvertTo(d, GatherI(l.px.data(), at.idx)), jx);
+    const VF y = hn::Add(hn::ConvertTo(d, GatherI(l.py.data(), at.idx)), jy);
     // Camera::generate.
     const VF sx = hn::Sub(hn::Div(hn::Mul(two, x), width), one);
     const VF sy = hn::Sub(one, hn::Div(hn::Mul(two, y), height));
     const V3 dir = Normalize3(Add3(Add3(forward, Mul3(right, sx)), Mul3(up, sy)));
-    Scatter3(origin, l.o, idx);
-    Scatter3(dir, l.d, idx);
-    ScatterU(sampler.dim(), l.dim.data(), idx);
+    at.Put3(l.o, origin, all);
+    at.Put3(l.d, dir, all);
+    at.PutU(l.dim, sampler.dim(), all);
   }
 }
 
@@ -82,7 +136,7 @@ struct HitRecord {
 void TriangleHits(const KernelScene& s, VU prim, const V3& o, const V3& dir, MF m, HitRecord& h) {
   const DF d;
   const DI di;
-  const VI tri = hn::BitCast(di, hn::IfThenElseZero(hn::RebindMask(DU(), m), prim));
+  const VI tri = hn::BitCast(di, hn::IfThenElseZero(UMask(m), prim));
   const VI i3 = hn::Mul(tri, hn::Set(di, 3));
   const VU v0 = GatherU(s.tri_indices, i3), v1 = GatherU(s.tri_indices, hn::Add(i3, hn::Set(di, 1))),
            v2 = GatherU(s.tri_indices, hn::Add(i3, hn::Set(di, 2)));
@@ -112,8 +166,9 @@ void TriangleHits(const KernelScene& s, VU prim, const V3& o, const V3& dir, MF 
   const MF smooth = hn::And(m, AsMaskI(hn::Gt(nb, hn::Set(di, -1))));
   if (!hn::AllFalse(d, smooth)) {
     const VI fv = GatherI(s.first_vertex.data(), hn::BitCast(di, shape));
-    const VI base = hn::IfThenElseZero(hn::RebindMask(di, smooth), hn::Sub(nb, fv));
-    auto normal = [&](VU vi) { return GatherPacked3(s.normals, hn::IfThenElseZero(hn::RebindMask(di, smooth), hn::Add(base, hn::BitCast(di, vi)))); };
+    const auto keep = hn::RebindMask(di, smooth);
+    const VI base = hn::IfThenElseZero(keep, hn::Sub(nb, fv));
+    auto normal = [&](VU vi) { return GatherPacked3(s.normals, hn::IfThenElseZero(keep, hn::Add(base, hn::BitCast(di, vi)))); };
     const V3 n = Add3(Add3(Mul3(normal(v0), b0), Mul3(normal(v1), u)), Mul3(normal(v2), v));
     const MF usable = hn::And(smooth, hn::Gt(Dot3(n, n), hn::Zero(d)));
     const V3 nn = Normalize3(n);
@@ -126,12 +181,12 @@ void TriangleHits(const KernelScene& s, VU prim, const V3& o, const V3& dir, MF 
   h.ng = Select3(m, ng, h.ng);
   h.ns = Select3(m, ns, h.ns);
   h.t = hn::IfThenElse(m, t, h.t);
-  h.shape = hn::IfThenElse(hn::RebindMask(DU(), m), shape, h.shape);
+  h.shape = hn::IfThenElse(UMask(m), shape, h.shape);
 }
 
 void QuadHits(const KernelScene& s, VU prim, const V3& o, const V3& dir, MF m, HitRecord& h) {
   const DF d;
-  const VI q = hn::BitCast(DI(), hn::IfThenElseZero(hn::RebindMask(DU(), m), prim));
+  const VI q = hn::BitCast(DI(), hn::IfThenElseZero(UMask(m), prim));
   const V3 corner = Gather3(s.quad_corner, q), eu = Gather3(s.quad_u, q), ev = Gather3(s.quad_v, q);
   const V3 normal = Gather3(s.quad_normal, q);
   // The plane's crossing, in the parallelogram's coordinates.
@@ -150,12 +205,12 @@ void QuadHits(const KernelScene& s, VU prim, const V3& o, const V3& dir, MF m, H
   h.ng = Select3(m, normal, h.ng);
   h.ns = Select3(m, normal, h.ns);
   h.t = hn::IfThenElse(m, t, h.t);
-  h.shape = hn::IfThenElse(hn::RebindMask(DU(), m), GatherU(s.quad_shape.data(), q), h.shape);
+  h.shape = hn::IfThenElse(UMask(m), GatherU(s.quad_shape.data(), q), h.shape);
 }
 
 void SphereHits(const KernelScene& s, VU prim, const V3& o, const V3& dir, VF t_embree, MF m, HitRecord& h) {
   const DF d;
-  const VI i = hn::BitCast(DI(), hn::IfThenElseZero(hn::RebindMask(DU(), m), prim));
+  const VI i = hn::BitCast(DI(), hn::IfThenElseZero(UMask(m), prim));
   const V3 c = Gather3(s.sphere_center, i);
   const VF r = GatherF(s.sphere_radius.data(), i);
   // The crossing nearer Embree's.
@@ -178,87 +233,115 @@ void SphereHits(const KernelScene& s, VU prim, const V3& o, const V3& dir, VF t_
   h.ng = Select3(m, n, h.ng);
   h.ns = Select3(m, n, h.ns);
   h.t = hn::IfThenElse(m, t, h.t);
-  h.shape = hn::IfThenElse(hn::RebindMask(DU(), m), GatherU(s.sphere_shape.data(), i), h.shape);
+  h.shape = hn::IfThenElse(UMask(m), GatherU(s.sphere_shape.data(), i), h.shape);
 }
 
-void ResolveHits(const KernelScene& s, PathLanes& l, uint32_t n) {
+inline MF IsBlack(const V3& c) {
   const DF d;
-  const DU du;
-  const size_t N = hn::Lanes(d);
-  for (uint32_t i = 0; i < n; i += uint32_t(N)) {
-    const VU prim = hn::Load(du, l.prim.data() + i);
-    const VU type = hn::Load(du, l.type.data() + i);
-    // Lanes past n are free: whatever they hold is not a hit.
-    const MF hit = hn::And(hn::FirstN(d, n - i), AsMask(hn::Ne(prim, hn::Set(du, kNoHit))));
-    if (hn::AllFalse(d, hit)) continue;
-    const V3 o = Load3(l.o, i), dir = Load3(l.d, i);
-    HitRecord h{o, o, o, o, hn::Zero(d), hn::Zero(du)};
-    auto of_type = [&](GeometryType g) { return hn::And(hit, AsMask(hn::Eq(type, hn::Set(du, uint32_t(g))))); };
-    const MF tri = of_type(GeometryType::Triangles), quad = of_type(GeometryType::Quads),
-             sphere = of_type(GeometryType::Spheres);
-    if (!hn::AllFalse(d, tri)) TriangleHits(s, prim, o, dir, tri, h);
-    if (!hn::AllFalse(d, quad)) QuadHits(s, prim, o, dir, quad, h);
-    if (!hn::AllFalse(d, sphere)) SphereHits(s, prim, o, dir, hn::Load(d, l.t_hit.data() + i), sphere, h);
-    Store3(h.p, l.p, i);
-    Store3(h.p_error, l.p_error, i);
-    Store3(h.ng, l.ng, i);
-    Store3(h.ns, l.ns, i);
-    hn::Store(h.t, d, l.t_hit.data() + i);
-    hn::Store(h.shape, du, l.shape.data() + i);
-  }
+  return hn::And(hn::Eq(c.x, hn::Zero(d)), hn::And(hn::Eq(c.y, hn::Zero(d)), hn::Eq(c.z, hn::Zero(d))));
 }
 
-// --- Emission after a BSDF sample, and Russian roulette --------------------------------
-
-void BounceHits(const KernelScene& s, const PathSettings& settings, PathLanes& l, const uint32_t* list, uint32_t n,
-                uint32_t* ended) {
+// Emission met by a BSDF sample, MIS-weighted against light sampling
+// (Scene::emitted, LightSet::pdf_area); the lanes of m only.
+inline void AddEmission(const KernelScene& s, PathLanes& l, const Dense& at, const HitRecord& h, const V3& wo, MF m) {
   const DF d;
-  const DU du;
+  const VI shape = hn::BitCast(DI(), h.shape);
+  const V3 le = Gather3(s.emission, shape);
+  const MF emits = hn::And(m, hn::Not(IsBlack(le)));
+  if (hn::AllFalse(d, emits)) return;
+  const MF facing = hn::Or(AsMask(hn::Ne(GatherBytes(s.two_sided.data(), shape), hn::Zero(DU()))),
+                           hn::Gt(Dot3(wo, h.ng), hn::Zero(d)));
+  const VF selection = GatherF(s.light_selection.data(), shape);
+  const V3 to = Sub3(h.p, at.Get3(l.prev_p));
+  const VF dist2 = Dot3(to, to);
+  const VF cos_light = hn::Div(hn::Abs(Dot3(h.ng, to)), hn::Sqrt(dist2));
+  const VF pdf_area = hn::Div(hn::Mul(selection, dist2), hn::Mul(cos_light, GatherF(s.light_area.data(), shape)));
+  const MF is_light = hn::And(hn::Gt(selection, hn::Zero(d)), hn::Gt(cos_light, hn::Zero(d)));
+  const VF light_pdf = hn::IfThenElseZero(is_light, pdf_area);
+  const MF delta = AsMask(hn::Ne(at.GetU(l.delta), hn::Zero(DU())));
+  const VF w = hn::IfThenElse(delta, hn::Set(d, 1.0f), PowerHeuristic(at.GetF(l.bsdf_pdf), light_pdf));
+  const V3 add = Mul3(Mul3(at.Get3(l.beta), le), w);
+  at.Put3(l.acc, Add3(at.Get3(l.acc), add), hn::And(emits, facing));
+}
+
+// Russian roulette on the eta-free throughput, its number drawn every bounce;
+// the lanes of m. Returns the lanes it ends.
+inline MF RussianRoulette(const PathSettings& settings, PathLanes& l, const Dense& at, MF m) {
+  const DF d;
   const DI di;
+  LaneSampler sampler = at.Sampler(l);
+  const VF u_rr = sampler.Next1D();
+  at.PutU(l.dim, sampler.dim(), m);
+  const VI depth = hn::BitCast(di, at.GetU(l.depth));
+  const MF roulette = hn::And(m, AsMaskI(hn::Not(hn::Lt(depth, hn::Set(di, int32_t(settings.rr_depth))))));
+  if (hn::AllFalse(d, roulette)) return roulette;
+  const V3 rr = at.Get3(l.rr);
+  const VF survive = StdMin(hn::Set(d, kMaxSurvival), StdMax(rr.x, StdMax(rr.y, rr.z)));
+  const MF killed = hn::And(roulette, hn::Or(hn::Not(hn::Gt(survive, hn::Zero(d))), hn::Ge(u_rr, survive)));
+  const MF scaled = hn::AndNot(killed, roulette);
+  const VF inv = hn::Div(hn::Set(d, 1.0f), survive);
+  at.Put3(l.beta, Mul3(at.Get3(l.beta), inv), scaled);
+  at.Put3(l.rr, Mul3(rr, inv), scaled);
+  return killed;
+}
+
+void Hits(const KernelScene& s, const PathSettings& settings, PathLanes& l, uint32_t n, LaneLists& lists) {
+  const DF d;
+  const DU du;
   const size_t N = hn::Lanes(d);
-  for (uint32_t e = 0; e < n; e += uint32_t(N)) {
-    const VI idx = hn::BitCast(di, hn::LoadU(du, list + e));
-    const VI shape = hn::BitCast(di, GatherU(l.shape.data(), idx));
-    const V3 wo = Neg3(Gather3(l.d, idx));
-    const V3 p = Gather3(l.p, idx), ng = Gather3(l.ng, idx);
-    V3 beta = Gather3(l.beta, idx), rr = Gather3(l.rr, idx);
-    V3 acc = Gather3(l.acc, idx);
-    // Emission met by a BSDF sample, weighted by MIS against light sampling (Scene::emitted, LightSet::pdf_area).
-    const V3 le = Gather3(s.emission, shape);
-    const MF emits = hn::Not(hn::And(hn::Eq(le.x, hn::Zero(d)), hn::And(hn::Eq(le.y, hn::Zero(d)), hn::Eq(le.z, hn::Zero(d)))));
-    if (!hn::AllFalse(d, emits)) {
-      const MF facing = hn::Or(AsMask(hn::Ne(GatherBytes(s.two_sided.data(), shape), hn::Zero(du))),
-                               hn::Gt(Dot3(wo, ng), hn::Zero(d)));
-      const VF selection = GatherF(s.light_selection.data(), shape);
-      const V3 to = Sub3(p, Gather3(l.prev_p, idx));
-      const VF dist2 = Dot3(to, to);
-      const VF cos_light = hn::Div(hn::Abs(Dot3(ng, to)), hn::Sqrt(dist2));
-      const VF pdf_area = hn::Div(hn::Mul(selection, dist2), hn::Mul(cos_light, GatherF(s.light_area.data(), shape)));
-      const MF is_light = hn::And(hn::Gt(selection, hn::Zero(d)), hn::Gt(cos_light, hn::Zero(d)));
-      const VF light_pdf = hn::IfThenElseZero(is_light, pdf_area);
-      const MF delta = AsMask(hn::Ne(GatherU(l.delta.data(), idx), hn::Zero(du)));
-      const VF w = hn::IfThenElse(delta, hn::Set(d, 1.0f), PowerHeuristic(GatherF(l.bsdf_pdf.data(), idx), light_pdf));
-      const V3 add = Mul3(Mul3(beta, le), w);
-      acc = Select3(hn::And(emits, facing), Add3(acc, add), acc);
-      Scatter3(acc, l.acc, idx);
+  const VU kind_role[5] = {
+      hn::Set(du, s.single_quad_light ? kRoleDiffuse : kRoleScalarShade),  // Diffuse
+      hn::Set(du, kRoleSpecular),                                          // Conductor
+      hn::Set(du, kRoleScalarShade),                                       // RoughConductor
+      hn::Set(du, kRoleSpecular),                                          // Dielectric
+      hn::Set(du, kRoleScalarShade),                                       // Other
+  };
+  for (uint32_t i = 0; i < n; i += uint32_t(N)) {
+    const Dense at{i};
+    // Lanes past n are free: whatever they hold is not a hit.
+    const MF live = hn::FirstN(d, n - i);
+    const VU prim = at.GetU(l.prim);
+    const MF hit = hn::And(live, AsMask(hn::Ne(prim, hn::Set(du, kNoHit))));
+    const MF chain = AsMask(hn::Ne(at.GetU(l.chain), hn::Zero(du)));
+    VU role = hn::Set(du, kRoleMiss);
+    if (!hn::AllFalse(d, hit)) {
+      const VU type = at.GetU(l.type);
+      const V3 o = at.Get3(l.o), dir = at.Get3(l.d);
+      HitRecord h{o, o, o, o, hn::Zero(d), hn::Zero(du)};
+      auto of_type = [&](GeometryType g) { return hn::And(hit, AsMask(hn::Eq(type, hn::Set(du, uint32_t(g))))); };
+      const MF tri = of_type(GeometryType::Triangles), quad = of_type(GeometryType::Quads),
+               sphere = of_type(GeometryType::Spheres);
+      if (!hn::AllFalse(d, tri)) TriangleHits(s, prim, o, dir, tri, h);
+      if (!hn::AllFalse(d, quad)) QuadHits(s, prim, o, dir, quad, h);
+      if (!hn::AllFalse(d, sphere)) SphereHits(s, prim, o, dir, at.GetF(l.t_hit), sphere, h);
+      at.Put3(l.p, h.p, hit);
+      at.Put3(l.p_error, h.p_error, hit);
+      at.Put3(l.ng, h.ng, hit);
+      at.Put3(l.ns, h.ns, hit);
+      at.PutF(l.t_hit, h.t, hit);
+      at.PutU(l.shape, h.shape, hit);
+      // Past the first bounce: emission there, and Russian roulette.
+      const MF bounce = hn::AndNot(chain, hit);
+      MF ended = hn::Lt(hn::Zero(d), hn::Zero(d));
+      if (!hn::AllFalse(d, bounce)) {
+        AddEmission(s, l, at, h, Neg3(dir), bounce);
+        ended = RussianRoulette(settings, l, at, bounce);
+      }
+      // The role by material kind.
+      const VU kind = GatherBytes(s.kind.data(), hn::BitCast(DI(), h.shape));
+      VU shade_role = kind_role[4];
+      for (uint32_t k = 0; k < 4; ++k)
+        shade_role = hn::IfThenElse(hn::Eq(kind, hn::Set(du, k)), kind_role[k], shade_role);
+      const VU bounce_role = hn::IfThenElse(UMask(ended), hn::Set(du, kRoleEnded), shade_role);
+      role = hn::IfThenElse(UMask(bounce), bounce_role, hn::IfThenElse(UMask(hit), hn::Set(du, kRoleChain), role));
     }
-    // Russian roulette on the eta-free throughput; u is drawn every bounce.
-    LaneSampler sampler = GatherSampler(l, idx);
-    const VF u_rr = sampler.Next1D();
-    ScatterU(sampler.dim(), l.dim.data(), idx);
-    const VI depth = hn::BitCast(di, GatherU(l.depth.data(), idx));
-    const MF roulette = AsMaskI(hn::Not(hn::Lt(depth, hn::Set(di, int32_t(settings.rr_depth)))));
-    const VF survive = StdMin(hn::Set(d, kMaxSurvival), StdMax(rr.x, StdMax(rr.y, rr.z)));
-    const MF killed = hn::And(roulette, hn::Or(hn::Not(hn::Gt(survive, hn::Zero(d))), hn::Ge(u_rr, survive)));
-    const MF scaled = hn::AndNot(killed, roulette);
-    if (!hn::AllFalse(d, scaled)) {
-      const VF inv = hn::Div(hn::Set(d, 1.0f), survive);
-      beta = Select3(scaled, Mul3(beta, inv), beta);
-      rr = Select3(scaled, Mul3(rr, inv), rr);
-      Scatter3(beta, l.beta, idx);
-      Scatter3(rr, l.rr, idx);
-    }
-    hn::StoreU(hn::IfThenElseZero(hn::RebindMask(du, killed), hn::Set(du, 1u)), du, ended + e);
+    at.PutU(l.role, role, live);
+    const VI lanes = at.Lanes();
+    auto is = [&](LaneRole r) { return hn::And(live, AsMask(hn::Eq(role, hn::Set(du, r)))); };
+    Append(lists.scalar, lists.scalar_count, lanes, hn::Or(is(kRoleMiss), is(kRoleChain)));
+    Append(lists.diffuse, lists.diffuse_count, lanes, is(kRoleDiffuse));
+    Append(lists.specular, lists.specular_count, lanes, is(kRoleSpecular));
+    Append(lists.scalar_shade, lists.scalar_shade_count, lanes, is(kRoleScalarShade));
   }
 }
 
@@ -279,130 +362,118 @@ inline VShading ShadingPoint(const V3& wo_world, const V3& ng, const V3& ns) {
   return sp;
 }
 
-// The next ray: throughput, the vertex for MIS, the origin (spawn_ray).
-inline void ContinuePath(PathLanes& l, VI idx, const V3& p, const V3& p_error, const V3& ng, const VShading& sp,
-                         const V3& wi, const V3& weight_eta, const V3& weight, VF pdf, bool delta) {
+// The next ray of the lanes of m: throughput, the vertex for MIS, the origin
+// (spawn_ray); the other lanes of `at` end.
+template <typename At>
+inline void ContinuePath(PathLanes& l, const At& at, MF live, MF m, const V3& p, const V3& p_error, const V3& ng,
+                         const VShading& sp, const V3& wi, const V3& weight_eta, const V3& weight, VF pdf,
+                         bool delta) {
   const DF d;
-  Scatter3(Mul3(Gather3(l.beta, idx), weight_eta), l.beta, idx);
-  Scatter3(Mul3(Gather3(l.rr, idx), weight), l.rr, idx);
-  ScatterU(hn::Add(GatherU(l.depth.data(), idx), hn::Set(DU(), 1u)), l.depth.data(), idx);
-  Scatter3(p, l.prev_p, idx);
-  Scatter3(Select3(hn::Gt(sp.wo.z, hn::Zero(d)), sp.frame.n, Neg3(sp.frame.n)), l.side, idx);
-  hn::ScatterIndex(pdf, d, l.bsdf_pdf.data(), idx);
-  ScatterU(hn::Set(DU(), delta ? 1u : 0u), l.delta.data(), idx);
-  Scatter3(OffsetRayOrigin(p, p_error, ng, wi), l.o, idx);
-  Scatter3(wi, l.d, idx);
+  at.PutU(l.role, hn::Set(DU(), kRoleEnded), hn::AndNot(m, live));
+  if (hn::AllFalse(d, m)) return;
+  at.Put3(l.beta, Mul3(at.Get3(l.beta), weight_eta), m);
+  at.Put3(l.rr, Mul3(at.Get3(l.rr), weight), m);
+  at.PutU(l.depth, hn::Add(at.GetU(l.depth), hn::Set(DU(), 1u)), m);
+  at.Put3(l.prev_p, p, m);
+  at.Put3(l.side, Select3(hn::Gt(sp.wo.z, hn::Zero(d)), sp.frame.n, Neg3(sp.frame.n)), m);
+  at.PutF(l.bsdf_pdf, pdf, m);
+  at.PutU(l.delta, hn::Set(DU(), delta ? 1u : 0u), m);
+  at.Put3(l.o, OffsetRayOrigin(p, p_error, ng, wi), m);
+  at.Put3(l.d, wi, m);
 }
 
-inline MF IsBlack(const V3& c) {
-  const DF d;
-  return hn::And(hn::Eq(c.x, hn::Zero(d)), hn::And(hn::Eq(c.y, hn::Zero(d)), hn::Eq(c.z, hn::Zero(d))));
-}
-
-void ShadeDiffuse(const KernelScene& s, const PathSettings& settings, PathLanes& l, const uint32_t* list, uint32_t n,
-                  ShadowSink& shadows, uint32_t* ended) {
+template <typename At>
+void ShadeDiffuseAt(const KernelScene& s, const PathSettings& settings, PathLanes& l, const At& at, MF live,
+                    ShadowSink& shadows) {
   const DF d;
   const DU du;
   const DI di;
-  const size_t N = hn::Lanes(d);
   const KernelScene::QuadLight& light = s.light;
-  const V3 lc = Splat3(light.corner), lu = Splat3(light.edge_u), lv = Splat3(light.edge_v);
-  const V3 ln = Splat3(light.normal), lerr = Splat3(light.error);
-  const V3 radiance = Splat3({light.radiance.r, light.radiance.g, light.radiance.b});
-  const VF area = hn::Set(d, light.area);
   const VF zero = hn::Zero(d), one = hn::Set(d, 1.0f), inv_pi = hn::Set(d, kInvPi);
-  for (uint32_t e = 0; e < n; e += uint32_t(N)) {
-    const MF live = hn::FirstN(d, n - e);
-    const VI idx = hn::BitCast(di, hn::LoadU(du, list + e));
-    const V3 p = Gather3(l.p, idx), p_error = Gather3(l.p_error, idx), ng = Gather3(l.ng, idx);
-    const V3 wo_world = Neg3(Gather3(l.d, idx));
-    const VShading sp = ShadingPoint(wo_world, ng, Gather3(l.ns, idx));
-    const VI shape = hn::BitCast(di, GatherU(l.shape.data(), idx));
-    const V3 albedo = Gather3(s.albedo, shape);
-    const VI depth = hn::BitCast(di, GatherU(l.depth.data(), idx));
-    const MF room = AsMaskI(hn::Lt(depth, hn::Set(di, int32_t(settings.max_depth))));
-    LaneSampler sampler = GatherSampler(l, idx);
+  const V3 p = at.Get3(l.p), p_error = at.Get3(l.p_error), ng = at.Get3(l.ng);
+  const V3 wo_world = Neg3(at.Get3(l.d));
+  const VShading sp = ShadingPoint(wo_world, ng, at.Get3(l.ns));
+  const V3 albedo = Gather3(s.albedo, hn::BitCast(di, at.GetU(l.shape)));
+  const VI depth = hn::BitCast(di, at.GetU(l.depth));
+  const MF room = hn::And(live, AsMaskI(hn::Lt(depth, hn::Set(di, int32_t(settings.max_depth)))));
+  LaneSampler sampler = at.Sampler(l);
 
-    // Light the vertex directly (prepare_direct with the quad light of sample_area).
-    if (!hn::AllFalse(d, hn::And(live, room))) {
-      const VF u_select = sampler.Next1D();
-      (void)u_select;  // one light: nothing to choose
-      VF ux, uy;
-      sampler.Next2D(&ux, &uy);
-      const V3 wo2 = sp.frame.ToWorld(sp.wo);
-      const V3 y = Add3(Add3(lc, Mul3(lu, ux)), Mul3(lv, uy));
-      const V3 to = Sub3(y, p);
-      const VF dist2 = Dot3(to, to);
-      const VF dist = hn::Sqrt(dist2);
-      const V3 wi = Div3(to, dist);
-      const VF cos_light = Dot3(Neg3(wi), ln);
-      MF ok = hn::And(hn::And(live, room), hn::Gt(dist2, zero));
-      if (!light.two_sided) ok = hn::And(ok, hn::Gt(cos_light, zero));
-      ok = hn::And(ok, hn::Ne(cos_light, zero));
-      const VF pdf = hn::Div(dist2, hn::Mul(hn::Abs(cos_light), area));
-      ok = hn::And(ok, hn::Gt(pdf, zero));
-      // geometric_side_ok(hit, wo, wi, reflection)
-      ok = hn::And(ok, hn::Gt(hn::Mul(Dot3(wo2, ng), Dot3(wi, ng)), zero));
-      const V3 wi_local = sp.frame.ToLocal(wi);
-      const MF same = hn::Gt(hn::Mul(sp.wo.z, wi_local.z), zero);
-      const VF cos_i = hn::Abs(wi_local.z);
-      const V3 f = Select3(same, Mul3(Mul3(albedo, inv_pi), cos_i), {zero, zero, zero});
-      ok = hn::And(ok, hn::Not(IsBlack(f)));
-      if (!hn::AllFalse(d, ok)) {
-        const V3 target = OffsetRayOrigin(y, lerr, ln, Neg3(wi));
-        const V3 origin = OffsetRayOrigin(p, p_error, ng, Sub3(target, p));
-        const V3 dir = Sub3(target, origin);
-        const VF bsdf_pdf = hn::IfThenElseZero(same, CosineHemispherePdf(cos_i));
-        const VF weight = PowerHeuristic(pdf, bsdf_pdf);
-        const V3 value = Mul3(Mul3(f, radiance), hn::Div(weight, pdf));
-        const V3 beta = Gather3(l.beta, idx);
-        const V3 nee = Mul3(beta, value);
-        // Only lanes with a shadow ray write: the list's padding repeats a scratch lane.
-        alignas(64) int32_t lanes[HWY_MAX_BYTES / 4];
-        alignas(64) float vals[3][HWY_MAX_BYTES / 4];
-        hn::Store(idx, di, lanes);
-        hn::Store(nee.x, d, vals[0]);
-        hn::Store(nee.y, d, vals[1]);
-        hn::Store(nee.z, d, vals[2]);
-        alignas(64) uint32_t okb[HWY_MAX_BYTES / 4];
-        hn::Store(hn::IfThenElseZero(hn::RebindMask(du, ok), hn::Set(du, 1u)), du, okb);
-        for (size_t k = 0; k < N; ++k)
-          if (okb[k]) {
-            l.nee.r[lanes[k]] = vals[0][k];
-            l.nee.g[lanes[k]] = vals[1][k];
-            l.nee.b[lanes[k]] = vals[2][k];
-          }
-        const size_t c = shadows.count;
-        hn::CompressStore(hn::BitCast(du, idx), hn::RebindMask(du, ok), du, shadows.owner + c);
-        hn::CompressStore(origin.x, ok, d, shadows.ox + c);
-        hn::CompressStore(origin.y, ok, d, shadows.oy + c);
-        hn::CompressStore(origin.z, ok, d, shadows.oz + c);
-        hn::CompressStore(dir.x, ok, d, shadows.dx + c);
-        hn::CompressStore(dir.y, ok, d, shadows.dy + c);
-        hn::CompressStore(dir.z, ok, d, shadows.dz + c);
-        shadows.count += hn::CompressStore(one, ok, d, shadows.t_far + c);
-      }
-    }
-
-    // Sample the next direction from the BSDF (Diffuse::sample through sample_direction).
-    (void)sampler.Next1D();  // u_lobe: one lobe
+  // Light the vertex directly (prepare_direct with the quad light of sample_area).
+  if (!hn::AllFalse(d, room)) {
+    (void)sampler.Next1D();  // u_select: one light, nothing to choose
     VF ux, uy;
     sampler.Next2D(&ux, &uy);
-    ScatterU(sampler.dim(), l.dim.data(), idx);
-    V3 wi = SampleCosineHemisphere(ux, uy);
-    wi.z = hn::IfThenElse(hn::Lt(sp.wo.z, zero), hn::Neg(wi.z), wi.z);
-    const VF pdf = CosineHemispherePdf(hn::Abs(wi.z));
-    const V3 wi_world = sp.frame.ToWorld(wi);
-    MF next = hn::And(room, hn::And(hn::Ne(sp.wo.z, zero), hn::Not(hn::Le(pdf, zero))));
-    next = hn::And(next, hn::Gt(hn::Mul(Dot3(wo_world, ng), Dot3(wi_world, ng)), zero));
-    next = hn::And(next, live);
-    hn::StoreU(hn::IfThenZeroElse(hn::RebindMask(du, next), hn::Set(du, 1u)), du, ended + e);
-    if (hn::AllFalse(d, next)) continue;
-    // Lanes that end keep their state; the others move on (only they are scattered).
-    const VI scratch = hn::Set(di, int32_t(l.prim.size() - 1));
-    const VI target_idx = hn::IfThenElse(hn::RebindMask(di, next), idx, scratch);
-    const V3 eta_weight = albedo;  // reflection: eta_ratio 1, so weight * 1
-    ContinuePath(l, target_idx, p, p_error, ng, sp, wi_world, Mul3(eta_weight, one), albedo, pdf, false);
+    const V3 ln = Splat3(light.normal);
+    const V3 wo2 = sp.frame.ToWorld(sp.wo);
+    const V3 y = Add3(Add3(Splat3(light.corner), Mul3(Splat3(light.edge_u), ux)), Mul3(Splat3(light.edge_v), uy));
+    const V3 to = Sub3(y, p);
+    const VF dist2 = Dot3(to, to);
+    const VF dist = hn::Sqrt(dist2);
+    const V3 wi = Div3(to, dist);
+    const VF cos_light = Dot3(Neg3(wi), ln);
+    MF ok = hn::And(room, hn::Gt(dist2, zero));
+    if (!light.two_sided) ok = hn::And(ok, hn::Gt(cos_light, zero));
+    ok = hn::And(ok, hn::Ne(cos_light, zero));
+    const VF pdf = hn::Div(dist2, hn::Mul(hn::Abs(cos_light), hn::Set(d, light.area)));
+    ok = hn::And(ok, hn::Gt(pdf, zero));
+    // geometric_side_ok(hit, wo, wi, reflection)
+    ok = hn::And(ok, hn::Gt(hn::Mul(Dot3(wo2, ng), Dot3(wi, ng)), zero));
+    const V3 wi_local = sp.frame.ToLocal(wi);
+    const MF same = hn::Gt(hn::Mul(sp.wo.z, wi_local.z), zero);
+    const VF cos_i = hn::Abs(wi_local.z);
+    const V3 f = Select3(same, Mul3(Mul3(albedo, inv_pi), cos_i), {zero, zero, zero});
+    ok = hn::And(ok, hn::Not(IsBlack(f)));
+    if (!hn::AllFalse(d, ok)) {
+      const V3 target = OffsetRayOrigin(y, Splat3(light.error), ln, Neg3(wi));
+      const V3 origin = OffsetRayOrigin(p, p_error, ng, Sub3(target, p));
+      const V3 dir = Sub3(target, origin);
+      const VF weight = PowerHeuristic(pdf, hn::IfThenElseZero(same, CosineHemispherePdf(cos_i)));
+      const V3 radiance = Splat3({light.radiance.r, light.radiance.g, light.radiance.b});
+      const V3 value = Mul3(Mul3(f, radiance), hn::Div(weight, pdf));
+      at.Put3(l.nee, Mul3(at.Get3(l.beta), value), ok);
+      const size_t c = shadows.count;
+      const auto oku = UMask(ok);
+      hn::CompressStore(hn::BitCast(du, at.Lanes()), oku, du, shadows.owner + c);
+      hn::CompressStore(origin.x, ok, d, shadows.ox + c);
+      hn::CompressStore(origin.y, ok, d, shadows.oy + c);
+      hn::CompressStore(origin.z, ok, d, shadows.oz + c);
+      hn::CompressStore(dir.x, ok, d, shadows.dx + c);
+      hn::CompressStore(dir.y, ok, d, shadows.dy + c);
+      hn::CompressStore(dir.z, ok, d, shadows.dz + c);
+      shadows.count += hn::CompressStore(one, ok, d, shadows.t_far + c);
+    }
+  }
+
+  // Sample the next direction from the BSDF (Diffuse::sample through sample_direction).
+  (void)sampler.Next1D();  // u_lobe: one lobe
+  VF ux, uy;
+  sampler.Next2D(&ux, &uy);
+  at.PutU(l.dim, sampler.dim(), live);
+  V3 wi = SampleCosineHemisphere(ux, uy);
+  wi.z = hn::IfThenElse(hn::Lt(sp.wo.z, zero), hn::Neg(wi.z), wi.z);
+  const VF pdf = CosineHemispherePdf(hn::Abs(wi.z));
+  const V3 wi_world = sp.frame.ToWorld(wi);
+  MF next = hn::And(room, hn::And(hn::Ne(sp.wo.z, zero), hn::Not(hn::Le(pdf, zero))));
+  next = hn::And(next, hn::Gt(hn::Mul(Dot3(wo_world, ng), Dot3(wi_world, ng)), zero));
+  // Reflection: eta_ratio 1, so the weight times 1.
+  ContinuePath(l, at, live, next, p, p_error, ng, sp, wi_world, Mul3(albedo, one), albedo, pdf, false);
+}
+
+void ShadeDiffuse(const KernelScene& s, const PathSettings& settings, PathLanes& l, const uint32_t* list,
+                  uint32_t count, uint32_t dense_n, ShadowSink& shadows) {
+  const DF d;
+  const DU du;
+  const size_t N = hn::Lanes(d);
+  if (list) {
+    const uint32_t scratch = uint32_t(l.role.size() - 1);
+    for (uint32_t e = 0; e < count; e += uint32_t(N))
+      ShadeDiffuseAt(s, settings, l, ListedAt(list, e, scratch), hn::FirstN(d, count - e), shadows);
+    return;
+  }
+  for (uint32_t i = 0; i < dense_n; i += uint32_t(N)) {
+    const Dense at{i};
+    const MF live = hn::And(hn::FirstN(d, dense_n - i), AsMask(hn::Eq(at.GetU(l.role), hn::Set(du, kRoleDiffuse))));
+    if (!hn::AllFalse(d, live)) ShadeDiffuseAt(s, settings, l, at, live, shadows);
   }
 }
 
@@ -422,27 +493,28 @@ inline VF FresnelDielectric(VF cos_i, VF eta_i, VF eta_t) {
   return hn::IfThenElse(hn::Ge(sin2_t, one), one, f);
 }
 
-void ShadeSpecular(const KernelScene& s, const PathSettings& settings, PathLanes& l, const uint32_t* list, uint32_t n,
-                   uint32_t* ended) {
+void ShadeSpecular(const KernelScene& s, const PathSettings& settings, PathLanes& l, const uint32_t* list,
+                   uint32_t count) {
   const DF d;
   const DU du;
   const DI di;
   const size_t N = hn::Lanes(d);
   const VF zero = hn::Zero(d), one = hn::Set(d, 1.0f);
-  for (uint32_t e = 0; e < n; e += uint32_t(N)) {
-    const MF live = hn::FirstN(d, n - e);
-    const VI idx = hn::BitCast(di, hn::LoadU(du, list + e));
-    const V3 p = Gather3(l.p, idx), p_error = Gather3(l.p_error, idx), ng = Gather3(l.ng, idx);
-    const V3 wo_world = Neg3(Gather3(l.d, idx));
-    const VShading sp = ShadingPoint(wo_world, ng, Gather3(l.ns, idx));
-    const VI shape = hn::BitCast(di, GatherU(l.shape.data(), idx));
-    const VI depth = hn::BitCast(di, GatherU(l.depth.data(), idx));
+  const uint32_t scratch = uint32_t(l.role.size() - 1);
+  for (uint32_t e = 0; e < count; e += uint32_t(N)) {
+    const Listed at = ListedAt(list, e, scratch);
+    const MF live = hn::FirstN(d, count - e);
+    const V3 p = at.Get3(l.p), p_error = at.Get3(l.p_error), ng = at.Get3(l.ng);
+    const V3 wo_world = Neg3(at.Get3(l.d));
+    const VShading sp = ShadingPoint(wo_world, ng, at.Get3(l.ns));
+    const VI shape = hn::BitCast(di, at.GetU(l.shape));
+    const VI depth = hn::BitCast(di, at.GetU(l.depth));
     const MF room = AsMaskI(hn::Lt(depth, hn::Set(di, int32_t(settings.max_depth))));
-    LaneSampler sampler = GatherSampler(l, idx);
+    LaneSampler sampler = at.Sampler(l);
     const VF u_lobe = sampler.Next1D();
     VF ux, uy;
     sampler.Next2D(&ux, &uy);
-    ScatterU(sampler.dim(), l.dim.data(), idx);
+    at.PutU(l.dim, sampler.dim(), live);
     const V3 wo = sp.wo;
     const V3 reflected{hn::Neg(wo.x), hn::Neg(wo.y), wo.z};
     const MF dielectric = AsMask(hn::Eq(GatherBytes(s.kind.data(), shape), hn::Set(du, uint32_t(MaterialKind::Dielectric))));
@@ -473,25 +545,53 @@ void ShadeSpecular(const KernelScene& s, const PathSettings& settings, PathLanes
       // Weight over choice probability: F / F and (1 - F) / (1 - F); under TIR 1 / 1.
       const VF share = hn::IfThenElse(tir, one, hn::IfThenElse(pick_refract, hn::Sub(one, fresnel), fresnel));
       const VF w = hn::Mul(share, hn::Div(one, share));
-      const V3 dw{w, w, w};
-      weight = Select3(dielectric, dw, weight);
+      weight = Select3(dielectric, {w, w, w}, weight);
       wi = Select3(hn::And(dielectric, pick_refract), refracted, wi);
       pdf = hn::IfThenElse(dielectric, share, pdf);
       eta_ratio = hn::IfThenElse(hn::And(dielectric, pick_refract), hn::Div(eta_o, eta_other), eta_ratio);
       transmit = hn::And(dielectric, pick_refract);
     }
     const V3 wi_world = sp.frame.ToWorld(wi);
-    const VF a = Dot3(wo_world, ng), b = Dot3(wi_world, ng);
     // geometric_side_ok: refraction crosses the geometric surface, reflection does not.
-    const VF ab = hn::Mul(a, b);
+    const VF ab = hn::Mul(Dot3(wo_world, ng), Dot3(wi_world, ng));
     const MF side_ok = hn::Or(hn::And(transmit, hn::Lt(ab, zero)), hn::And(hn::Not(transmit), hn::Gt(ab, zero)));
-    MF next = hn::And(hn::And(room, live), hn::And(hn::Ne(wo.z, zero), side_ok));
-    hn::StoreU(hn::IfThenZeroElse(hn::RebindMask(du, next), hn::Set(du, 1u)), du, ended + e);
-    if (hn::AllFalse(d, next)) continue;
+    const MF next = hn::And(hn::And(room, live), hn::And(hn::Ne(wo.z, zero), side_ok));
     const VF eta_factor = settings.eta_scaling ? hn::Mul(eta_ratio, eta_ratio) : one;
-    const VI scratch = hn::Set(di, int32_t(l.prim.size() - 1));
-    const VI target_idx = hn::IfThenElse(hn::RebindMask(di, next), idx, scratch);
-    ContinuePath(l, target_idx, p, p_error, ng, sp, wi_world, Mul3(weight, eta_factor), weight, pdf, true);
+    ContinuePath(l, at, live, next, p, p_error, ng, sp, wi_world, Mul3(weight, eta_factor), weight, pdf, true);
+  }
+}
+
+// --- The ray queue's sort -----------------------------------------------------------
+
+void RayKeys(const RayArrays& r, size_t n, Vec3 lo, float scale, uint32_t* keys) {
+  const DF d;
+  const DU du;
+  const DI di;
+  const size_t N = hn::Lanes(d);
+  const VF zero = hn::Zero(d), top = hn::Set(d, 3.0f), s = hn::Set(d, scale);
+  // The 2 bits of a cell index spread to every third bit (Morton order).
+  auto cell = [&](const float* o, float l, size_t i) {
+    const VF c = StdMin(top, StdMax(zero, hn::Mul(hn::Sub(hn::LoadU(d, o + i), hn::Set(d, l)), s)));
+    const VU v = hn::BitCast(du, hn::ConvertTo(di, c));
+    return hn::Or(hn::And(v, hn::Set(du, 1u)), hn::ShiftLeft<2>(hn::And(v, hn::Set(du, 2u))));
+  };
+  auto negative = [&](const float* v, size_t i) { return Flag(hn::Lt(hn::LoadU(d, v + i), zero)); };
+  for (size_t i = 0; i < n; i += N) {
+    const VU octant = hn::Or(negative(r.dx, i), hn::Or(hn::ShiftLeft<1>(negative(r.dy, i)), hn::ShiftLeft<2>(negative(r.dz, i))));
+    const VU m = hn::Or(cell(r.ox, lo.x, i), hn::Or(hn::ShiftLeft<1>(cell(r.oy, lo.y, i)), hn::ShiftLeft<2>(cell(r.oz, lo.z, i))));
+    hn::StoreU(hn::Or(hn::ShiftLeft<6>(octant), m), du, keys + i);
+  }
+}
+
+void GatherRays(const RayArrays& r, const uint32_t* order, size_t n, float* const* out) {
+  const DF d;
+  const DU du;
+  const size_t N = hn::Lanes(d);
+  const float* in[7] = {r.ox, r.oy, r.oz, r.dx, r.dy, r.dz, r.t_far};
+  for (size_t j = 0; j < n; j += N) {
+    const VI idx = hn::BitCast(DI(), hn::LoadU(du, order + j));
+    for (int k = 0; k < 6; ++k) hn::StoreU(hn::GatherIndex(d, in[k], idx), d, out[k] + j);
+    hn::StoreU(r.t_far ? hn::GatherIndex(d, r.t_far, idx) : hn::Set(d, kInf), d, out[6] + j);
   }
 }
 
@@ -504,33 +604,33 @@ HWY_AFTER_NAMESPACE();
 namespace snell {
 
 HWY_EXPORT(CameraRays);
-HWY_EXPORT(ResolveHits);
-HWY_EXPORT(BounceHits);
+HWY_EXPORT(Hits);
 HWY_EXPORT(ShadeDiffuse);
 HWY_EXPORT(ShadeSpecular);
+HWY_EXPORT(RayKeys);
+HWY_EXPORT(GatherRays);
 HWY_EXPORT(Target);
-
-void pad_list(uint32_t* list, uint32_t n, uint32_t scratch) {
-  for (uint32_t i = n; i < n + uint32_t(kLanePadding); ++i) list[i] = scratch;
-}
 
 void kernel_camera_rays(const Camera& camera, PathLanes& lanes, uint32_t first, uint32_t n) {
   HWY_DYNAMIC_DISPATCH(CameraRays)(camera, lanes, first, n);
 }
-void kernel_resolve_hits(const KernelScene& scene, PathLanes& lanes, uint32_t n) {
-  HWY_DYNAMIC_DISPATCH(ResolveHits)(scene, lanes, n);
-}
-void kernel_bounce_hits(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes,
-                        const uint32_t* list, uint32_t n, uint32_t* ended) {
-  HWY_DYNAMIC_DISPATCH(BounceHits)(scene, settings, lanes, list, n, ended);
+void kernel_hits(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes, uint32_t n,
+                 LaneLists& lists) {
+  HWY_DYNAMIC_DISPATCH(Hits)(scene, settings, lanes, n, lists);
 }
 void kernel_shade_diffuse(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes,
-                          const uint32_t* list, uint32_t n, ShadowSink& shadows, uint32_t* ended) {
-  HWY_DYNAMIC_DISPATCH(ShadeDiffuse)(scene, settings, lanes, list, n, shadows, ended);
+                          const uint32_t* list, uint32_t count, uint32_t dense_n, ShadowSink& shadows) {
+  HWY_DYNAMIC_DISPATCH(ShadeDiffuse)(scene, settings, lanes, list, count, dense_n, shadows);
 }
 void kernel_shade_specular(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes,
-                           const uint32_t* list, uint32_t n, uint32_t* ended) {
-  HWY_DYNAMIC_DISPATCH(ShadeSpecular)(scene, settings, lanes, list, n, ended);
+                           const uint32_t* list, uint32_t count) {
+  HWY_DYNAMIC_DISPATCH(ShadeSpecular)(scene, settings, lanes, list, count);
+}
+void kernel_ray_keys(const RayArrays& rays, size_t n, Vec3 lo, float cells_per_unit, uint32_t* keys) {
+  HWY_DYNAMIC_DISPATCH(RayKeys)(rays, n, lo, cells_per_unit, keys);
+}
+void kernel_gather_rays(const RayArrays& rays, const uint32_t* order, size_t n, float* const* out) {
+  HWY_DYNAMIC_DISPATCH(GatherRays)(rays, order, n, out);
 }
 
 const char* kernel_target() { return hwy::TargetName(HWY_DYNAMIC_DISPATCH(Target)()); }

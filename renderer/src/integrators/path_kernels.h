@@ -1,7 +1,7 @@
 // The batched path tracer's vector kernels: the per-lane steps of a bounce,
 // written once with Google Highway and compiled for every x86 target
-// (AVX-512, AVX2, SSE4 and a portable fallback). The widest target the CPU
-// supports is picked at run time, so one binary runs on every worker.
+// (AVX-512, AVX2, SSE4 and Highway's scalar fallback). The widest target the
+// CPU supports is picked at run time, so one binary runs on every worker.
 //
 // Why Highway rather than function multiversioning: multiversioning compiles
 // scalar code several times and hopes the compiler vectorises it, which it
@@ -13,12 +13,15 @@
 // Determinism across targets: each kernel performs, per lane, the IEEE
 // operations of the scalar code it replaces, in the same order (core/simd-inl.h),
 // with no fused multiply-add, approximation or reduction across lanes, so the
-// results do not depend on the target, nor on the batch's other lanes. The
-// scalar code stays the definition; the kernels are checked against it.
+// results depend neither on the target nor on the batch's other lanes. The
+// scalar code stays the definition (integrators/path_reference.cpp); tests
+// compare the two bit for bit.
 //
-// Lists of lanes (`list`, `n` entries) must be readable to a whole vector past
-// their end: pad_list fills the tail with the batch's scratch lane, which the
-// kernels may write freely.
+// Kernels run over lanes in one of two ways, chosen per call by occupancy:
+// dense, every lane of [0, n) with the role in question, with whole-vector
+// loads and masked stores; or listed, the lanes of a list, with gathers and
+// scatters. Dense wastes the lanes of other roles, listed pays for the
+// gathers; dense wins when at least half the lanes take part (path_batch.cpp).
 #pragma once
 
 #include <cstdint>
@@ -38,28 +41,45 @@ struct ShadowSink {
   size_t count;
 };
 
-// Fill list[n .. n + vector) with `scratch`.
-void pad_list(uint32_t* list, uint32_t n, uint32_t scratch);
+// Lanes by role, as the hit kernel sorts them. Each array has room for the
+// batch and one vector more (kernels append whole vectors).
+struct LaneLists {
+  uint32_t* scalar = nullptr;  // kRoleMiss and kRoleChain: for the scalar code
+  uint32_t scalar_count = 0;
+  uint32_t* diffuse = nullptr;
+  uint32_t diffuse_count = 0;
+  uint32_t* specular = nullptr;
+  uint32_t specular_count = 0;
+  uint32_t* scalar_shade = nullptr;
+  uint32_t scalar_shade_count = 0;
+};
 
 // Camera rays of lanes [first, first + n): jitter from the lane's sampler.
 void kernel_camera_rays(const Camera& camera, PathLanes& lanes, uint32_t first, uint32_t n);
-// The surface hit of lanes [0, n) whose ray hit a primitive (Scene::hit_along).
-void kernel_resolve_hits(const KernelScene& scene, PathLanes& lanes, uint32_t n);
-// Listed lanes past their first bounce whose ray hit a surface: emission there,
-// MIS-weighted, and Russian roulette; ended[e] = 1 where the path ends.
-void kernel_bounce_hits(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes,
-                        const uint32_t* list, uint32_t n, uint32_t* ended);
-// Listed lanes at a diffuse vertex of a scene with a single quad light:
-// next-event estimation (shadow rays appended to `shadows`, their value in
-// lanes.nee) and a cosine-weighted BSDF sample; ended[e] = 1 where the path ends.
+// Lanes [0, n) after their ray was traced: the surface hit (Scene::hit_along);
+// past the first bounce, emission there MIS-weighted and Russian roulette;
+// then each lane's role, and the lists.
+void kernel_hits(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes, uint32_t n,
+                 LaneLists& lists);
+// Lanes at a diffuse vertex of a scene with a single quad light: next-event
+// estimation (shadow rays appended to `shadows`, their value in lanes.nee) and
+// a cosine-weighted BSDF sample. Dense over [0, dense_n) when list is null.
 void kernel_shade_diffuse(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes,
-                          const uint32_t* list, uint32_t n, ShadowSink& shadows, uint32_t* ended);
+                          const uint32_t* list, uint32_t count, uint32_t dense_n, ShadowSink& shadows);
 // Listed lanes at a smooth conductor or dielectric past the first bounce: one
-// branch, chosen by Russian roulette on Fresnel.
+// branch, a dielectric's by Russian roulette on Fresnel.
 void kernel_shade_specular(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes,
-                           const uint32_t* list, uint32_t n, uint32_t* ended);
+                           const uint32_t* list, uint32_t count);
 
-// The target the kernels dispatch to now ("AVX3", "AVX2", "SSE4", "EMU128", ...).
+// A RayQueue's sort: 9-bit keys (direction octant, 4^3 origin cells) of rays i < n.
+struct RayArrays {
+  const float *ox, *oy, *oz, *dx, *dy, *dz, *t_far;  // t_far may be null: infinite
+};
+void kernel_ray_keys(const RayArrays& rays, size_t n, Vec3 lo, float cells_per_unit, uint32_t* keys);
+// out[j] = rays[order[j]] for j < n (t_far infinite where rays.t_far is null).
+void kernel_gather_rays(const RayArrays& rays, const uint32_t* order, size_t n, float* const* out);
+
+// The target the kernels dispatch to now ("AVX3", "AVX2", "SSE4", "SCALAR", ...).
 const char* kernel_target();
 
 }  // namespace snell

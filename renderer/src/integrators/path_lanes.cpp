@@ -7,7 +7,8 @@ namespace {
 // The arrays a path carries from one iteration to the next:
 template <typename L, typename F>
 void for_each_lasting(L& l, F&& f) {
-  f(l.key), f(l.index), f(l.dim), f(l.record), f(l.slot), f(l.slots), f(l.chain), f(l.depth), f(l.px), f(l.py);
+  f(l.key), f(l.index), f(l.dim), f(l.record), f(l.slot), f(l.slots), f(l.chain), f(l.role), f(l.depth), f(l.px),
+      f(l.py);
   for (auto* c : {&l.beta, &l.rr, &l.acc}) f(c->r), f(c->g), f(c->b);
   for (auto* v : {&l.o, &l.d, &l.prev_p, &l.side}) f(v->x), f(v->y), f(v->z);
   f(l.bsdf_pdf), f(l.delta);

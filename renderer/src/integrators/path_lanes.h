@@ -10,6 +10,17 @@
 
 namespace snell {
 
+// What a lane does in the current iteration, once its ray is traced.
+enum LaneRole : uint32_t {
+  kRoleEnded = 0,     // the path is over: compaction removes the lane
+  kRoleMiss,          // its ray left the scene (the environment is added by scalar code)
+  kRoleChain,         // camera segment at a surface (scalar code: branches, or the split)
+  kRoleContinue,      // has its next ray already (a specular branch of the camera segment)
+  kRoleDiffuse,       // to shade at a diffuse vertex (kernel)
+  kRoleSpecular,      // to shade at a smooth conductor or dielectric (kernel)
+  kRoleScalarShade,   // to shade by the scalar code (a rough conductor, or lights the kernels do not cover)
+};
+
 struct PathLanes {
   // The lane's sampler: Sampler::resume(key, index, dim).
   LaneArray<uint64_t> key, index;
@@ -17,7 +28,8 @@ struct PathLanes {
   // Whose radiance the lane carries: a sample record, the first of its
   // first-bounce slots (0 .. split-1 within the sample) and how many.
   LaneArray<uint32_t> record, slot, slots;
-  LaneArray<uint8_t> chain;  // 1: the camera segment, before the first diffuse or glossy hit
+  LaneArray<uint32_t> chain;  // 1: the camera segment, before the first diffuse or glossy hit
+  LaneArray<uint32_t> role;   // LaneRole: what the lane does in this iteration
   LaneArray<uint32_t> depth;  // segments traced so far
   LaneArray<int32_t> px, py;  // the pixel
   RgbLanes beta;  // throughput, radiance scaling included

@@ -5,19 +5,10 @@
 namespace snell {
 namespace {
 
-constexpr int kCellBits = 2;  // per axis: 4 x 4 x 4 origin cells
-constexpr uint32_t kCells = 1u << kCellBits;
-constexpr uint32_t kKeys = 8u << (3 * kCellBits);  // direction octant x origin cell
-
-// The 2 bits of a cell index spread to every third bit (Morton order).
-constexpr uint32_t kSpread[4] = {0b000000, 0b000001, 0b001000, 0b001001};
-
-// Branch-free: cells are looked up for every ray of every bounce, and the
-// comparisons of a clamp would mispredict. NaN falls into cell 0.
-uint32_t cell(float v, float lo, float scale) {
-  const float c = std::min(float(kCells - 1), std::max(0.0f, (v - lo) * scale));
-  return uint32_t(c);
-}
+// Keys: the direction octant and one of 4 x 4 x 4 origin cells along a Morton
+// curve (kernel_ray_keys computes them).
+constexpr uint32_t kCells = 4;
+constexpr uint32_t kKeys = 8 * kCells * kCells * kCells;
 
 }  // namespace
 
@@ -46,29 +37,15 @@ size_t RayQueue::bytes() const {
 }
 
 void RayQueue::sort(const Source& r, size_t n) {
-  uint32_t count[kKeys + 1] = {};
-  for (size_t i = 0; i < n; ++i) {
-    const uint32_t octant = uint32_t(r.dx[i] < 0) | uint32_t(r.dy[i] < 0) << 1 | uint32_t(r.dz[i] < 0) << 2;
-    const uint32_t m = kSpread[cell(r.ox[i], lo_.x, cells_per_unit_)] |
-                       kSpread[cell(r.oy[i], lo_.y, cells_per_unit_)] << 1 |
-                       kSpread[cell(r.oz[i], lo_.z, cells_per_unit_)] << 2;
-    const uint32_t key = octant << (3 * kCellBits) | m;
-    key_[i] = uint16_t(key);
-    ++count[key + 1];
-  }
-  for (uint32_t k = 0; k < kKeys; ++k) count[k + 1] += count[k];
+  const RayArrays rays{r.ox, r.oy, r.oz, r.dx, r.dy, r.dz, r.t_far};
+  kernel_ray_keys(rays, n, lo_, cells_per_unit_, key_.data());
   // One stable counting pass, then the stream in that order.
+  uint32_t count[kKeys + 1] = {};
+  for (size_t i = 0; i < n; ++i) ++count[key_[i] + 1];
+  for (uint32_t k = 0; k < kKeys; ++k) count[k + 1] += count[k];
   for (size_t i = 0; i < n; ++i) order_[count[key_[i]]++] = uint32_t(i);
-  for (size_t j = 0; j < n; ++j) {
-    const uint32_t e = order_[j];
-    sx_[j] = r.ox[e];
-    sy_[j] = r.oy[e];
-    sz_[j] = r.oz[e];
-    sdx_[j] = r.dx[e];
-    sdy_[j] = r.dy[e];
-    sdz_[j] = r.dz[e];
-    st_[j] = r.t_far ? r.t_far[e] : kInf;
-  }
+  float* const out[7] = {sx_.data(), sy_.data(), sz_.data(), sdx_.data(), sdy_.data(), sdz_.data(), st_.data()};
+  kernel_gather_rays(rays, order_.data(), n, out);
 }
 
 RayStream RayQueue::sorted_stream() {

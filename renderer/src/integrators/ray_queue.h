@@ -88,7 +88,7 @@ class RayQueue {
   float cells_per_unit_ = 1;
   LaneArray<uint32_t> owner_;
   LaneArray<float> ox_, oy_, oz_, dx_, dy_, dz_, t_far_;  // entries, push order
-  LaneArray<uint16_t> key_;
+  LaneArray<uint32_t> key_;
   LaneArray<uint32_t> order_;                             // sorted position -> entry
   LaneArray<float> sx_, sy_, sz_, sdx_, sdy_, sdz_, st_;  // the sorted stream
   LaneArray<uint32_t> sprim_;
