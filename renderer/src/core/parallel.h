@@ -10,6 +10,9 @@ namespace snell {
 // caller's arena, by default every core).
 void run_in_arena(int threads, const std::function<void()>& f);
 
+// CPU time of the calling thread, in seconds (time it ran, not time it waited).
+double thread_cpu_seconds();
+
 // Flush denormals to zero on this thread for its lifetime (Embree's advice).
 class ScopedFlushDenormals {
  public:

@@ -39,8 +39,8 @@ using MF = hn::Mask<DF>;
 // std::min and std::max exactly, NaN included (std::min(a, b) is b < a ? b : a):
 // the vector min and max instructions treat NaN by position, and differently
 // per target.
-inline VF StdMin(VF a, VF b) { return hn::IfThenElse(hn::Lt(b, a), b, a); }
-inline VF StdMax(VF a, VF b) { return hn::IfThenElse(hn::Lt(a, b), b, a); }
+HWY_INLINE VF StdMin(VF a, VF b) { return hn::IfThenElse(hn::Lt(b, a), b, a); }
+HWY_INLINE VF StdMax(VF a, VF b) { return hn::IfThenElse(hn::Lt(a, b), b, a); }
 
 // --- Vectors of Vec3 and Rgb -----------------------------------------------------
 
@@ -48,55 +48,55 @@ struct V3 {
   VF x, y, z;
 };
 
-inline V3 Splat3(Vec3 v) {
+HWY_INLINE V3 Splat3(Vec3 v) {
   const DF d;
   return {hn::Set(d, v.x), hn::Set(d, v.y), hn::Set(d, v.z)};
 }
-inline V3 Add3(const V3& a, const V3& b) { return {hn::Add(a.x, b.x), hn::Add(a.y, b.y), hn::Add(a.z, b.z)}; }
-inline V3 Sub3(const V3& a, const V3& b) { return {hn::Sub(a.x, b.x), hn::Sub(a.y, b.y), hn::Sub(a.z, b.z)}; }
-inline V3 Mul3(const V3& a, VF s) { return {hn::Mul(a.x, s), hn::Mul(a.y, s), hn::Mul(a.z, s)}; }
-inline V3 Mul3(const V3& a, const V3& b) { return {hn::Mul(a.x, b.x), hn::Mul(a.y, b.y), hn::Mul(a.z, b.z)}; }
-inline V3 Neg3(const V3& a) { return {hn::Neg(a.x), hn::Neg(a.y), hn::Neg(a.z)}; }
-inline V3 Abs3(const V3& a) { return {hn::Abs(a.x), hn::Abs(a.y), hn::Abs(a.z)}; }
-inline V3 Max3(const V3& a, const V3& b) { return {StdMax(a.x, b.x), StdMax(a.y, b.y), StdMax(a.z, b.z)}; }
-inline V3 Select3(MF m, const V3& a, const V3& b) {
+HWY_INLINE V3 Add3(const V3& a, const V3& b) { return {hn::Add(a.x, b.x), hn::Add(a.y, b.y), hn::Add(a.z, b.z)}; }
+HWY_INLINE V3 Sub3(const V3& a, const V3& b) { return {hn::Sub(a.x, b.x), hn::Sub(a.y, b.y), hn::Sub(a.z, b.z)}; }
+HWY_INLINE V3 Mul3(const V3& a, VF s) { return {hn::Mul(a.x, s), hn::Mul(a.y, s), hn::Mul(a.z, s)}; }
+HWY_INLINE V3 Mul3(const V3& a, const V3& b) { return {hn::Mul(a.x, b.x), hn::Mul(a.y, b.y), hn::Mul(a.z, b.z)}; }
+HWY_INLINE V3 Neg3(const V3& a) { return {hn::Neg(a.x), hn::Neg(a.y), hn::Neg(a.z)}; }
+HWY_INLINE V3 Abs3(const V3& a) { return {hn::Abs(a.x), hn::Abs(a.y), hn::Abs(a.z)}; }
+HWY_INLINE V3 Max3(const V3& a, const V3& b) { return {StdMax(a.x, b.x), StdMax(a.y, b.y), StdMax(a.z, b.z)}; }
+HWY_INLINE V3 Select3(MF m, const V3& a, const V3& b) {
   return {hn::IfThenElse(m, a.x, b.x), hn::IfThenElse(m, a.y, b.y), hn::IfThenElse(m, a.z, b.z)};
 }
 // dot(a, b) = a.x * b.x + a.y * b.y + a.z * b.z, left to right as in math.h.
-inline VF Dot3(const V3& a, const V3& b) {
+HWY_INLINE VF Dot3(const V3& a, const V3& b) {
   return hn::Add(hn::Add(hn::Mul(a.x, b.x), hn::Mul(a.y, b.y)), hn::Mul(a.z, b.z));
 }
-inline V3 Cross3(const V3& a, const V3& b) {
+HWY_INLINE V3 Cross3(const V3& a, const V3& b) {
   return {hn::Sub(hn::Mul(a.y, b.z), hn::Mul(a.z, b.y)), hn::Sub(hn::Mul(a.z, b.x), hn::Mul(a.x, b.z)),
           hn::Sub(hn::Mul(a.x, b.y), hn::Mul(a.y, b.x))};
 }
 // a / s is a * (1 / s) in math.h.
-inline V3 Div3(const V3& a, VF s) { return Mul3(a, hn::Div(hn::Set(DF(), 1.0f), s)); }
-inline V3 Normalize3(const V3& a) { return Div3(a, hn::Sqrt(Dot3(a, a))); }
-inline VF MaxComponent3(const V3& a) { return StdMax(a.x, StdMax(a.y, a.z)); }
+HWY_INLINE V3 Div3(const V3& a, VF s) { return Mul3(a, hn::Div(hn::Set(DF(), 1.0f), s)); }
+HWY_INLINE V3 Normalize3(const V3& a) { return Div3(a, hn::Sqrt(Dot3(a, a))); }
+HWY_INLINE VF MaxComponent3(const V3& a) { return StdMax(a.x, StdMax(a.y, a.z)); }
 
-inline V3 Load3(const float* x, const float* y, const float* z, size_t i) {
+HWY_INLINE V3 Load3(const float* x, const float* y, const float* z, size_t i) {
   const DF d;
   return {hn::Load(d, x + i), hn::Load(d, y + i), hn::Load(d, z + i)};
 }
-inline void Store3(const V3& v, float* x, float* y, float* z, size_t i) {
+HWY_INLINE void Store3(const V3& v, float* x, float* y, float* z, size_t i) {
   const DF d;
   hn::Store(v.x, d, x + i);
   hn::Store(v.y, d, y + i);
   hn::Store(v.z, d, z + i);
 }
-inline V3 Gather3(const float* x, const float* y, const float* z, VI idx) {
+HWY_INLINE V3 Gather3(const float* x, const float* y, const float* z, VI idx) {
   const DF d;
   return {hn::GatherIndex(d, x, idx), hn::GatherIndex(d, y, idx), hn::GatherIndex(d, z, idx)};
 }
-inline void Scatter3(const V3& v, float* x, float* y, float* z, VI idx) {
+HWY_INLINE void Scatter3(const V3& v, float* x, float* y, float* z, VI idx) {
   const DF d;
   hn::ScatterIndex(v.x, d, x, idx);
   hn::ScatterIndex(v.y, d, y, idx);
   hn::ScatterIndex(v.z, d, z, idx);
 }
 // Three floats per element (x y z x y z ...) at element indices idx.
-inline V3 GatherPacked3(const float* base, VI idx) {
+HWY_INLINE V3 GatherPacked3(const float* base, VI idx) {
   const DF d;
   const DI di;
   const VI i3 = hn::Mul(idx, hn::Set(di, 3));
@@ -107,7 +107,7 @@ inline V3 GatherPacked3(const float* base, VI idx) {
 
 // next_float_up / next_float_down: the adjacent float, -0 taken as +0, and the
 // infinity in the direction of travel kept.
-inline VF NextFloatUp(VF v) {
+HWY_INLINE VF NextFloatUp(VF v) {
   const DF d;
   const DU du;
   const VF z = hn::IfThenElse(hn::Eq(v, hn::Zero(d)), hn::Zero(d), v);  // -0 -> +0
@@ -117,7 +117,7 @@ inline VF NextFloatUp(VF v) {
   const MF keep = hn::Eq(v, hn::Set(d, kInf));
   return hn::IfThenElse(keep, v, hn::BitCast(d, up));
 }
-inline VF NextFloatDown(VF v) {
+HWY_INLINE VF NextFloatDown(VF v) {
   const DF d;
   const DU du;
   const VF z = hn::IfThenElse(hn::Eq(v, hn::Zero(d)), hn::Set(d, -0.0f), v);  // +0 -> -0
@@ -129,7 +129,7 @@ inline VF NextFloatDown(VF v) {
 }
 
 // offset_ray_origin (hit.h) with scale 1.
-inline V3 OffsetRayOrigin(const V3& p, const V3& p_error, const V3& n, const V3& w) {
+HWY_INLINE V3 OffsetRayOrigin(const V3& p, const V3& p_error, const V3& n, const V3& w) {
   const DF d;
   const VF m = MaxComponent3(p_error);
   const VF sum = hn::Add(hn::Add(hn::Abs(n.x), hn::Abs(n.y)), hn::Abs(n.z));
@@ -152,7 +152,7 @@ struct VFrame {
   V3 ToWorld(const V3& v) const { return Add3(Add3(Mul3(s, v.x), Mul3(t, v.y)), Mul3(n, v.z)); }
 };
 // Duff et al.'s branchless basis, operation for operation as Frame(normal).
-inline VFrame MakeFrame(const V3& n) {
+HWY_INLINE VFrame MakeFrame(const V3& n) {
   const DF d;
   const VF one = hn::Set(d, 1.0f);
   const VF sign = hn::CopySign(one, n.z);
@@ -167,7 +167,7 @@ inline VFrame MakeFrame(const V3& n) {
 
 // --- Sampling (sampling.h) ----------------------------------------------------------
 
-inline void CosSinQuarter(VF a, VF* c, VF* s) {
+HWY_INLINE void CosSinQuarter(VF a, VF* c, VF* s) {
   const DF d;
   const VF a2 = hn::Mul(a, a);
   const VF one = hn::Set(d, 1.0f);
@@ -182,7 +182,7 @@ inline void CosSinQuarter(VF a, VF* c, VF* s) {
 }
 
 // sample_disk_concentric: both of its branches as one, by selecting the ratio.
-inline void SampleDiskConcentric(VF ux, VF uy, VF* dx, VF* dy) {
+HWY_INLINE void SampleDiskConcentric(VF ux, VF uy, VF* dx, VF* dy) {
   const DF d;
   const VF two = hn::Set(d, 2.0f), one = hn::Set(d, 1.0f);
   const VF ox = hn::Sub(hn::Mul(two, ux), one), oy = hn::Sub(hn::Mul(two, uy), one);
@@ -196,20 +196,20 @@ inline void SampleDiskConcentric(VF ux, VF uy, VF* dx, VF* dy) {
   *dy = hn::IfThenZeroElse(origin, hn::Mul(r, hn::IfThenElse(wide, s, c)));
 }
 
-inline VF SafeSqrt(VF v) { return hn::Sqrt(StdMax(hn::Zero(DF()), v)); }
+HWY_INLINE VF SafeSqrt(VF v) { return hn::Sqrt(StdMax(hn::Zero(DF()), v)); }
 
-inline V3 SampleCosineHemisphere(VF ux, VF uy) {
+HWY_INLINE V3 SampleCosineHemisphere(VF ux, VF uy) {
   VF x, y;
   SampleDiskConcentric(ux, uy, &x, &y);
   const VF z = SafeSqrt(hn::Sub(hn::Sub(hn::Set(DF(), 1.0f), hn::Mul(x, x)), hn::Mul(y, y)));
   return {x, y, z};
 }
-inline VF CosineHemispherePdf(VF cos_theta) {
+HWY_INLINE VF CosineHemispherePdf(VF cos_theta) {
   return hn::Mul(StdMax(hn::Zero(DF()), cos_theta), hn::Set(DF(), kInvPi));
 }
 
 // power_heuristic: a^2 / (a^2 + b^2); 1 when a^2 is infinite, 0 when both vanish.
-inline VF PowerHeuristic(VF pdf_a, VF pdf_b) {
+HWY_INLINE VF PowerHeuristic(VF pdf_a, VF pdf_b) {
   const DF d;
   const VF a = hn::Mul(pdf_a, pdf_a), b = hn::Mul(pdf_b, pdf_b);
   const VF sum = hn::Add(a, b);
@@ -219,7 +219,7 @@ inline VF PowerHeuristic(VF pdf_a, VF pdf_b) {
 
 // --- The sampler (sampler.h) --------------------------------------------------------
 
-inline VU ReverseBits(VU v) {
+HWY_INLINE VU ReverseBits(VU v) {
   const DU d;
   v = hn::Or(hn::And(hn::ShiftRight<1>(v), hn::Set(d, 0x55555555u)), hn::ShiftLeft<1>(hn::And(v, hn::Set(d, 0x55555555u))));
   v = hn::Or(hn::And(hn::ShiftRight<2>(v), hn::Set(d, 0x33333333u)), hn::ShiftLeft<2>(hn::And(v, hn::Set(d, 0x33333333u))));
@@ -228,7 +228,7 @@ inline VU ReverseBits(VU v) {
   return hn::Or(hn::ShiftRight<16>(v), hn::ShiftLeft<16>(v));
 }
 
-inline VU LaineKarras(VU x, VU seed) {
+HWY_INLINE VU LaineKarras(VU x, VU seed) {
   const DU d;
   x = hn::Add(x, seed);
   x = hn::Xor(x, hn::Mul(x, hn::Set(d, 0x6c50b47cu)));
@@ -240,7 +240,7 @@ inline VU LaineKarras(VU x, VU seed) {
 
 // Sobol dimension 2 with its bits reversed: the index's bits as a polynomial
 // in y, shifted to y + 1 over GF(2) (sobol::dim2_reversed in sampler.h).
-inline VU Dim2Reversed(VU v) {
+HWY_INLINE VU Dim2Reversed(VU v) {
   const DU d;
   v = hn::Xor(v, hn::And(hn::ShiftRight<1>(v), hn::Set(d, 0x55555555u)));
   v = hn::Xor(v, hn::And(hn::ShiftRight<2>(v), hn::Set(d, 0x33333333u)));
@@ -249,14 +249,14 @@ inline VU Dim2Reversed(VU v) {
   return hn::Xor(v, hn::And(hn::ShiftRight<16>(v), hn::Set(d, 0x0000FFFFu)));
 }
 
-inline VF ToUnitFloat(VU bits) {
+HWY_INLINE VF ToUnitFloat(VU bits) {
   const DF d;
   return hn::Mul(hn::ConvertTo(d, hn::BitCast(DI(), hn::ShiftRight<8>(bits))), hn::Set(d, 0x1p-24f));
 }
 
 // 64-bit products modulo 2^64 by a constant, from 32-bit multiplies where the
 // target has no 64-bit one.
-inline V64 Mul64(V64 a, uint64_t constant) {
+HWY_INLINE V64 Mul64(V64 a, uint64_t constant) {
   const D64 d;
 #if HWY_TARGET == HWY_AVX3 || HWY_TARGET == HWY_AVX3_DL || HWY_TARGET == HWY_EMU128 || HWY_TARGET == HWY_SCALAR
   return hn::Mul(a, hn::Set(d, constant));
@@ -270,7 +270,7 @@ inline V64 Mul64(V64 a, uint64_t constant) {
 #endif
 }
 
-inline V64 Mix64(V64 v) {
+HWY_INLINE V64 Mix64(V64 v) {
   v = hn::Xor(v, hn::ShiftRight<30>(v));
   v = Mul64(v, 0xbf58476d1ce4e5b9ull);
   v = hn::Xor(v, hn::ShiftRight<27>(v));
@@ -284,7 +284,7 @@ inline V64 Mix64(V64 v) {
 struct Wide {
   uint64_t v;
 };
-inline Wide GatherWide(const uint64_t* base, VI idx) { return {base[hn::GetLane(idx)]}; }
+HWY_INLINE Wide GatherWide(const uint64_t* base, VI idx) { return {base[hn::GetLane(idx)]}; }
 
 class LaneSampler {
  public:
@@ -306,16 +306,16 @@ class LaneSampler {
 struct Wide {
   V64 lo, hi;  // lanes [0, N/2) and [N/2, N)
 };
-inline Wide LoadWide(const uint64_t* p) {
+HWY_INLINE Wide LoadWide(const uint64_t* p) {
   const D64 d;
   return {hn::Load(d, p), hn::Load(d, p + hn::Lanes(d))};
 }
-inline Wide PromoteWide(VU v) {
+HWY_INLINE Wide PromoteWide(VU v) {
   const D64 d;
   const hn::Half<DU> dh;
   return {hn::PromoteTo(d, hn::LowerHalf(dh, v)), hn::PromoteTo(d, hn::UpperHalf(dh, v))};
 }
-inline Wide GatherWide(const uint64_t* base, VI idx) {
+HWY_INLINE Wide GatherWide(const uint64_t* base, VI idx) {
   const D64 d;
   const hn::RebindToSigned<D64> di;
   const hn::Half<DI> dh;
@@ -323,11 +323,11 @@ inline Wide GatherWide(const uint64_t* base, VI idx) {
           hn::GatherIndex(d, base, hn::PromoteTo(di, hn::UpperHalf(dh, idx)))};
 }
 // The low and the high 32 bits of each lane.
-inline VU Low32(const Wide& w) {
+HWY_INLINE VU Low32(const Wide& w) {
   const DU d;
   return hn::ConcatEven(d, hn::BitCast(d, w.hi), hn::BitCast(d, w.lo));
 }
-inline VU High32(const Wide& w) {
+HWY_INLINE VU High32(const Wide& w) {
   const DU d;
   return hn::ConcatOdd(d, hn::BitCast(d, w.hi), hn::BitCast(d, w.lo));
 }
@@ -378,14 +378,14 @@ class LaneSampler {
   }
 
  private:
-  static V64 DimTerm(V64 dim) { return Mul64(dim, 0x9e3779b97f4a7c15ull); }
+  HWY_INLINE static V64 DimTerm(V64 dim) { return Mul64(dim, 0x9e3779b97f4a7c15ull); }
   // mix64(key ^ dim * golden): the shuffle seed (low half) and x scramble (high).
-  Wide Seeds(VU dim) const {
+  HWY_INLINE Wide Seeds(VU dim) const {
     const Wide d = PromoteWide(dim);
     return {Mix64(hn::Xor(key_.lo, DimTerm(d.lo))), Mix64(hn::Xor(key_.hi, DimTerm(d.hi)))};
   }
-  VU ShuffledIndex(VU seed) const { return ReverseBits(LaineKarras(ReverseBits(index_lo_), seed)); }
-  Wide Hashed(VU dim) const {
+  HWY_INLINE VU ShuffledIndex(VU seed) const { return ReverseBits(LaineKarras(ReverseBits(index_lo_), seed)); }
+  HWY_INLINE Wide Hashed(VU dim) const {
     const Wide d = PromoteWide(dim);
     return {Mix64(hn::Xor(hn::Xor(key_.lo, Mix64(index_.lo)), DimTerm(d.lo))),
             Mix64(hn::Xor(hn::Xor(key_.hi, Mix64(index_.hi)), DimTerm(d.hi)))};

@@ -49,23 +49,24 @@ void init_constant_fields(R& ray) {
 }
 
 // Rays of a stream are sorted by direction octant and origin cell before they
-// come here, so the rays of one packet are alike; Embree's coherent packet
-// traversal then beats both its incoherent (hybrid) traversal and single rays.
-// On the path tracer's recorded rays (Cornell box, 1024-ray batches sorted so,
-// thread CPU time, this machine's AVX-512 Embree): rtcIntersect16 coherent 17.9
-// Mrays/s, incoherent 9.4, rtcIntersect1 8.0; rtcOccluded16 coherent 31.9,
-// incoherent 27.4, rtcOccluded1 11.1. Unsorted, the coherent flag halves the
-// rate instead (4.9 Mrays/s), which is why the sort and the flag go together.
-// The stream calls rtcIntersectNp/NM ran no faster than these packets
-// (16.7 / 33.7 Mrays/s) and copy no less.
+// come here, so the rays of one packet are alike. On the path tracer's
+// recorded rays (Cornell box, 1024-ray batches sorted so, thread CPU time,
+// this machine's AVX-512 Embree): rtcIntersect16 coherent 17.9 Mrays/s,
+// incoherent 9.4, rtcIntersect1 8.0; rtcOccluded16 coherent 31.9, incoherent
+// 27.4, rtcOccluded1 11.1. Unsorted, the coherent flag halves the rate instead
+// (4.9 Mrays/s). Which traversal wins depends on the scene (the glass blob's
+// 1280 triangles trace 6% faster incoherent), so the caller picks it by
+// measurement (RayQueue). The stream calls rtcIntersectNp/NM ran no faster
+// than these packets (16.7 / 33.7 Mrays/s) and copy no less.
 template <int K>
-void intersect_packets(RTCScene scene, const uint32_t* geom_type, const RayStream& s, size_t n, const HitStream& h) {
+void intersect_packets(RTCScene scene, const uint32_t* geom_type, const RayStream& s, size_t n, const HitStream& h,
+                       bool coherent) {
   alignas(64) typename Packet<K>::RayHit rh;
   alignas(64) int valid[K];
   init_constant_fields<K>(rh.ray);
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
-  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  context.flags = coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
   for (size_t i = 0; i < n; i += K) {
     load_packet<K>(s, i, n, rh.ray, valid);
     for (int k = 0; k < K; ++k) {
@@ -84,13 +85,13 @@ void intersect_packets(RTCScene scene, const uint32_t* geom_type, const RayStrea
 }
 
 template <int K>
-void occluded_packets(RTCScene scene, const RayStream& s, size_t n, uint8_t* occluded) {
+void occluded_packets(RTCScene scene, const RayStream& s, size_t n, uint8_t* occluded, bool coherent) {
   alignas(64) typename Packet<K>::Ray ray;
   alignas(64) int valid[K];
   init_constant_fields<K>(ray);
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
-  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  context.flags = coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
   for (size_t i = 0; i < n; i += K) {
     load_packet<K>(s, i, n, ray, valid);
     occluded_packet(valid, scene, &context, &ray);
@@ -212,21 +213,21 @@ bool Bvh::occluded(Vec3 o, Vec3 d, float t_far) const {
 
 namespace snell {
 
-void Bvh::intersect_stream(const RayStream& rays, size_t n, const HitStream& hits) const {
+void Bvh::intersect_stream(const RayStream& rays, size_t n, const HitStream& hits, bool coherent) const {
   auto scene = static_cast<RTCScene>(scene_);
   switch (packet_width_) {
-    case 16: return intersect_packets<16>(scene, geom_type_, rays, n, hits);
-    case 8: return intersect_packets<8>(scene, geom_type_, rays, n, hits);
-    default: return intersect_packets<4>(scene, geom_type_, rays, n, hits);
+    case 16: return intersect_packets<16>(scene, geom_type_, rays, n, hits, coherent);
+    case 8: return intersect_packets<8>(scene, geom_type_, rays, n, hits, coherent);
+    default: return intersect_packets<4>(scene, geom_type_, rays, n, hits, coherent);
   }
 }
 
-void Bvh::occluded_stream(const RayStream& rays, size_t n, uint8_t* occluded) const {
+void Bvh::occluded_stream(const RayStream& rays, size_t n, uint8_t* occluded, bool coherent) const {
   auto scene = static_cast<RTCScene>(scene_);
   switch (packet_width_) {
-    case 16: return occluded_packets<16>(scene, rays, n, occluded);
-    case 8: return occluded_packets<8>(scene, rays, n, occluded);
-    default: return occluded_packets<4>(scene, rays, n, occluded);
+    case 16: return occluded_packets<16>(scene, rays, n, occluded, coherent);
+    case 8: return occluded_packets<8>(scene, rays, n, occluded, coherent);
+    default: return occluded_packets<4>(scene, rays, n, occluded, coherent);
   }
 }
 

@@ -67,12 +67,13 @@ class Bvh {
   bool occluded(Vec3 origin, Vec3 dir, float t_far) const;
 
   // The same queries for the first n rays of a stream, in packets of
-  // packet_width() rays taken in stream order. The caller sorts the stream so
-  // that neighbours are alike (integrators/ray_queue.h): Embree's coherent
-  // packet traversal then pays (see the .cpp for the measurements).
-  void intersect_stream(const RayStream& rays, size_t n, const HitStream& hits) const;
+  // packet_width() rays taken in stream order, with Embree's coherent or its
+  // incoherent packet traversal. The caller sorts the stream so that
+  // neighbours are alike (integrators/ray_queue.h): the coherent traversal
+  // then mostly pays (see the .cpp for the measurements).
+  void intersect_stream(const RayStream& rays, size_t n, const HitStream& hits, bool coherent = true) const;
   // occluded[i] = 1 when ray i is blocked, 0 when it is not.
-  void occluded_stream(const RayStream& rays, size_t n, uint8_t* occluded) const;
+  void occluded_stream(const RayStream& rays, size_t n, uint8_t* occluded, bool coherent = true) const;
   // 16, 8 or 4: the widest packet Embree traces natively on this CPU.
   int packet_width() const { return packet_width_; }
 

@@ -11,7 +11,7 @@ namespace snell {
 
 // Finished samples wait for older ones of the batch before they reach the film;
 // rings four times the batch's size let lanes run ahead of a long path.
-constexpr uint32_t kRingSlack = 4;
+constexpr uint32_t kRingSlack = 2;
 
 struct PathBatch::Rings {
   struct Record {
@@ -220,7 +220,11 @@ void PathBatch::expand_at_first_bounce(uint32_t lane) {
   l.chain[lane] = 0;
   l.slots[lane] = 1;
   for (uint32_t k = 0; k < budget; ++k) {
-    const uint32_t j = k == 0 ? lane : new_lane_like(lane);
+    uint32_t j = lane;
+    if (k > 0) {
+      j = active_++;
+      l.split_off(j, lane);
+    }
     l.slot[j] = l.slot[lane] + k;
     l.set_sampler(j, s.at_index(first_index + k));
     l.beta.set(j, beta);

@@ -13,19 +13,19 @@
 HWY_BEFORE_NAMESPACE();
 namespace snell::HWY_NAMESPACE {
 
-inline MF AsMask(hn::Mask<DU> m) { return hn::RebindMask(DF(), m); }
-inline MF AsMaskI(hn::Mask<DI> m) { return hn::RebindMask(DF(), m); }
-inline hn::Mask<DU> UMask(MF m) { return hn::RebindMask(DU(), m); }
-inline VU Flag(MF m) { return hn::IfThenElseZero(UMask(m), hn::Set(DU(), 1u)); }
+HWY_INLINE MF AsMask(hn::Mask<DU> m) { return hn::RebindMask(DF(), m); }
+HWY_INLINE MF AsMaskI(hn::Mask<DI> m) { return hn::RebindMask(DF(), m); }
+HWY_INLINE hn::Mask<DU> UMask(MF m) { return hn::RebindMask(DU(), m); }
+HWY_INLINE VU Flag(MF m) { return hn::IfThenElseZero(UMask(m), hn::Set(DU(), 1u)); }
 
-inline VU GatherU(const uint32_t* p, VI idx) {
+HWY_INLINE VU GatherU(const uint32_t* p, VI idx) {
   return hn::BitCast(DU(), hn::GatherIndex(DI(), reinterpret_cast<const int32_t*>(p), idx));
 }
-inline VI GatherI(const int32_t* p, VI idx) { return hn::GatherIndex(DI(), p, idx); }
-inline VF GatherF(const float* p, VI idx) { return hn::GatherIndex(DF(), p, idx); }
-inline V3 Gather3(const std::vector<float>* v, VI idx) { return Gather3(v[0].data(), v[1].data(), v[2].data(), idx); }
+HWY_INLINE VI GatherI(const int32_t* p, VI idx) { return hn::GatherIndex(DI(), p, idx); }
+HWY_INLINE VF GatherF(const float* p, VI idx) { return hn::GatherIndex(DF(), p, idx); }
+HWY_INLINE V3 Gather3(const std::vector<float>* v, VI idx) { return Gather3(v[0].data(), v[1].data(), v[2].data(), idx); }
 // Bytes per shape, widened.
-inline VU GatherBytes(const uint8_t* p, VI idx) {
+HWY_INLINE VU GatherBytes(const uint8_t* p, VI idx) {
   alignas(64) int32_t i[HWY_MAX_BYTES / 4];
   alignas(64) uint32_t out[HWY_MAX_BYTES / 4];
   hn::Store(idx, DI(), i);
@@ -86,13 +86,22 @@ struct Listed {
   }
 };
 
-inline Listed ListedAt(const uint32_t* list, uint32_t e, uint32_t scratch) {
+HWY_INLINE Listed ListedAt(const uint32_t* list, uint32_t e, uint32_t scratch) {
   return {hn::BitCast(DI(), hn::LoadU(DU(), list + e)), hn::Set(DI(), int32_t(scratch))};
 }
 
+// Store the lanes of m of v at p, packed; returns how many. Compress in a
+// register and a whole-vector store (the arrays have the room): a compressing
+// store to memory is microcoded and slow on Intel's AVX-512.
+template <class D>
+HWY_INLINE size_t Pack(hn::Vec<D> v, hn::Mask<D> m, D d, hn::TFromD<D>* p) {
+  hn::StoreU(hn::Compress(v, m), d, p);
+  return hn::CountTrue(d, m);
+}
+
 // Append the lanes of m to a list.
-inline void Append(uint32_t* list, uint32_t& count, VI lanes, MF m) {
-  count += uint32_t(hn::CompressStore(hn::BitCast(DU(), lanes), UMask(m), DU(), list + count));
+HWY_INLINE void Append(uint32_t* list, uint32_t& count, VI lanes, MF m) {
+  count += uint32_t(Pack(hn::BitCast(DU(), lanes), UMask(m), DU(), list + count));
 }
 
 // --- Camera rays ------------------------------------------------------------------
@@ -236,14 +245,14 @@ void SphereHits(const KernelScene& s, VU prim, const V3& o, const V3& dir, VF t_
   h.shape = hn::IfThenElse(UMask(m), GatherU(s.sphere_shape.data(), i), h.shape);
 }
 
-inline MF IsBlack(const V3& c) {
+HWY_INLINE MF IsBlack(const V3& c) {
   const DF d;
   return hn::And(hn::Eq(c.x, hn::Zero(d)), hn::And(hn::Eq(c.y, hn::Zero(d)), hn::Eq(c.z, hn::Zero(d))));
 }
 
 // Emission met by a BSDF sample, MIS-weighted against light sampling
 // (Scene::emitted, LightSet::pdf_area); the lanes of m only.
-inline void AddEmission(const KernelScene& s, PathLanes& l, const Dense& at, const HitRecord& h, const V3& wo, MF m) {
+HWY_INLINE void AddEmission(const KernelScene& s, PathLanes& l, const Dense& at, const HitRecord& h, const V3& wo, MF m) {
   const DF d;
   const VI shape = hn::BitCast(DI(), h.shape);
   const V3 le = Gather3(s.emission, shape);
@@ -266,7 +275,7 @@ inline void AddEmission(const KernelScene& s, PathLanes& l, const Dense& at, con
 
 // Russian roulette on the eta-free throughput, its number drawn every bounce;
 // the lanes of m. Returns the lanes it ends.
-inline MF RussianRoulette(const PathSettings& settings, PathLanes& l, const Dense& at, MF m) {
+HWY_INLINE MF RussianRoulette(const PathSettings& settings, PathLanes& l, const Dense& at, MF m) {
   const DF d;
   const DI di;
   LaneSampler sampler = at.Sampler(l);
@@ -352,7 +361,7 @@ struct VShading {
   VFrame frame;
   V3 wo;  // local
 };
-inline VShading ShadingPoint(const V3& wo_world, const V3& ng, const V3& ns) {
+HWY_INLINE VShading ShadingPoint(const V3& wo_world, const V3& ng, const V3& ns) {
   const DF d;
   const MF front = hn::Gt(Dot3(wo_world, ng), hn::Zero(d));
   const MF agree = hn::Not(hn::Xor(hn::Gt(Dot3(wo_world, ns), hn::Zero(d)), front));
@@ -365,7 +374,7 @@ inline VShading ShadingPoint(const V3& wo_world, const V3& ng, const V3& ns) {
 // The next ray of the lanes of m: throughput, the vertex for MIS, the origin
 // (spawn_ray); the other lanes of `at` end.
 template <typename At>
-inline void ContinuePath(PathLanes& l, const At& at, MF live, MF m, const V3& p, const V3& p_error, const V3& ng,
+HWY_INLINE void ContinuePath(PathLanes& l, const At& at, MF live, MF m, const V3& p, const V3& p_error, const V3& ng,
                          const VShading& sp, const V3& wi, const V3& weight_eta, const V3& weight, VF pdf,
                          bool delta) {
   const DF d;
@@ -432,15 +441,14 @@ void ShadeDiffuseAt(const KernelScene& s, const PathSettings& settings, PathLane
       const V3 value = Mul3(Mul3(f, radiance), hn::Div(weight, pdf));
       at.Put3(l.nee, Mul3(at.Get3(l.beta), value), ok);
       const size_t c = shadows.count;
-      const auto oku = UMask(ok);
-      hn::CompressStore(hn::BitCast(du, at.Lanes()), oku, du, shadows.owner + c);
-      hn::CompressStore(origin.x, ok, d, shadows.ox + c);
-      hn::CompressStore(origin.y, ok, d, shadows.oy + c);
-      hn::CompressStore(origin.z, ok, d, shadows.oz + c);
-      hn::CompressStore(dir.x, ok, d, shadows.dx + c);
-      hn::CompressStore(dir.y, ok, d, shadows.dy + c);
-      hn::CompressStore(dir.z, ok, d, shadows.dz + c);
-      shadows.count += hn::CompressStore(one, ok, d, shadows.t_far + c);
+      Pack(hn::BitCast(du, at.Lanes()), UMask(ok), du, shadows.owner + c);
+      Pack(origin.x, ok, d, shadows.ox + c);
+      Pack(origin.y, ok, d, shadows.oy + c);
+      Pack(origin.z, ok, d, shadows.oz + c);
+      Pack(dir.x, ok, d, shadows.dx + c);
+      Pack(dir.y, ok, d, shadows.dy + c);
+      Pack(dir.z, ok, d, shadows.dz + c);
+      shadows.count += Pack(one, ok, d, shadows.t_far + c);
     }
   }
 
@@ -478,7 +486,7 @@ void ShadeDiffuse(const KernelScene& s, const PathSettings& settings, PathLanes&
 }
 
 // Fresnel reflectance of a smooth dielectric (fresnel_dielectric in core/fresnel.h).
-inline VF FresnelDielectric(VF cos_i, VF eta_i, VF eta_t) {
+HWY_INLINE VF FresnelDielectric(VF cos_i, VF eta_i, VF eta_t) {
   const DF d;
   const VF zero = hn::Zero(d), one = hn::Set(d, 1.0f);
   cos_i = StdMin(one, StdMax(zero, cos_i));

@@ -37,6 +37,14 @@ void PathLanes::copy(uint32_t to, uint32_t from) {
   for_each_array(*this, [to, from](auto& a) { a[to] = a[from]; });
 }
 
+void PathLanes::split_off(uint32_t to, uint32_t from) {
+  auto c = [to, from](auto& a) { a[to] = a[from]; };
+  c(key), c(dim), c(record), c(chain), c(depth), c(slots), c(rr.r), c(rr.g), c(rr.b), c(d.x), c(d.y), c(d.z);
+  for (auto* v : {&p, &p_error, &ng, &ns}) c(v->x), c(v->y), c(v->z);
+  c(shape), c(prim), c(type), c(t_hit);
+  acc.set(to, Rgb{});
+}
+
 void PathLanes::move(uint32_t to, uint32_t from) {
   for_each_lasting(*this, [to, from](auto& a) { a[to] = a[from]; });
 }

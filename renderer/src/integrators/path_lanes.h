@@ -55,6 +55,9 @@ struct PathLanes {
   // The same for the fields that outlive an iteration (not the last hit and
   // its light sample, which the next one recomputes): compaction's move.
   void move(uint32_t to, uint32_t from);
+  // The same for a first-bounce continuation of lane `from`, which shades at
+  // its hit and sets its sampler, slot, throughput and role itself.
+  void split_off(uint32_t to, uint32_t from);
 
   Sampler sampler(uint32_t i) const { return Sampler::resume(key[i], index[i], dim[i]); }
   void set_sampler(uint32_t i, const Sampler& s) {

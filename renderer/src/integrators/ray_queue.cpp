@@ -1,6 +1,7 @@
 #include "integrators/ray_queue.h"
 
 #include <algorithm>
+#include <chrono>
 
 namespace snell {
 namespace {
@@ -11,6 +12,42 @@ constexpr uint32_t kCells = 4;
 constexpr uint32_t kKeys = 8 * kCells * kCells * kCells;
 
 }  // namespace
+
+constexpr uint32_t kCalibration = 8, kProbeEvery = 64;
+constexpr double kAverageWeight = 0.25;  // running averages weight the last calls most
+
+bool TraversalChoice::measuring() const { return calls_ < kCalibration || calls_ % kProbeEvery == 0; }
+
+void TraversalChoice::record(const double seconds[2], const size_t rays[2]) {
+  for (int m = 0; m < 2; ++m) {
+    if (rays[m] == 0) continue;
+    const double cost = seconds[m] / double(rays[m]);
+    cost_[m] = cost_[m] == 0 ? cost : cost_[m] + kAverageWeight * (cost - cost_[m]);
+  }
+  ++calls_;
+}
+
+// Trace a stream's packets with `trace(first, count, coherent)`: all one way,
+// or alternately both ways, timed, when the choice is being measured.
+template <typename Trace>
+void trace_packets(TraversalChoice& choice, size_t n, size_t packet, Trace&& trace) {
+  if (!choice.measuring() || n < 4 * packet) {
+    trace(0, n, choice.coherent());
+    choice.skip();
+    return;
+  }
+  double seconds[2] = {0, 0};
+  size_t rays[2] = {0, 0};
+  for (size_t i = 0, k = 0; i < n; i += packet, ++k) {
+    const int m = int(k % 2);
+    const size_t count = std::min(packet, n - i);
+    const auto start = std::chrono::steady_clock::now();
+    trace(i, count, m == 1);
+    seconds[m] += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    rays[m] += count;
+  }
+  choice.record(seconds, rays);
+}
 
 RayQueue::RayQueue(size_t capacity, Vec3 scene_center, float scene_radius) {
   const float r = scene_radius > 0 ? scene_radius : 1.0f;
@@ -52,12 +89,24 @@ RayStream RayQueue::sorted_stream() {
   return {sx_.data(), sy_.data(), sz_.data(), sdx_.data(), sdy_.data(), sdz_.data(), st_.data()};
 }
 
+// A view of the stream from ray i on (i a multiple of the packet width, so
+// the view stays aligned).
+static RayStream from(const RayStream& s, size_t i) {
+  return {s.ox + i, s.oy + i, s.oz + i, s.dx + i, s.dy + i, s.dz + i, s.t_far + i};
+}
+
+void RayQueue::trace_closest(const Bvh& bvh, RayLog* log, size_t n) {
+  const RayStream s = sorted_stream();
+  if (log) log->record(RayKind::Closest, s, n);
+  trace_packets(traversal_, n, size_t(bvh.packet_width()), [&](size_t i, size_t count, bool coherent) {
+    bvh.intersect_stream(from(s, i), count, {sprim_.data() + i, stype_.data() + i, st_hit_.data() + i}, coherent);
+  });
+}
+
 void RayQueue::intersect(const Bvh& bvh, RayLog* log) {
   if (n_ == 0) return;
   sort(entries(), n_);
-  const RayStream s = sorted_stream();
-  if (log) log->record(RayKind::Closest, s, n_);
-  bvh.intersect_stream(s, n_, {sprim_.data(), stype_.data(), st_hit_.data()});
+  trace_closest(bvh, log, n_);
   for (size_t j = 0; j < n_; ++j) {
     const uint32_t e = order_[j];
     prim_[e] = sprim_[j];
@@ -71,7 +120,9 @@ void RayQueue::occluded(const Bvh& bvh, RayLog* log) {
   sort(entries(), n_);
   const RayStream s = sorted_stream();
   if (log) log->record(RayKind::Shadow, s, n_);
-  bvh.occluded_stream(s, n_, sblocked_.data());
+  trace_packets(traversal_, n_, size_t(bvh.packet_width()), [&](size_t i, size_t count, bool coherent) {
+    bvh.occluded_stream(from(s, i), count, sblocked_.data() + i, coherent);
+  });
   for (size_t j = 0; j < n_; ++j) blocked_[order_[j]] = sblocked_[j];
 }
 
@@ -83,9 +134,7 @@ void RayQueue::intersect_dense(const Bvh& bvh, RayLog* log, const Vec3Lanes& o, 
                                uint32_t* prim, uint32_t* type, float* t) {
   if (n == 0) return;
   sort({o.x.data(), o.y.data(), o.z.data(), d.x.data(), d.y.data(), d.z.data(), nullptr}, n);
-  const RayStream s = sorted_stream();
-  if (log) log->record(RayKind::Closest, s, n);
-  bvh.intersect_stream(s, n, {sprim_.data(), stype_.data(), st_hit_.data()});
+  trace_closest(bvh, log, n);
   for (size_t j = 0; j < n; ++j) {
     const uint32_t lane = order_[j];
     prim[lane] = sprim_[j];

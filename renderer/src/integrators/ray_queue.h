@@ -31,6 +31,25 @@ class RayLog {
   virtual void record(RayKind kind, const RayStream& rays, size_t n) = 0;
 };
 
+// Embree's coherent packet traversal beats its incoherent one on most scenes,
+// not on all (the glass blob's rays trace 6% faster incoherent, the Cornell
+// box's 36% slower), so each queue measures both on its own rays and uses the
+// faster one. A measuring call traces alternate packets of one stream each
+// way and times them, so both see the same kind of rays; the first calls
+// measure, and then one call in kProbeEvery. Only speed depends on the
+// choice, never a hit.
+class TraversalChoice {
+ public:
+  bool measuring() const;
+  bool coherent() const { return cost_[1] <= cost_[0]; }
+  void record(const double seconds[2], const size_t rays[2]);
+  void skip() { ++calls_; }
+
+ private:
+  double cost_[2] = {0, 0};  // seconds per ray, running average; [1]: coherent
+  uint32_t calls_ = 0;
+};
+
 class RayQueue {
  public:
   RayQueue(size_t capacity, Vec3 scene_center, float scene_radius);
@@ -78,12 +97,14 @@ class RayQueue {
     const float *ox, *oy, *oz, *dx, *dy, *dz, *t_far;
   };
   void sort(const Source& rays, size_t n);
+  void trace_closest(const Bvh& bvh, RayLog* log, size_t n);
   Source entries() const {
     return {ox_.data(), oy_.data(), oz_.data(), dx_.data(), dy_.data(), dz_.data(), t_far_.data()};
   }
   RayStream sorted_stream();
 
   size_t n_ = 0;
+  TraversalChoice traversal_;
   Vec3 lo_;
   float cells_per_unit_ = 1;
   LaneArray<uint32_t> owner_;
