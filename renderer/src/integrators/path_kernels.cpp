@@ -605,6 +605,23 @@ void GatherRays(const RayArrays& r, const uint32_t* order, size_t n, float* cons
 
 int64_t Target() { return HWY_TARGET; }
 
+void SamplerDraws(const uint64_t* key, const uint64_t* index, const uint32_t* dim, size_t n, float* u, float* x,
+                  float* y) {
+  const DF d;
+  const size_t N = hn::Lanes(d);
+  for (size_t i = 0; i < n; i += N) {
+    const VI idx = hn::Iota(DI(), int32_t(i));
+    const VU dims = GatherU(dim, idx);
+    LaneSampler a(GatherWide(key, idx), GatherWide(index, idx), dims);
+    hn::StoreU(a.Next1D(), d, u + i);
+    LaneSampler b(GatherWide(key, idx), GatherWide(index, idx), dims);
+    VF vx, vy;
+    b.Next2D(&vx, &vy);
+    hn::StoreU(vx, d, x + i);
+    hn::StoreU(vy, d, y + i);
+  }
+}
+
 }  // namespace snell::HWY_NAMESPACE
 HWY_AFTER_NAMESPACE();
 
@@ -618,6 +635,7 @@ HWY_EXPORT(ShadeSpecular);
 HWY_EXPORT(RayKeys);
 HWY_EXPORT(GatherRays);
 HWY_EXPORT(Target);
+HWY_EXPORT(SamplerDraws);
 
 void kernel_camera_rays(const Camera& camera, PathLanes& lanes, uint32_t first, uint32_t n) {
   HWY_DYNAMIC_DISPATCH(CameraRays)(camera, lanes, first, n);
@@ -642,6 +660,13 @@ void kernel_gather_rays(const RayArrays& rays, const uint32_t* order, size_t n, 
 }
 
 const char* kernel_target() { return hwy::TargetName(HWY_DYNAMIC_DISPATCH(Target)()); }
+
+std::vector<int64_t> kernel_targets() { return hwy::SupportedAndGeneratedTargets(); }
+
+void kernel_sampler_draws(const uint64_t* key, const uint64_t* index, const uint32_t* dim, size_t n, float* u,
+                          float* x, float* y) {
+  HWY_DYNAMIC_DISPATCH(SamplerDraws)(key, index, dim, n, u, x, y);
+}
 
 }  // namespace snell
 #endif  // HWY_ONCE

@@ -25,6 +25,7 @@
 #pragma once
 
 #include <cstdint>
+#include <vector>
 
 #include "integrators/kernel_scene.h"
 #include "integrators/path_lanes.h"
@@ -81,5 +82,13 @@ void kernel_gather_rays(const RayArrays& rays, const uint32_t* order, size_t n, 
 
 // The target the kernels dispatch to now ("AVX3", "AVX2", "SSE4", "SCALAR", ...).
 const char* kernel_target();
+// The targets compiled into the kernels that this CPU can run (Highway
+// target bits), best first; tests force each with hwy::SetSupportedTargetsForTest.
+std::vector<int64_t> kernel_targets();
+// For tests: for each i < n, the sampler Sampler::resume(key[i], index[i],
+// dim[i]) drawn once with next_1d (into u[i]) and, from the same state, once
+// with next_2d (into x[i], y[i]), by the kernels' vector sampler.
+void kernel_sampler_draws(const uint64_t* key, const uint64_t* index, const uint32_t* dim, size_t n, float* u,
+                          float* x, float* y);
 
 }  // namespace snell
