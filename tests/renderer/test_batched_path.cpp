@@ -173,10 +173,11 @@ TEST(BatchedDeterminism, SampleRangesAddUpToTheWhole) {
 TEST(BatchedMemory, FixedPerThreadAndReported) {
   v1::RenderStats small, large;
   const v1::Integrator config = pt_config();
-  render_batched_loop(build(example_scene("cornell", 16, 12)), config, 0, 1, 1, 1024, 1, &small);
-  render_batched_loop(build(example_scene("cornell", 160, 120)), config, 0, 1, 1, 1024, 1, &large);
+  const uint32_t lanes = BatchOptions{}.lanes;
+  render_batched_loop(build(example_scene("cornell", 16, 12)), config, 0, 1, 1, lanes, 1, &small);
+  render_batched_loop(build(example_scene("cornell", 160, 120)), config, 0, 1, 1, lanes, 1, &large);
   std::printf("path state: %llu bytes per thread\n", (unsigned long long)small.path_state_bytes());
-  EXPECT_GT(small.path_state_bytes(), 1024u * 100u);  // at least ~100 bytes per lane
+  EXPECT_GT(small.path_state_bytes(), lanes * 100u);  // at least ~100 bytes per lane
   EXPECT_LT(small.path_state_bytes(), 8u << 20);
   EXPECT_EQ(small.path_state_bytes(), large.path_state_bytes());
   // Through render_image too (the CLI's and the tests' driver).

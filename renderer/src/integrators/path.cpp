@@ -1,7 +1,6 @@
 #include "integrators/path.h"
 
 #include <algorithm>
-#include <cstdlib>
 #include <mutex>
 
 #include <tbb/blocked_range.h>
@@ -40,11 +39,7 @@ void PathTracer::render(const TileSpec& spec, TileBuffer& out, v1::RenderStats& 
   auto rows = [&](const tbb::blocked_range<int>& range) {
     ScopedFlushDenormals ftz;
     std::unique_ptr<PathBatch>& batch = batches_->per_thread.local();
-    if (!batch) {
-      BatchOptions o = batch_;
-      if (getenv("SNELL_LANES")) o.lanes = atoi(getenv("SNELL_LANES"));
-      batch = std::make_unique<PathBatch>(*scene_, kernel_scene_, settings_, o);
-    }
+    if (!batch) batch = std::make_unique<PathBatch>(*scene_, kernel_scene_, settings_, batch_);
     Counters local;
     const Rect rect{spec.rect.x, range.begin(), spec.rect.width, range.end() - range.begin()};
     batch->run({rect, spec.first, spec.count, spec.seed}, out, cancel, local);

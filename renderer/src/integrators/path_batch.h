@@ -52,9 +52,12 @@ inline constexpr float kMaxSurvival = 0.95f;
 
 struct BatchOptions {
   // Paths in flight per thread (rounded up to a multiple of 16 and to at least
-  // `split`). The default is the measured best on the example scenes
-  // (path_batch.cpp).
-  uint32_t lanes = 1024;
+  // `split`). Larger batches sort into more coherent packets: on the Cornell
+  // box (1 thread, 4 spp) 256 lanes ran at 8.3 Mrays/s, 512 at 8.7, 1024 at
+  // 9.1, 2048 at 9.5, 4096 at 9.6; the pools and the glass scene gained 1-3%
+  // from 2048 to 4096 and lost at 8192. 2048 lanes take about 1 MB per
+  // thread (path_state_bytes), 4096 twice that.
+  uint32_t lanes = 2048;
   RayLog* log = nullptr;  // sees every ray stream before Embree does (benchmarks)
 };
 

@@ -2,6 +2,11 @@
 max_depth 8), both against one shared reference (Snell pt, max_depth 8, 1024 spp,
 cached) and measured alternately in the same run: each budget is rendered by
 Mitsuba and by Snell twice, interleaved, and the faster of the two counts.
+Snell also renders 1 and 2 spp, so that its error curve reaches Mitsuba's
+error at Mitsuba's smallest budget without extrapolation. For every Mitsuba
+budget the figure is Mitsuba's time over the time Snell takes to reach
+Mitsuba's relMSE there (issue 9 asks for >= 1 at every budget), and camera
+paths/s at split=1 over Mitsuba's.
 Time is CPU seconds of the render / 2 threads (Mitsuba: process_time() around
 mi.render; Snell: the process's CPU less its start-up, load and EXR write), the
 time on 2 dedicated cores; wall times are kept beside it. Mitsuba runs in
@@ -24,6 +29,10 @@ from .refs import reference
 MAX_DEPTH = 8
 THREADS = 2
 VARIANTS = ("llvm_ad_rgb", "scalar_rgb")
+
+
+def fmt_ratio(v: float | None) -> str:
+    return "n/a" if v is None else f"{v:.2f}"
 
 
 def llvm_library() -> str | None:
@@ -77,6 +86,7 @@ def compare(env: Env) -> dict:
     size = 32 if env.smoke else 256
     ref = reference(env, "cornell-depth8", scene, ref_recipe)
     budgets = [4, 16] if env.smoke else [4, 16, 64, 256]
+    snell_only = [] if env.smoke else [1, 2]
     rounds = 1 if env.smoke else 2
     variant, errors = None, []
     for v in VARIANTS:
@@ -91,7 +101,7 @@ def compare(env: Env) -> dict:
         return {"skipped": "; ".join(errors)}
     startup = startup_cpu(env, scene)
     rows = []
-    for spp in budgets:
+    for spp in snell_only + budgets:
         best = {}
 
         def keep(label: str, seconds: float, wall: float, image, **extra) -> None:
@@ -99,9 +109,10 @@ def compare(env: Env) -> dict:
                 best[label] = {"seconds": seconds, "wall_seconds": wall, "image": image, **extra}
 
         for rnd in range(rounds):
-            m = run_mitsuba(env, scene, work / f"m{spp}-{rnd}", spp, variant)
-            mr = m["renders"][0]
-            keep("mitsuba", mr["cpu_seconds"] / THREADS, mr["seconds"], m["image"], info=m)
+            if spp in budgets:
+                m = run_mitsuba(env, scene, work / f"m{spp}-{rnd}", spp, variant)
+                mr = m["renders"][0]
+                keep("mitsuba", mr["cpu_seconds"] / THREADS, mr["seconds"], m["image"], info=m)
             for label, params in (("snell", {"max_depth": MAX_DEPTH}),
                                   ("snell split=1", {"max_depth": MAX_DEPTH, "split": 1})):
                 exr = work / f"s{spp}-{rnd}.exr"
@@ -117,8 +128,18 @@ def compare(env: Env) -> dict:
         if spp == budgets[-1]:
             final_mitsuba = best["mitsuba"]
     info = final_mitsuba["info"]
-    # Time for each renderer to reach the relMSE Mitsuba reaches at its largest budget.
+    # Time for each renderer to reach the relMSE Mitsuba reaches at each of its budgets.
     curve = lambda label: sorted((r["seconds"], r["relmse"]) for r in rows if r["renderer"] == label)  # noqa: E731
+    per_budget = []
+    for r in (r for r in rows if r["renderer"] == "mitsuba"):
+        t_s = time_to(curve("snell"), r["relmse"])
+        t_s1 = time_to(curve("snell split=1"), r["relmse"])
+        s1 = next(x for x in rows if x["renderer"] == "snell split=1" and x["spp"] == r["spp"])
+        per_budget.append({"spp": r["spp"], "target_relmse": r["relmse"], "mitsuba_seconds": r["seconds"],
+                           "snell_seconds": t_s, "snell_split1_seconds": t_s1,
+                           "time_ratio": r["seconds"] / t_s if t_s else None,
+                           "time_ratio_split1": r["seconds"] / t_s1 if t_s1 else None,
+                           "paths_ratio_split1": s1["paths_per_second"] / r["paths_per_second"]})
     target = min(e for _, e in curve("mitsuba"))
     t_m = time_to(curve("mitsuba"), target)
     t_s = time_to(curve("snell"), target)
@@ -130,6 +151,12 @@ def compare(env: Env) -> dict:
            "target_relmse": target, "mitsuba_seconds": t_m, "snell_seconds": t_s, "snell_split1_seconds": t_s1,
            "time_ratio": (t_m / t_s) if t_m and t_s else None,
            "time_ratio_split1": (t_m / t_s1) if t_m and t_s1 else None,
-           "jit_first_render_seconds": info["first_render_seconds"], "agreement": agree}
+           "jit_first_render_seconds": info["first_render_seconds"], "agreement": agree,
+           "per_budget": per_budget,
+           "min_time_ratio": min((b["time_ratio"] for b in per_budget if b["time_ratio"]), default=None),
+           "min_paths_ratio_split1": min(b["paths_ratio_split1"] for b in per_budget)}
     env.say(f"  to relMSE {target:.3g}: mitsuba {t_m:.2f} s, snell {t_s:.2f} s -> snell {out['time_ratio']:.2f}x faster")
+    for b in per_budget:
+        env.say(f"  at mitsuba's {b['spp']} spp: time ratio {fmt_ratio(b['time_ratio'])}, split=1 paths/s ratio "
+                f"{b['paths_ratio_split1']:.2f}")
     return out

@@ -112,18 +112,30 @@ def config_ranking(trade: dict, integrator: str) -> list[tuple[str, float, dict]
 def targets(results: dict) -> list[list]:
     rows = []
     peer = results.get("peer") or {}
-    if peer.get("time_ratio"):
-        rows.append(["PT reaches Mitsuba's relMSE on the Cornell box in at most half its time",
-                     f"Mitsuba {peer['variant']} time / Snell time = {peer['time_ratio']:.2f} (need >= 2)",
-                     "yes" if peer["time_ratio"] >= 2 else "no"])
+    if peer.get("per_budget"):
+        # Issue 9: must >= 1 at every budget the peer part measures, goal >= 2.
+        ratios = [b["time_ratio"] for b in peer["per_budget"]]
+        worst = min((r for r in ratios if r), default=None)
+        rows.append(["PT reaches Mitsuba's relMSE on the Cornell box at least as fast, at every budget (goal 2x)",
+                     f"Mitsuba {peer['variant']} time / Snell time = "
+                     + ", ".join(f"{fmt(b['time_ratio'])} at {b['spp']} spp" for b in peer["per_budget"])
+                     + " (need >= 1)", "yes" if worst and worst >= 1 and None not in ratios else "no"])
+        paths = [b["paths_ratio_split1"] for b in peer["per_budget"]]
+        rows.append(["camera paths/s at split=1 at least Mitsuba's (goal 1.5x)",
+                     f"Snell / Mitsuba = {min(paths):.2f}–{max(paths):.2f} over its budgets (need >= 1)",
+                     "yes" if min(paths) >= 1 else "no"])
     tp = (results.get("throughput") or {}).get("ceiling") or []
     if tp:
-        worst = min(tp, key=lambda r: r["fraction"])
         ex = [r for r in tp if not r["scene"].startswith("torus")]
-        rows.append(["renderer rays/s >= 60% of raw Embree single-ray rate, same scene and threads",
-                     f"{100 * min(r['fraction'] for r in ex):.0f}–{100 * max(r['fraction'] for r in ex):.0f}% on the "
-                     f"example scenes (worst {worst['scene']} {worst['threads']}T {100 * worst['fraction']:.0f}%)",
-                     "yes" if worst["fraction"] >= 0.6 else "no"])
+        worst = min(ex, key=lambda r: r["fraction"])
+        rows.append(["renderer rays/s at least the single-ray Embree rate on its own rays, each example scene "
+                     "(goal 1.5x)",
+                     f"{min(r['fraction'] for r in ex):.2f}–{max(r['fraction'] for r in ex):.2f}x (worst "
+                     f"{worst['scene']} {worst['threads']}T)", "yes" if worst["fraction"] >= 1 else "no"])
+        if "fraction_packet" in ex[0]:
+            rows.append(["renderer rays/s over the packet ceiling (Embree's packet calls on the same rays; goal 0.6)",
+                         f"{min(r['fraction_packet'] for r in ex):.2f}–{max(r['fraction_packet'] for r in ex):.2f}",
+                         "yes" if min(r["fraction_packet"] for r in ex) >= 0.6 else "no"])
     uw = ((results.get("trade") or {}).get("underwater") or {}).get("equal_time")
     if uw and "pm_time_ratio" in uw:
         r = uw["pm_time_ratio"]
@@ -229,16 +241,25 @@ def summary(results: dict) -> str:
     tp = results.get("throughput")
     if tp:
         out += ["## 2. Throughput against the ceiling", "",
-                "Raw ceiling: Bvh::intersect/occluded (rtcIntersect1/rtcOccluded1) on the same primitives, replaying "
-                "rays recorded with the path tracer's distribution (primary, bounce and shadow rays in path order), "
-                "same threads, alternating with the renderer in one process (snell-bench throughput, median of 3).", "",
-                table(["scene", "threads", "renderer Mrays/s", "Mpaths/s", "ceiling Mrays/s (int / occ)",
-                       "fraction", "rays/path (renderer / recorded)", "shadow share", "2T/1T"],
+                "The rays are those the renderer traces, recorded through its own batched loop (the RayLog hook) in "
+                "the streams and the order it hands them to Embree, and replayed on a BVH built the same way over "
+                "the same primitives, same threads, alternating with the renderer in one process (snell-bench "
+                "throughput, median of 3, CPU seconds per thread). Single-ray ceiling: Bvh::intersect/occluded "
+                "(rtcIntersect1/rtcOccluded1). Packet ceiling: Bvh::intersect_stream/occluded_stream on the same "
+                "streams (the calls the renderer makes). One-path loop: the reference one-path-at-a-time loop "
+                "(integrators/path_reference.h) on the same samples, i.e. the renderer before it was batched.", "",
+                table(["scene", "threads", "renderer Mrays/s", "Mpaths/s", "single-ray ceiling Mrays/s (int / occ)",
+                       "over single", "packet ceiling Mrays/s (int / occ)", "over packet", "over one-path loop",
+                       "rays/path (renderer / recorded)", "shadow share", "path state KB", "2T/1T"],
                       [[r["scene"], r["threads"], r["renderer_mrays_s"], r["renderer_mpaths_s"],
                         f"{r['ceiling_mrays_s']:.2f} ({r['ceiling_intersect_mrays_s']:.2f} / "
-                        f"{r['ceiling_occluded_mrays_s']:.2f})", f"{100 * r['fraction']:.0f}%",
+                        f"{r['ceiling_occluded_mrays_s']:.2f})", f"{r['fraction']:.2f}",
+                        f"{r['packet_ceiling_mrays_s']:.2f} ({r['packet_intersect_mrays_s']:.2f} / "
+                        f"{r['packet_occluded_mrays_s']:.2f})", f"{r['fraction_packet']:.2f}",
+                        f"{r['speedup_over_reference_loop']:.2f}",
                         f"{r['rays_per_path_renderer']:.2f} / {r['rays_per_path_recorded']:.2f}",
-                        f"{100 * r['shadow_share']:.0f}%", r.get("scaling_2_over_1")] for r in tp["ceiling"]]), "",
+                        f"{100 * r['shadow_share']:.0f}%", f"{r['path_state_kb']:.0f}", r.get("scaling_2_over_1")]
+                       for r in tp["ceiling"]]), "",
                 "Photon mapper (2 threads, 4 passes at the defaults): photons traced per second of map build (wall), "
                 "camera-path lookups per second of gather per thread, photon-map memory.", "",
                 table(["scene", "Mphotons/s traced", "Mphotons/s stored", "M lookups/s/thread", "map MB",
@@ -269,6 +290,13 @@ def summary(results: dict) -> str:
                     table(["renderer", "spp", "s", "Mpaths/s", "relMSE", "RMSE", "SMAPE", "FLIP", "efficiency"],
                           [[r["renderer"], r["spp"], r["seconds"], r["paths_per_second"] / 1e6, r["relmse"], r["rmse"],
                             r["smape"], r.get("flip"), r["efficiency"]] for r in peer["rows"]]), "",
+                    "Time to Mitsuba's relMSE at each of its budgets (Snell's time read off its log-log error curve), "
+                    "and camera paths/s at split=1 over Mitsuba's:", "",
+                    table(["Mitsuba spp", "relMSE", "Mitsuba s", "Snell s", "Mitsuba / Snell time", "Snell split=1 s",
+                           "Mitsuba / split=1 time", "split=1 paths/s over Mitsuba's"],
+                          [[b["spp"], b["target_relmse"], b["mitsuba_seconds"], b["snell_seconds"], b["time_ratio"],
+                            b["snell_split1_seconds"], b["time_ratio_split1"], b["paths_ratio_split1"]]
+                           for b in peer.get("per_budget", [])]), "",
                     f"Time to Mitsuba's relMSE at its largest budget ({fmt(peer['target_relmse'])}): Mitsuba "
                     f"{fmt(peer['mitsuba_seconds'])} s, Snell {fmt(peer['snell_seconds'])} s (split=1: "
                     f"{fmt(peer['snell_split1_seconds'])} s): Snell is **{fmt(peer['time_ratio'])}x** faster "
