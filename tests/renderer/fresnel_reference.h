@@ -1,12 +1,37 @@
-// Shared by test_fresnel.cpp and test_bsdf.cpp: the cosine-form Fresnel
-// reflectance in double, and the float tolerance it gives for comparing the
-// renderer's fresnel_dielectric with a double reference.
+// Shared by the renderer tests: an independent double-precision Fresnel
+// reference (the angle form), the cosine-form reflectance in double, and the
+// float tolerance it gives for comparing the renderer's fresnel_dielectric
+// with a double reference.
 #pragma once
 
 #include <algorithm>
 #include <cmath>
 
 namespace snell {
+
+// Reference unpolarised reflectance from the angle form of the s/p formulas
+// (Hecht, Optics, §4.6):
+//   r_s = -sin(ti - tt) / sin(ti + tt),  r_p = tan(ti - tt) / tan(ti + tt),
+// with Snell's law n1 sin ti = n2 sin tt, for light arriving at cos_i from the
+// medium of index n1 onto one of n2. It uses angles, not the cosine form the
+// renderer uses, so the two share no algebra; test_fresnel.cpp checks the
+// renderer's fresnel_dielectric against it, and the integrator tests take
+// their expected values from it. At normal incidence both ratios are 0/0;
+// their limit is ((n1 - n2) / (n1 + n2))^2.
+inline double fresnel_angle_form(double cos_i, double n1, double n2) {
+  cos_i = std::clamp(cos_i, 0.0, 1.0);
+  const double ti = std::acos(cos_i);
+  const double sin_t = n1 / n2 * std::sin(ti);
+  if (sin_t >= 1) return 1;  // total internal reflection
+  const double tt = std::asin(sin_t);
+  if (ti < 1e-6) {
+    const double r = (n1 - n2) / (n1 + n2);
+    return r * r;
+  }
+  const double rs = -std::sin(ti - tt) / std::sin(ti + tt);
+  const double rp = std::tan(ti - tt) / std::tan(ti + tt);
+  return 0.5 * (rs * rs + rp * rp);
+}
 
 // The cosine form as a function of cos_t^2, only to measure how sensitive F is
 // to rounding in cos_t^2 (for the tolerance, never as the reference).

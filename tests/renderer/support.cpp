@@ -105,6 +105,29 @@ BatchedRegions render_batched(const std::shared_ptr<const Scene>& scene, const s
   return out;
 }
 
+namespace {
+Vec3d operator-(Vec3d a, Vec3d b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+Vec3d operator*(Vec3d a, double s) { return {a.x * s, a.y * s, a.z * s}; }
+Vec3d cross(Vec3d a, Vec3d b) { return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; }
+Vec3d unit(Vec3d a) { return a * (1 / std::sqrt(a.x * a.x + a.y * a.y + a.z * a.z)); }
+Vec3d vec3d(const google::protobuf::RepeatedField<float>& v) { return {v[0], v[1], v[2]}; }
+}  // namespace
+
+PinholeReference::PinholeReference(const v1::Camera& camera)
+    : position_(vec3d(camera.position())), width_(int(camera.width())), height_(int(camera.height())) {
+  forward_ = unit(vec3d(camera.look_at()) - position_);
+  const Vec3d right = unit(cross(forward_, vec3d(camera.up())));
+  const double half_height = std::tan(0.5 * camera.fov_deg() * M_PI / 180);
+  right_ = right * (half_height * width_ / height_);
+  up_ = cross(right, forward_) * half_height;
+}
+
+Vec3d PinholeReference::direction(double x, double y) const {
+  const double sx = 2 * x / width_ - 1, sy = 1 - 2 * y / height_;
+  return unit({forward_.x + right_.x * sx + up_.x * sy, forward_.y + right_.y * sx + up_.y * sy,
+               forward_.z + right_.z * sx + up_.z * sy});
+}
+
 void scale_scene(v1::Scene& scene, float s) {
   auto scale = [s](google::protobuf::RepeatedField<float>* v) {
     for (float& x : *v) x *= s;

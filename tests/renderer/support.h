@@ -52,6 +52,25 @@ BatchedRegions render_batched(const std::shared_ptr<const Scene>& scene, const s
                               const std::vector<std::pair<std::string, std::string>>& params, int batches,
                               uint32_t units_per_batch, int grid_x, int grid_y, uint64_t seed = 7);
 
+// The camera of scene.proto in double, written from its documentation (a
+// pinhole at `position` looking at `look_at`, vertical field of view fov_deg,
+// image y down, pixel (x, y) spanning [x, x + 1) x [y, y + 1)), not from the
+// renderer's Camera, for expected values that integrate over pixels. The
+// camera must give position and look_at.
+struct Vec3d {
+  double x = 0, y = 0, z = 0;
+};
+class PinholeReference {
+ public:
+  explicit PinholeReference(const v1::Camera& camera);
+  Vec3d position() const { return position_; }
+  Vec3d direction(double x, double y) const;  // unit, through image position (x, y) in pixels
+
+ private:
+  Vec3d position_, forward_, right_, up_;  // right_ and up_ span half the image plane at distance 1
+  int width_, height_;
+};
+
 // Scale the whole scene (geometry, camera, point lights) by s about the origin.
 void scale_scene(v1::Scene& scene, float s);
 

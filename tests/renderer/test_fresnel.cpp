@@ -17,25 +17,8 @@ namespace {
 
 constexpr double kPiD = 3.14159265358979323846;
 
-// Reference unpolarised reflectance from the angle form of the s/p formulas:
-//   r_s = -sin(ti - tt) / sin(ti + tt),  r_p = tan(ti - tt) / tan(ti + tt),
-// with Snell's law n1 sin ti = n2 sin tt. This uses angles, not the cosine form
-// the renderer uses, so the two share no algebra. At normal incidence both
-// ratios are 0/0; their limit is ((n1 - n2) / (n1 + n2))^2.
-double reference_fresnel(double cos_i, double n1, double n2) {
-  cos_i = std::clamp(cos_i, 0.0, 1.0);
-  const double ti = std::acos(cos_i);
-  const double sin_t = n1 / n2 * std::sin(ti);
-  if (sin_t >= 1) return 1;  // total internal reflection
-  const double tt = std::asin(sin_t);
-  if (ti < 1e-6) {
-    const double r = (n1 - n2) / (n1 + n2);
-    return r * r;
-  }
-  const double rs = -std::sin(ti - tt) / std::sin(ti + tt);
-  const double rp = std::tan(ti - tt) / std::tan(ti + tt);
-  return 0.5 * (rs * rs + rp * rp);
-}
+// The reference reflectance is fresnel_angle_form (fresnel_reference.h); R_s
+// alone from the same angle form, for Brewster's angle.
 double reference_rs(double cos_i, double n1, double n2) {
   const double ti = std::acos(cos_i), tt = std::asin(n1 / n2 * std::sin(ti));
   const double rs = -std::sin(ti - tt) / std::sin(ti + tt);
@@ -53,7 +36,7 @@ TEST(Fresnel, MatchesIndependentReferenceOverSweep) {
     const double n1 = p[0], n2 = p[1];  // the float values, exactly
     for (int k = 0; k <= 2000; ++k) {
       const float c = float(k) / 2000.0f;
-      const double ref = reference_fresnel(c, n1, n2);
+      const double ref = fresnel_angle_form(c, n1, n2);
       const float got = fresnel_dielectric(c, p[0], p[1]);
       ASSERT_TRUE(std::isfinite(got));
       const double ct2 = 1 - (n1 / n2) * (n1 / n2) * (1 - double(c) * c);
@@ -121,9 +104,9 @@ TEST(Fresnel, TotalInternalReflectionPastCriticalAngle) {
   float cos_t = -1;
   const float far_past = fresnel_dielectric(float(std::cos(deg(60))), 1.5f, 1, &cos_t);
   std::printf("TIR 1.5->1: critical %.4f deg; F(41.80) = %.6f (ref %.6f), F(crit - 0.001) = %.6f, F(41.82) = %.6f, F(60) = %.6f\n",
-              critical, before, reference_fresnel(std::cos(deg(41.80)), 1.5, 1), near_before, past, far_past);
+              critical, before, fresnel_angle_form(std::cos(deg(41.80)), 1.5, 1), near_before, past, far_past);
   EXPECT_LT(before, 1.0f);
-  EXPECT_NEAR(before, reference_fresnel(float(std::cos(deg(41.80))), 1.5, 1), 1e-4);  // steep there: see the sweep
+  EXPECT_NEAR(before, fresnel_angle_form(float(std::cos(deg(41.80))), 1.5, 1), 1e-4);  // steep there: see the sweep
   EXPECT_LT(near_before, 1.0f);
   EXPECT_EQ(past, 1.0f);
   EXPECT_EQ(far_past, 1.0f);
@@ -140,7 +123,7 @@ TEST(Fresnel, GrazingIncidenceIsFiniteAndNearOne) {
     for (const float c : {1e-7f, 1e-6f, 0.0f}) {
       float cos_t = -1;
       const float f = fresnel_dielectric(c, p[0], p[1], &cos_t);
-      const double ref = reference_fresnel(c, p[0], p[1]);
+      const double ref = fresnel_angle_form(c, p[0], p[1]);
       std::printf("grazing %.4f->%.4f cos_i=%.0e: F = %.9f (ref %.9f), cos_t = %.6f\n", p[0], p[1], c, f, ref,
                   cos_t);
       EXPECT_TRUE(std::isfinite(f));
@@ -182,6 +165,11 @@ TEST(Fresnel, TransmittanceIsReciprocal) {
       const float ct = float(cos_t_exact);
       const double ci2 = 1 - n * n * (1 - double(ct) * ct);
       if (ci2 <= 0) {  // the rounded cos_t is past the way back's critical angle
+        // Only rounding can do that: it moves ct by at most 2^-24 (ct < 1),
+        // hence ci^2 = cos_i^2 by at most 2 n^2 ct 2^-24 <= n^2 2^-23. So a
+        // skip is allowed only where cos_i^2 is below that: for n = 10,
+        // cos_i < 0.0035 (k <= 3); for the other indices no k >= 1.
+        EXPECT_LE(double(c0) * c0, n * n * 0x1p-23) << "n2=" << n2 << " cos_i=" << c0 << " skipped";
         ++skipped;
         continue;
       }
@@ -192,7 +180,7 @@ TEST(Fresnel, TransmittanceIsReciprocal) {
       const double err = std::fabs(t_forward - t_back);
       // Each side carries the sweep's float tolerance, plus the effect of rounding cos_i.
       const double tol = float_tolerance(c, 1, n) + float_tolerance(ct, n, 1) +
-                         std::fabs(reference_fresnel(c, 1, n) - reference_fresnel(ci, 1, n));
+                         std::fabs(fresnel_angle_form(c, 1, n) - fresnel_angle_form(ci, 1, n));
       worst = std::max(worst, err);
       if (tol < 1e-5) worst_well_conditioned = std::max(worst_well_conditioned, err);
       EXPECT_NEAR(t_forward, t_back, tol) << "n2=" << n2 << " cos_i=" << c << " cos_t=" << ct;
@@ -200,6 +188,8 @@ TEST(Fresnel, TransmittanceIsReciprocal) {
   }
   std::printf("reciprocity: max |T(1->n, i) - T(n->1, t)| = %.3g overall, %.3g where the float tolerance is < 1e-5 (%d of 5000 angles skipped: float cos_t past the critical angle); max |cos_t - cos_t_ref| * cos_t = %.3g\n",
               worst, worst_well_conditioned, skipped, worst_cos_t);
+  // The bound above admits at most three skips (n = 10, k = 1..3); the rest must run.
+  EXPECT_LE(skipped, 3);
 }
 
 TEST(Fresnel, IorExtremes) {
@@ -212,7 +202,7 @@ TEST(Fresnel, IorExtremes) {
       const float a = inside ? 1.0001f : 1, b = inside ? 1 : 1.0001f;
       const float f = fresnel_dielectric(c, a, b);
       ASSERT_TRUE(std::isfinite(f));
-      EXPECT_NEAR(f, reference_fresnel(c, a, b), float_tolerance(c, a, b));  // near grazing the conditioning term dominates
+      EXPECT_NEAR(f, fresnel_angle_form(c, a, b), float_tolerance(c, a, b));  // near grazing the conditioning term dominates
       if (c >= 0.2f) max_f_small = std::max(max_f_small, double(f));
     }
   }

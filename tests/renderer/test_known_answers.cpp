@@ -3,7 +3,7 @@
 
 #include <cmath>
 
-#include "core/fresnel.h"
+#include "fresnel_reference.h"
 #include "support.h"
 
 namespace snell::test {
@@ -103,6 +103,9 @@ TEST_P(TransmittedRadiance, MatchesFresnelTimesEtaSquared) {
   const RenderResult r = render(scene, "pt", 64, {{"eta_scaling", scaling ? "true" : "false"}});
   // Expected value of each pixel: the mean of L T(theta) eta^2 over its area,
   // integrated on a 16x16 sub-grid (T varies smoothly; the grid error is < 1e-5).
+  // T comes from the independent angle-form reference (fresnel_reference.h),
+  // not from the renderer's fresnel_dielectric; the two differ by < 1e-6 in
+  // double against float (test_fresnel.cpp), far below the tolerance here.
   const double half = std::tan(30.0 * M_PI / 180.0);
   double worst = 0;
   for (int py = 0; py < size; ++py)
@@ -113,7 +116,7 @@ TEST_P(TransmittedRadiance, MatchesFresnelTimesEtaSquared) {
           const double sx = (2.0 * (px + (i + 0.5) / 16) / size - 1) * half;
           const double sy = (1 - 2.0 * (py + (j + 0.5) / 16) / size) * half;
           const double cos_theta = 1.0 / std::sqrt(1 + sx * sx + sy * sy);
-          const double t = 1.0 - fresnel_dielectric(float(cos_theta), float(eta), 1.0f);
+          const double t = 1.0 - fresnel_angle_form(cos_theta, eta, 1.0);
           expected += sky * t * (scaling ? eta * eta : 1.0) / 256.0;
         }
       const double got = r.stats.rgb[3 * (size_t(py) * size + px)];

@@ -183,6 +183,11 @@ TEST(SplitBudget, UnbiasedOverU) {
     }
   std::printf("unbiasedness over %d (budget, F, branch) cases on 2^18 u: max |E[1{rays>=1} scale] - 1| = %.2e (scale < 100), max |E[rays] - B s| = %.2e\n",
               cases, worst_indicator, worst_rays);
+  // The skip above drops only shares below 64 / (B 2^18) = 2.4e-4 / B: of the
+  // 7 budgets x 75 non-zero F values x 2 branches = 1050 cases, F = 1e-7 (7
+  // budgets), F = 1e-4 at budgets 1 and 2, and 1 - F = 6e-8 for F = 1 - 6e-8
+  // (7 budgets): 16 skipped, 1034 run.
+  EXPECT_GE(cases, 1034);
 }
 
 TEST(SplitBudget, WithTheSharesADielectricReports) {
@@ -215,6 +220,11 @@ TEST(SplitBudget, WithTheSharesADielectricReports) {
   }
   std::printf("dielectric shares: %d branches over 0..89 deg both sides, E[1{rays>=1} scale] = 1 within the grid bound\n",
               cases);
+  // Every branch runs (no share of glass is below 1 / (8 m) at these angles):
+  // 90 angles x 2 branches from outside, and from inside 2 branches at 0..41
+  // deg and 1 under total internal reflection at 42..89 deg (critical angle
+  // 41.8 deg): 180 + 84 + 48.
+  EXPECT_EQ(cases, 312);
 }
 
 }  // namespace
