@@ -2,6 +2,12 @@
 // and reports it.
 #include <gtest/gtest.h>
 
+#include <google/protobuf/util/json_util.h>
+
+#include <map>
+#include <regex>
+#include <sstream>
+
 #include "support.h"
 
 namespace snell::test {
@@ -52,17 +58,89 @@ TEST(BuildReport, LightTableOnlyForSeveralLights) {
   EXPECT_TRUE(build_report(*two).environment());
 }
 
-TEST(BuildReport, InfoPrintsWhatWasBuilt) {
+// `snell info` prints one "key   value" line per item. Parsed into key ->
+// value, and each value into its numbers, so that every figure is compared
+// with the build report of the same scene built here.
+std::map<std::string, std::string> info_lines(const std::string& out) {
+  std::map<std::string, std::string> lines;
+  std::istringstream in(out);
+  std::string line;
+  const std::regex item(R"(^([a-z][a-z ]*[a-z])\s{2,}(.*)$)");
+  std::smatch m;
+  while (std::getline(in, line)) {
+    EXPECT_TRUE(std::regex_match(line, m, item)) << "not a 'key  value' line: " << line;
+    if (!m.empty()) lines[m[1]] = m[2];
+  }
+  return lines;
+}
+std::vector<double> numbers(const std::string& text) {
+  std::vector<double> out;
+  const std::regex number(R"([0-9]+(\.[0-9]+)?)");
+  for (auto it = std::sregex_iterator(text.begin(), text.end(), number); it != std::sregex_iterator(); ++it)
+    out.push_back(std::stod(it->str()));
+  return out;
+}
+std::string joined(const google::protobuf::RepeatedPtrField<std::string>& v) {
+  std::string s;
+  for (const auto& x : v) s += (s.empty() ? "" : ", ") + x;
+  return s;
+}
+
+TEST(BuildReport, InfoPrintsTheBuildReport) {
+  const std::string path = source_path("renderer/scenes/glass.json");
+  const v1::BuildReport r = build_report(*build(example_scene("glass")));
   std::string out;
-  ASSERT_EQ(run_cli("info " + source_path("renderer/scenes/glass.json"), &out), 0) << out;
-  for (const char* s : {"triangles", "shading normals stored", "BVH", "load", "build", "dielectric"})
-    EXPECT_NE(out.find(s), std::string::npos) << s << "\n" << out;
-  ASSERT_EQ(run_cli("info " + source_path("renderer/scenes/glass.json") +
-                        " --integrator pm --param photons_per_pass=20000",
-                    &out),
-            0)
-      << out;
-  for (const char* s : {"photons", "photon map", "gather"}) EXPECT_NE(out.find(s), std::string::npos) << s << "\n" << out;
+  ASSERT_EQ(run_cli("info " + path, &out), 0) << out;
+  auto lines = info_lines(out);
+  for (const char* key : {"scene", "image", "shapes", "vertices", "materials", "lights", "embree", "memory", "time",
+                          "photon map"})
+    EXPECT_EQ(lines.count(key), 1u) << "no '" << key << "' line in\n" << out;
+  EXPECT_EQ(lines.size(), 10u) << out;
+  EXPECT_EQ(lines["scene"], path);
+  const v1::Scene desc = example_scene("glass");
+  EXPECT_EQ(lines["image"], std::to_string(desc.camera().width()) + "x" + std::to_string(desc.camera().height()));
+  EXPECT_EQ(numbers(lines["shapes"]), (std::vector<double>{double(r.shapes()), double(r.triangles()), double(r.quads()),
+                                                           double(r.spheres()), double(r.degenerate_primitives())}));
+  EXPECT_EQ(numbers(lines["vertices"]), (std::vector<double>{double(r.vertices()), double(r.shading_normal_vertices())}));
+  EXPECT_EQ(lines["materials"], joined(r.materials()));
+  EXPECT_EQ(lines["embree"], joined(r.embree_geometries()));
+  EXPECT_EQ(numbers(lines["lights"]), (std::vector<double>{double(r.area_lights()), double(r.point_lights())}));
+  EXPECT_NE(lines["lights"].find(r.environment() ? "environment yes" : "environment no"), std::string::npos);
+  EXPECT_NE(lines["lights"].find(r.light_distribution() ? "table built" : "table not needed"), std::string::npos);
+  // Megabytes with two decimals: within half of the last digit of the report's bytes.
+  const std::vector<double> memory = numbers(lines["memory"]);
+  ASSERT_EQ(memory.size(), 2u) << lines["memory"];
+  EXPECT_NEAR(memory[0], r.bvh_bytes() / 1e6, 0.005 + 1e-9);
+  EXPECT_NEAR(memory[1], r.scene_bytes() / 1e6, 0.005 + 1e-9);
+  const std::vector<double> times = numbers(lines["time"]);
+  ASSERT_EQ(times.size(), 2u) << lines["time"];
+  EXPECT_NE(lines["photon map"].find("none"), std::string::npos) << "a path-traced scene builds no photon map";
+
+  // --json is the report itself: every count equal to the one built here.
+  ASSERT_EQ(run_cli("info --json " + path, &out), 0) << out;
+  v1::BuildReport printed;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(out, &printed).ok()) << out;
+  printed.clear_load_seconds();
+  printed.clear_build_seconds();
+  v1::BuildReport expected = r;
+  expected.clear_load_seconds();
+  expected.clear_build_seconds();
+  EXPECT_EQ(printed.SerializeAsString(), expected.SerializeAsString())
+      << "printed:\n" << printed.DebugString() << "built here:\n" << expected.DebugString();
+
+  // With pm it builds pass 1's map: 20000 photons emitted, and as many stored
+  // as the same pass stores here (maps depend only on scene, seed 0, pass).
+  ASSERT_EQ(run_cli("info " + path + " --integrator pm --param photons_per_pass=20000", &out), 0) << out;
+  lines = info_lines(out);
+  const RenderResult pm = render(build(example_scene("glass", 16, 12)), "pm", 1, {{"photons_per_pass", "20000"}}, 0);
+  const std::vector<double> map = numbers(lines["photon map"]);
+  ASSERT_EQ(map.size(), 4u) << lines["photon map"];  // emitted, stored, MB, build seconds
+  EXPECT_EQ(map[0], 20000);
+  EXPECT_EQ(map[1], double(pm.record.photons_stored()));
+  EXPECT_NEAR(map[2], pm.record.photon_map_bytes() / 1e6, 0.005 + 1e-9);
+  const std::vector<double> gather = numbers(lines["gather"]);
+  ASSERT_EQ(gather.size(), 1u) << lines["gather"];
+  EXPECT_GT(gather[0], 0);
 }
 
 }  // namespace

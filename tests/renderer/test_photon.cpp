@@ -69,8 +69,63 @@ TEST(PhotonMapper, RadiusShrinksAsKnausZwicker) {
     EXPECT_NEAR(pm.radius(k), 2.0 * std::sqrt(product), 1e-5 * 2.0 * std::sqrt(product)) << "pass " << k;
     product *= (k + 1 + 0.5) / (k + 2);  // r_{k+1}^2 / r_k^2 = (k + alpha) / (k + 1), 1-based
   }
-  auto automatic = Renderer::create(scene, integrator_from_params("pm", {}));
-  EXPECT_FLOAT_EQ(dynamic_cast<PhotonMapper&>(*automatic).radius(0), 0.02f * scene->radius());
+}
+
+// Half the diagonal of the bounding box of a scene's inline geometry, read
+// from the scene description by the test (not from Scene::radius()).
+double bounding_radius(const v1::Scene& scene) {
+  double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+  auto add = [&](double x, double y, double z) {
+    const double p[3] = {x, y, z};
+    for (int i = 0; i < 3; ++i) lo[i] = std::min(lo[i], p[i]), hi[i] = std::max(hi[i], p[i]);
+  };
+  for (const auto& shape : scene.shapes()) {
+    EXPECT_FALSE(shape.has_transform()) << "bounding_radius reads untransformed geometry only";
+    if (shape.has_mesh())
+      for (int i = 0; i + 2 < shape.mesh().positions_size(); i += 3)
+        add(shape.mesh().positions(i), shape.mesh().positions(i + 1), shape.mesh().positions(i + 2));
+    if (shape.has_quad()) {
+      const auto& q = shape.quad();
+      for (int u = 0; u < 2; ++u)
+        for (int v = 0; v < 2; ++v)
+          add(q.corner(0) + u * q.edge_u(0) + v * q.edge_v(0), q.corner(1) + u * q.edge_u(1) + v * q.edge_v(1),
+              q.corner(2) + u * q.edge_u(2) + v * q.edge_v(2));
+    }
+    if (shape.has_sphere()) {
+      const auto& c = shape.sphere().center();
+      const double r = shape.sphere().radius();
+      add(c[0] - r, c[1] - r, c[2] - r);
+      add(c[0] + r, c[1] + r, c[2] + r);
+    }
+  }
+  return 0.5 * std::sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
+                         (hi[2] - lo[2]) * (hi[2] - lo[2]));
+}
+
+// With no radius given, pass 1's radius follows the scene's size and nothing
+// else: the same fraction of the bounding sphere's radius (computed here from
+// the geometry) for scenes of different sizes and shapes, and for a scene
+// scaled by 1e3. The fraction, 2%, is Snell's choice (photon.cpp; Knaus and
+// Zwicker leave r_1 to the user), not a derived value: the test pins it so
+// that a change is deliberate. Float rounding of the bounds and the product:
+// 1e-6 relative.
+TEST(PhotonMapper, AutomaticRadiusIsTwoPercentOfTheScene) {
+  v1::Scene big_cornell = example_scene("cornell", 16, 16);
+  scale_scene(big_cornell, 1e3f);
+  const std::vector<std::pair<std::string, v1::Scene>> scenes = {
+      {"cornell", example_scene("cornell", 16, 16)},
+      {"cornell x 1e3", big_cornell},
+      {"underwater", example_scene("underwater", 16, 16)},
+      {"sphere and floor", scene_from_json(R"({"camera": {"width": 16, "height": 16}, "shapes": [
+           {"sphere": {"center": [3, 1, 0], "radius": 2}},
+           {"quad": {"corner": [-5, -1, 5], "edge_u": [10, 0, 0], "edge_v": [0, 0, -10]}}]})")},
+  };
+  for (const auto& [name, desc] : scenes) {
+    auto renderer = Renderer::create(build(desc), integrator_from_params("pm", {}));
+    const double r = dynamic_cast<PhotonMapper&>(*renderer).radius(0), bound = bounding_radius(desc);
+    std::printf("%s: bounding radius %.6g, automatic r_1 %.6g = %.6f of it\n", name.c_str(), bound, r, r / bound);
+    EXPECT_NEAR(r / bound, 0.02, 0.02 * 1e-6) << name;
+  }
 }
 
 // A floor with photons of known flux density: the estimate is albedo / pi
