@@ -2,8 +2,12 @@
 
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <stdexcept>
+
+#include <stdlib.h>
 
 #include <gtest/gtest.h>
 
@@ -16,6 +20,24 @@ std::string read_file(const std::string& path) {
   std::ostringstream s;
   s << in.rdbuf();
   return s.str();
+}
+
+const std::string& scratch_dir() {
+  // Removed with everything in it when the process exits.
+  struct Scratch {
+    std::string path;
+    Scratch() {
+      std::string pattern = ::testing::TempDir() + "snell-test-XXXXXX";
+      if (!mkdtemp(pattern.data())) throw std::runtime_error("mkdtemp failed for " + pattern);
+      path = pattern + "/";
+    }
+    ~Scratch() {
+      std::error_code ignored;
+      std::filesystem::remove_all(path, ignored);
+    }
+  };
+  static const Scratch scratch;
+  return scratch.path;
 }
 
 v1::Scene scene_from_json(const std::string& json) {

@@ -13,6 +13,9 @@ namespace snell::test {
 
 std::string source_path(const std::string& relative);
 std::string read_file(const std::string& path);
+// A directory of this test process's own (made once, under the system's
+// temporary directory), ending in '/': several test runs may share the machine.
+const std::string& scratch_dir();
 
 // Parse, default and validate a scene given as JSON text.
 v1::Scene scene_from_json(const std::string& json);
