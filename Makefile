@@ -23,8 +23,10 @@ test: build
 test-cpp:
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
 
+# Under make test every binary is built, so a test that needs a missing one
+# fails instead of skipping (tests/conftest.py, needs_built).
 test-py:
-	$(PYTEST) tests -q
+	SNELL_REQUIRE_BUILT=1 BUILD=$(BUILD) $(PYTEST) tests -q
 
 run: build
 	@deploy/run.sh

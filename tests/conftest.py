@@ -1,4 +1,6 @@
-"""Shared fixtures: the generated proto modules on the path, and a real cluster per test."""
+"""Shared fixtures: the generated proto modules on the path, a real cluster per test,
+and the `needs_built` marker for tests that run binaries of the build."""
+import os
 import sys
 from pathlib import Path
 
@@ -37,3 +39,31 @@ def pytest_runtest_makereport(item, call):
     rep = yield
     setattr(item, f"rep_{rep.when}", rep)
     return rep
+
+
+# `make test` builds every binary before it runs pytest and sets this, so there
+# a missing binary is a broken build, not a reason to skip: the test errors.
+# A standalone pytest run (no variable) skips such tests, saying what is missing.
+REQUIRE_BUILT = os.environ.get("SNELL_REQUIRE_BUILT") == "1"
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers",
+        "needs_built(*paths): the test runs these binaries of the build; a missing one fails it under "
+        "make test (SNELL_REQUIRE_BUILT=1) and skips it otherwise")
+
+
+def missing_binaries(item) -> list[str]:
+    return [str(p) for mark in item.iter_markers("needs_built") for p in mark.args if not Path(p).exists()]
+
+
+def pytest_runtest_setup(item):
+    missing = missing_binaries(item)
+    if not missing:
+        return
+    what = f"not built: {', '.join(missing)}"
+    if REQUIRE_BUILT:
+        pytest.fail(f"{what}; make test builds every binary before the tests, so the build is broken",
+                    pytrace=False)
+    pytest.skip(f"{what} (make build)")

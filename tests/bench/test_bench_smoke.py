@@ -1,7 +1,7 @@
 """Smoke run of the benchmark harness (make test): tiny images, tiny budgets,
 no Mitsuba, no service. It runs the trade part (reference, PT and PM sweep,
-equal-time analysis, CSV, markdown) and, when snell-bench is built, the
-throughput part, end to end in a few seconds, and checks what they wrote."""
+equal-time analysis, CSV, markdown), the throughput part (snell-bench) and
+the viewer part end to end in a few seconds, and checks what they wrote."""
 import csv
 import math
 import os
@@ -19,7 +19,8 @@ sys.path.insert(0, str(BENCH))
 
 from harness import analysis, metrics  # noqa: E402
 
-pytestmark = pytest.mark.skipif(not (BUILD / "renderer" / "snell").exists(), reason="snell is not built (make build)")
+SNELL_BENCH = BUILD / "tests" / "bench" / "snell-bench"
+PEAK_RSS = BUILD / "tests" / "bench" / "snell-peak-rss"  # the harness measures memory through it
 
 
 def test_metrics_known_values():
@@ -44,8 +45,9 @@ def test_equal_time_interpolation_is_exact_on_power_laws():
     assert analysis.time_to(levelled, 0.01) is None
 
 
+@pytest.mark.needs_built(BUILD / "renderer" / "snell", SNELL_BENCH, PEAK_RSS)
 def test_harness_end_to_end(tmp_path):
-    parts = ("trade,throughput" if (BUILD / "tests" / "bench" / "snell-bench").exists() else "trade") + ",viewer"
+    parts = "trade,throughput,viewer"
     out = tmp_path / "results"
     p = subprocess.run([sys.executable, "-m", "harness.bench", "--smoke", "--build", str(BUILD), "--out", str(out),
                         "--parts", parts], cwd=BENCH, capture_output=True, text=True, timeout=300)
@@ -64,14 +66,13 @@ def test_harness_end_to_end(tmp_path):
     summary = (out / "summary.md").read_text()
     assert "## Targets" in summary and "## 1. Error against time" in summary and "cores" in summary
     assert "Snell benchmark: targets" in p.stdout
-    if "throughput" in parts:
-        tp = list(csv.DictReader(open(out / "throughput.csv")))
-        assert {int(r["threads"]) for r in tp} == {1, 2}
-        for r in tp:
-            assert 0 < float(r["fraction"]) < 1.5 and int(r["bvh_mismatches"]) == 0
-            # The recorder reproduces the renderer's ray mix (same rays per camera path, within noise).
-            assert abs(float(r["rays_per_path_recorded"]) / float(r["rays_per_path_renderer"]) - 1) < 0.15
-        assert (out / "memory.csv").exists() and (out / "photon_rates.csv").exists()
+    tp = list(csv.DictReader(open(out / "throughput.csv")))
+    assert {int(r["threads"]) for r in tp} == {1, 2}
+    for r in tp:
+        assert 0 < float(r["fraction"]) < 1.5 and int(r["bvh_mismatches"]) == 0
+        # The recorder reproduces the renderer's ray mix (same rays per camera path, within noise).
+        assert abs(float(r["rays_per_path_recorded"]) / float(r["rays_per_path_renderer"]) - 1) < 0.15
+    assert (out / "memory.csv").exists() and (out / "photon_rates.csv").exists()
     viewer = list(csv.DictReader(open(out / "viewer.csv")))
     assert viewer[0]["decoder"] == "workers" and int(viewer[0]["errors"]) == 0 and int(viewer[0]["tiles_applied"]) > 0
     assert "## 5. Viewer responsiveness" in summary

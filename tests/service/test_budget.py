@@ -29,8 +29,7 @@ from cluster import CLI_BIN, WORKER_BIN, Cluster, cli_render, mesh_files, scene_
 
 from snell_service.queue.estimate import EPS, rel_mse
 
-pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
-                                reason="snell-worker and snell are not built (make build)")
+pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
 
 SIZE = 32
 REF_SPP = 1024

@@ -13,8 +13,7 @@ from image_compare import compare
 
 from snell_service.queue import keys
 
-pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
-                                reason="snell-worker and snell are not built (make build)")
+pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
 
 SIZE = 64
 PM_PARAMS = {"photons_per_pass": 20000}
