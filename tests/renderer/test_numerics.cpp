@@ -116,10 +116,11 @@ PixelExpectation pixel_mean(const PinholeReference& camera, int x, int y, int su
 // 4.5 standard errors of its expected value (from the pixels' variances of the
 // mean: the pixels are independent estimates, the photon maps here being
 // empty) plus the float allowance; with per_pixel, so must every pixel, within
-// 5 of its own standard errors (5 sigma: < 1e-3 false failures over the ~2000
-// pixels of the numerics suite). A pixel whose samples all agree has variance
-// 0, so where the integrand is deterministic the float allowance alone is the
-// tolerance. A rare branch may not show up in the samples at all, so where the
+// 5 of its own standard errors. Per pixel is asked only where a sample varies
+// with the jitter alone (the Owen-scrambled points put the mean well inside
+// the i.i.d. standard error) or not at all: a pixel whose samples all agree
+// has variance 0, and where the integrand is deterministic the float
+// allowance alone is the tolerance. A rare branch may not show up in the samples at all, so where the
 // variance of a sample is known, it bounds the estimate from below; and where
 // it is expected only a few times, the normal tail understates the chance of
 // seeing it twice more than expected (Poisson), so the image mean may also
@@ -166,10 +167,11 @@ void expect_image(const RenderResult& r, const std::vector<PixelExpectation>& ex
 // Fresnel sweep's tolerance (float_tolerance) times the spread |1 - k| between
 // the two branch values bounds what it can move a ray's value, plus 1e-6 of it
 // for the float products. The camera paths never meet a diffuse surface, so
-// the path tracer traces a branch for sure when the split budget (4) gives it
-// a ray, and with probability 4 s when its share s is below 1/4 (the
-// refracted branch near the edge of Snell's window); the photon mapper picks
-// one branch by Fresnel, so its pixels are noisy and only its image mean is
+// the path tracer traces a branch for sure when its share of the split budget
+// (4) is at least one ray; here F stays below 0.67 (it falls from 81/121 at
+// normal incidence towards Brewster's angle in both views), so both branches
+// are traced and only the jitter is random. The photon mapper picks one
+// branch by Fresnel, so its pixels are noisy and only its image mean is
 // compared.
 std::string ior10_scene(const char* camera) {
   return std::string(R"({"camera": )") + camera + R"(,
@@ -204,6 +206,7 @@ TEST(IorExtremes, TenMatchesTheFresnelWeightedSky) {
         expected.push_back(pixel_mean(camera, x, y, 16, [&](Vec3d d) {
           const double c = std::fabs(d.y);
           const double f = fresnel_angle_form(c, v.n_from, v.n_to);
+          if (f < 1) EXPECT_LT(f, 0.75) << "both branches must get a ray of the split budget of 4";
           const double value = kSky * (f + (1 - f) * k);
           return RayExpectation{value, float_tolerance(c, v.n_from, v.n_to) * std::fabs(1 - k) * kSky + 1e-6 * value};
         }));
