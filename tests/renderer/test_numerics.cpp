@@ -210,7 +210,7 @@ TEST(IorExtremes, TenMatchesTheFresnelWeightedSky) {
           const double value = kSky * (f + (1 - f) * k);
           return RayExpectation{value, float_tolerance(c, v.n_from, v.n_to) * std::fabs(1 - k) * kSky + 1e-6 * value};
         }));
-    expect_image(render(build(scene), "pt", 16), expected, true, std::string("pt ior 10 ") + v.name);
+    expect_image(render(build(scene), "pt", 16, {{"split", "4"}}), expected, true, std::string("pt ior 10 ") + v.name);
     expect_image(render(build(scene), "pm", 64, {{"photons_per_pass", "1000"}}), expected, false,
                  std::string("pm ior 10 ") + v.name);
   }
@@ -356,7 +356,7 @@ TEST(GeometricExtremes, GrazingIncidence) {
     EXPECT_EQ(std::count(kind.begin(), kind.end(), -1), 112) << "the upper 7 rows see the sky";
     const auto built = build(scene);
     for (const bool pm : {false, true}) {
-      const RenderResult r = pm ? render(built, "pm", 16, {{"photons_per_pass", "2000"}}) : render(built, "pt", 32);
+      const RenderResult r = pm ? render(built, "pm", 16, {{"photons_per_pass", "2000"}}) : render(built, "pt", 32, {{"split", "4"}});
       const std::string what = std::string(pm ? "pm" : "pt") + " grazing " + m.material;
       expect_all_finite(r, what);
       // Row by row: the rows see the plane at cosines a decade apart.
