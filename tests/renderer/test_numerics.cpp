@@ -356,7 +356,8 @@ TEST(GeometricExtremes, GrazingIncidence) {
     EXPECT_EQ(std::count(kind.begin(), kind.end(), -1), 112) << "the upper 7 rows see the sky";
     const auto built = build(scene);
     for (const bool pm : {false, true}) {
-      const RenderResult r = pm ? render(built, "pm", 16, {{"photons_per_pass", "2000"}}) : render(built, "pt", 32, {{"split", "4"}});
+      const RenderResult r =
+          pm ? render(built, "pm", 16, {{"photons_per_pass", "2000"}}) : render(built, "pt", 32, {{"split", "4"}});
       const std::string what = std::string(pm ? "pm" : "pt") + " grazing " + m.material;
       expect_all_finite(r, what);
       // Row by row: the rows see the plane at cosines a decade apart.
