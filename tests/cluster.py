@@ -100,26 +100,52 @@ class Process:
 
 
 class RedisServer:
-    def __init__(self, log_dir: Path):
-        self.port = free_port()
+    """redis-server on a free port of 127.0.0.1, in a directory of its own.
+
+    Options: `appendonly` (AOF, fsync every second unless `appendfsync` says
+    otherwise), `user`/`password` (an ACL user, and the default user off), `tls`
+    (cert, key, CA files: the port speaks only TLS). restart() comes back on the
+    same port with the same directory, so an AOF is read again."""
+
+    def __init__(self, log_dir: Path, appendonly: bool = False, appendfsync: str = "everysec",
+                 user: str | None = None, password: str | None = None, tls: tuple[Path, Path, Path] | None = None):
+        self.port, self.log_dir = free_port(), log_dir
         self.dir = Path(tempfile.mkdtemp(prefix="redis-", dir=log_dir))
-        self.proc = Process(f"redis-{self.port}", [
-            "redis-server", "--bind", "127.0.0.1", "--port", str(self.port), "--dir", str(self.dir),
-            "--save", "", "--appendonly", "no", "--protected-mode", "yes"], log_dir)
-        self.url = f"redis://127.0.0.1:{self.port}/0"
+        self.argv = ["redis-server", "--bind", "127.0.0.1", "--dir", str(self.dir), "--save", "",
+                     "--appendonly", "yes" if appendonly else "no", "--appendfsync", appendfsync,
+                     "--protected-mode", "yes"]
+        self.argv += ["--port", "0", "--tls-port", str(self.port), "--tls-cert-file", str(tls[0]),
+                      "--tls-key-file", str(tls[1]), "--tls-ca-cert-file", str(tls[2]),
+                      "--tls-auth-clients", "no"] if tls else ["--port", str(self.port)]
+        if user:
+            self.argv += ["--user", "default", "off", "--user", user, "on", f">{password}", "~*", "&*", "+@all"]
+        self.tls = tls
+        creds = f"{user}:{password}@" if user else ""
+        self.url = f"{'rediss' if tls else 'redis'}://{creds}127.0.0.1:{self.port}/0"
+        self.starts = 0
+        self.start()
+
+    def start(self) -> None:
+        self.starts += 1
+        self.proc = Process(f"redis-{self.port}-{self.starts}", self.argv, self.log_dir)
         wait_until(self._pings, START_TIMEOUT_S, "redis-server")
 
+    def restart(self) -> None:
+        self.proc.stop()
+        self.start()
+
     def _pings(self) -> bool:
+        if not self.proc.alive():
+            raise RuntimeError(f"redis-server exited:\n{self.proc.log_text()}")
         try:
-            with socket.create_connection(("127.0.0.1", self.port), timeout=1) as s:
-                s.sendall(b"PING\r\n")
-                return s.recv(16).startswith(b"+PONG")
-        except OSError:
+            return bool(self.client().ping())
+        except Exception:  # not up yet, whatever the error
             return False
 
     def client(self):
         import redis
-        return redis.Redis.from_url(self.url)
+        return redis.Redis.from_url(self.url, **({"ssl_ca_certs": str(self.tls[2])} if self.tls else {}),
+                                    socket_timeout=5)
 
     def stop(self) -> None:
         self.proc.stop()
@@ -128,16 +154,18 @@ class RedisServer:
 class Coordinator:
     """snell-coordinator on fixed ports, so a restart comes back where workers look."""
 
-    def __init__(self, redis_url: str, log_dir: Path, **settings):
+    def __init__(self, redis_url: str, log_dir: Path, http_ca: Path | None = None, **settings):
         self.redis_url, self.log_dir = redis_url, log_dir
         self.http_port, self.grpc_port = free_port(), free_port()
         self.settings = {"lease_timeout_s": 2.0, "heartbeat_ms": 300, "log_level": "warning", **settings}
+        self.verify = str(http_ca) if http_ca else True  # the CA of tls_cert_file, for https
         self.starts = 0
         self.start()
 
     @property
     def url(self) -> str:
-        return f"http://127.0.0.1:{self.http_port}"
+        scheme = "https" if self.settings.get("tls_cert_file") else "http"
+        return f"{scheme}://127.0.0.1:{self.http_port}"
 
     @property
     def grpc_address(self) -> str:
@@ -147,7 +175,13 @@ class Coordinator:
         argv = [str(VENV_BIN / "snell-coordinator"), "--redis-url", self.redis_url,
                 "--http-port", str(self.http_port), "--grpc-port", str(self.grpc_port)]
         for name, value in self.settings.items():
-            argv += [f"--{name.replace('_', '-')}", str(value)]
+            if value is None:  # None: the coordinator's default (e.g. tokens_file=None for no tokens)
+                continue
+            if isinstance(value, bool):
+                argv.append(f"--{'' if value else 'no-'}{name.replace('_', '-')}")
+                continue
+            for item in value if isinstance(value, list) else [value]:
+                argv += [f"--{name.replace('_', '-')}", str(item)]
         self.starts += 1
         self.proc = Process(f"coordinator-{self.http_port}-{self.starts}", argv, self.log_dir)
         wait_until(self._healthy, START_TIMEOUT_S, f"coordinator on {self.http_port}")
@@ -156,7 +190,7 @@ class Coordinator:
         if not self.proc.alive():
             raise RuntimeError(f"coordinator exited:\n{self.proc.log_text()}")
         try:
-            return httpx.get(f"{self.url}/healthz", timeout=1).status_code == 200
+            return httpx.get(f"{self.url}/healthz", timeout=1, verify=self.verify).status_code == 200
         except httpx.HTTPError:
             return False
 
@@ -206,11 +240,12 @@ class Cluster:
     Every cluster has tokens for the PRINCIPALS: HTTP helpers act as `alice`
     (a user) unless told otherwise, workers present the worker token."""
 
-    def __init__(self, log_dir: Path, coordinators: int = 1, workers: int = 0, threads: int = 1, **settings):
+    def __init__(self, log_dir: Path, coordinators: int = 1, workers: int = 0, threads: int = 1,
+                 redis: dict | None = None, **settings):
         self.log_dir = log_dir
         self.tokens_file, self.tokens = make_tokens(log_dir)
         settings.setdefault("tokens_file", self.tokens_file)
-        self.redis = RedisServer(log_dir)
+        self.redis = RedisServer(log_dir, **(redis or {}))  # redis: RedisServer options
         self.coordinators: list[Coordinator] = []
         self.workers: list[Worker] = []
         try:

@@ -61,7 +61,7 @@ def test_cornell_with_two_workers_equals_the_cli(make_cluster, references, capsy
     assert done["status"] == "done", done["error"]
     pt = compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 40, seed=7))
     pm = compare(cluster.exr(job["id"], "pm"), references("cornell", "pm", 4, seed=7, params=PM_PARAMS))
-    workers = httpx.get(f"{cluster.url}/api/v1/workers").json()["workers"]
+    workers = httpx.get(f"{cluster.url}/api/v1/workers", headers=cluster.headers("admin")).json()["workers"]
     assert all(w["tiles_done"] > 0 for w in workers) and len(workers) == 2
     with capsys.disabled():
         print(f"\n  cornell {SIZE}x{SIZE}, 2 workers: pt 40 spp {pt}, pm 4 passes {pm}")
@@ -118,7 +118,7 @@ def test_two_coordinators_on_one_redis_serve_one_job(make_cluster, references):
     done = cluster.wait_job(job["id"], 120, url=b.url)
     assert done["status"] == "done", done["error"]
     compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 24, seed=3))
-    tiles = {w["worker_id"]: w["tiles_done"] for w in httpx.get(f"{b.url}/api/v1/workers").json()["workers"]}
+    tiles = {w["worker_id"]: w["tiles_done"] for w in httpx.get(f"{b.url}/api/v1/workers", headers=cluster.headers("admin")).json()["workers"]}
     assert all(tiles[w.name] > 0 for w in cluster.workers), tiles
 
 
@@ -128,7 +128,7 @@ def test_snell_submit_wait_downloads_what_the_cli_renders(make_cluster, referenc
     out = tmp_path / "out"
     run = subprocess.run([str(VENV_BIN / "snell-submit"), str(scene), "--server", cluster.url, "--render",
                           "pt:pt:spp=16", "--seed", "5", "--tile-size", "16", "--wait", "-o", str(out)],
-                         capture_output=True, text=True, timeout=180, env=child_env())
+                         capture_output=True, text=True, timeout=180, env=child_env(SNELL_TOKEN=cluster.tokens["alice"]))
     assert run.returncode == 0, run.stdout + run.stderr
     compare(read_exr(next(out.glob("*pt.exr"))), references("glass", "pt", 16, seed=5, size=48))
     fetches = [w.proc.log_text().count("fetched blob") for w in cluster.workers]
@@ -137,8 +137,10 @@ def test_snell_submit_wait_downloads_what_the_cli_renders(make_cluster, referenc
 
 def test_snell_submit_prints_the_field_path_of_bad_input(make_cluster, tmp_path):
     cluster = make_cluster()
-    run = subprocess.run([str(VENV_BIN / "snell-submit"), str(BAD / "negative_ior.json"), "--server", cluster.url],
-                         capture_output=True, text=True, timeout=60, env=child_env())
+    (tmp_path / "token").write_text(cluster.tokens["bob"] + "\n")
+    run = subprocess.run([str(VENV_BIN / "snell-submit"), str(BAD / "negative_ior.json"), "--server", cluster.url,
+                          "--token-file", str(tmp_path / "token")], capture_output=True, text=True, timeout=60,
+                         env=child_env())
     assert run.returncode != 0 and "scene.shapes[0].material.dielectric.ior:" in run.stderr
 
 
@@ -147,7 +149,7 @@ def test_cancel_stops_the_work(make_cluster):
     worker = cluster.add_worker()
     job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 100000}], tile_size=64))
     wait_until(lambda: leased_pass(cluster, worker) >= 6, 60, "a long pass (64 spp) to start")
-    assert httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}").json()["status"] == "cancelled"
+    assert httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}", headers=cluster.headers()).json()["status"] == "cancelled"
     # stopped mid-tile at its next heartbeat (300 ms), not at the end of the pass (~2 s)
     wait_until(lambda: "job cancelled" in worker.proc.log_text(), 1.5, "the worker to stop the tile")
     r = cluster.redis.client()

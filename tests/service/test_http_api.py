@@ -7,10 +7,11 @@ import httpx
 
 from snell_service.presets import PRESETS
 import pytest
-from cluster import Cluster, exr_from_bytes
+from cluster import SCENES, Cluster, exr_from_bytes
 from queue_client import QueueClient
 
-UPLOAD_LIMIT = 64 * 1024
+UPLOAD_LIMIT = 1024 * 1024
+OFFLOAD_BYTES = 16 * 1024  # bodies above are parsed in the coordinator's parsing processes
 QUAD = {"quad": {"corner": [0, 0, 0], "edge_u": [1, 0, 0], "edge_v": [0, 0, 1]}}
 SCENE = {"camera": {"width": 64, "height": 48}, "shapes": [QUAD]}
 TRIANGLE_OBJ = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
@@ -26,12 +27,19 @@ def cluster(tmp_path_factory):
     web = tmp_path_factory.mktemp("web")
     (web / "index.html").write_text("<title>viewer</title>")
     with Cluster(tmp_path_factory.mktemp("logs"), lease_timeout_s=1.0, max_width=256, max_height=256,
-                 max_pixels=128 * 128, max_upload_bytes=UPLOAD_LIMIT, max_spp=4096, web_dir=web) as c:
+                 max_pixels=128 * 128, max_upload_bytes=UPLOAD_LIMIT, max_spp=4096, web_dir=web,
+                 offload_bytes=OFFLOAD_BYTES) as c:
         yield c
 
 
-def post(cluster, payload=None, **kw) -> httpx.Response:
-    return httpx.post(f"{cluster.url}/api/v1/jobs", timeout=30, **({"json": payload} if payload is not None else kw))
+def post(cluster, payload=None, who="alice", **kw) -> httpx.Response:
+    kw["headers"] = {**cluster.headers(who), **kw.get("headers", {})}
+    return httpx.post(f"{cluster.url}/api/v1/jobs", timeout=30, **({"json": payload} if payload is not None else {}),
+                      **kw)
+
+
+def get(cluster, path: str, who="alice", headers: dict | None = None, **kw) -> httpx.Response:
+    return httpx.get(f"{cluster.url}{path}", timeout=30, headers={**cluster.headers(who), **(headers or {})}, **kw)
 
 
 def error_of(r: httpx.Response) -> tuple[int, str]:
@@ -47,7 +55,7 @@ def with_scene(**changes) -> dict:
 
 
 BAD_JSON = [
-    ("malformed body", dict(content=b'{"scene": {', headers={"content-type": "application/json"}), "scene"),
+    ("malformed body", dict(content=b'{"scene": {', headers={"content-type": "application/json"}), ""),
     ("scene text malformed", {"json": {"scene": '{"shapes": [', "renders": body()["renders"]}}, "scene"),
     ("NaN token", dict(content=b'{"scene": {"shapes": [{"sphere": {"radius": NaN}}]}, "renders": '
                        b'[{"name": "a", "integrator": "pt", "spp": 1}]}', headers={"content-type": "application/json"}),
@@ -56,7 +64,7 @@ BAD_JSON = [
 
 
 @pytest.mark.parametrize("name, kw, field", BAD_JSON, ids=[c[0] for c in BAD_JSON])
-def test_malformed_json_is_422_at_scene(cluster, name, kw, field):
+def test_malformed_json_is_422_at_its_document(cluster, name, kw, field):
     r = post(cluster, **kw) if "content" in kw else post(cluster, kw["json"])
     assert error_of(r) == (422, field)
 
@@ -118,7 +126,7 @@ def test_an_upload_over_the_limit_is_413(cluster):
     job = json.dumps(body(with_scene(shapes=[{"mesh": {"file": "big.obj"}}])))
     r = post(cluster, files=[("job", (None, job)), ("files", ("big.obj", big))])
     assert error_of(r) == (413, "upload")
-    assert error_of(httpx.post(f"{cluster.url}/api/v1/blobs", content=big)) == (413, "upload")
+    assert error_of(httpx.post(f"{cluster.url}/api/v1/blobs", content=big, headers=cluster.headers())) == (413, "upload")
 
 
 def test_multipart_uploads_meshes_by_content_hash(cluster):
@@ -126,7 +134,7 @@ def test_multipart_uploads_meshes_by_content_hash(cluster):
     r = post(cluster, files=[("job", (None, json.dumps(body(scene)))), ("files", ("tri.obj", TRIANGLE_OBJ))])
     assert r.status_code == 201, r.text
     sha = hashlib.sha256(TRIANGLE_OBJ).hexdigest()
-    assert httpx.get(f"{cluster.url}/api/v1/blobs/{sha}").content == TRIANGLE_OBJ
+    assert get(cluster, f"/api/v1/blobs/{sha}").content == TRIANGLE_OBJ
     # the stored content can be named by hash afterwards, without uploading again
     again = post(cluster, body(with_scene(shapes=[{"mesh": {"blob": sha, "file": "tri.obj"}}])))
     assert again.status_code == 201, again.text
@@ -141,18 +149,18 @@ def test_multipart_errors_name_the_part(cluster):
 
 
 def test_blob_upload_answers_the_hash(cluster):
-    r = httpx.post(f"{cluster.url}/api/v1/blobs", content=TRIANGLE_OBJ)
+    r = httpx.post(f"{cluster.url}/api/v1/blobs", content=TRIANGLE_OBJ, headers=cluster.headers())
     assert r.status_code == 201 and r.json() == {"sha256": hashlib.sha256(TRIANGLE_OBJ).hexdigest(),
                                                  "size": len(TRIANGLE_OBJ)}
-    assert httpx.head(f"{cluster.url}/api/v1/blobs/{r.json()['sha256']}").status_code == 200
-    assert error_of(httpx.get(f"{cluster.url}/api/v1/blobs/{'1' * 64}")) == (404, "sha256")
+    assert httpx.head(f"{cluster.url}/api/v1/blobs/{r.json()['sha256']}", headers=cluster.headers()).status_code == 200
+    assert error_of(get(cluster, f"/api/v1/blobs/{'1' * 64}")) == (404, "sha256")
 
 
 def test_unknown_jobs_and_renders_are_404(cluster):
-    assert error_of(httpx.get(f"{cluster.url}/api/v1/jobs/abc123")) == (404, "job_id")
+    assert error_of(get(cluster, "/api/v1/jobs/abc123")) == (404, "job_id")
     job = post(cluster, body()).json()
-    assert error_of(httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/nope.exr")) == (404, "name")
-    assert error_of(httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt/tiles/99.exr")) == (404, "index")
+    assert error_of(get(cluster, f"/api/v1/jobs/{job['id']}/renders/nope.exr")) == (404, "name")
+    assert error_of(get(cluster, f"/api/v1/jobs/{job['id']}/renders/pt/tiles/99.exr")) == (404, "index")
 
 
 def test_a_job_shows_its_renders_with_defaults_filled(cluster):
@@ -169,7 +177,7 @@ def test_a_job_shows_its_renders_with_defaults_filled(cluster):
     assert draft["params"]["split"] == 4 and draft["params"]["rr_depth"] == 8  # proto defaults fill the rest
     assert pm["budget"] == {"passes": 3} and pm["passes_total"] == 3 and pm["params"]["photons_per_pass"] == 1000
     assert pm["params"]["alpha"] == pytest.approx(0.6667)
-    assert job["id"] in [j["id"] for j in httpx.get(f"{cluster.url}/api/v1/jobs").json()["jobs"]]
+    assert job["id"] in [j["id"] for j in get(cluster, "/api/v1/jobs").json()["jobs"]]
 
 
 def test_open_ended_renders_have_no_pass_total(cluster):
@@ -183,7 +191,7 @@ def test_events_images_and_history_follow_the_render(make_cluster):
     worker = QueueClient(cluster.coordinator.grpc_address, "py-events")
     task = worker.lease()
     assert worker.report(task, 0.5).accepted
-    partial = exr_from_bytes(httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt.exr").content,
+    partial = exr_from_bytes(get(cluster, f"/api/v1/jobs/{job['id']}/renders/pt.exr").content,
                              cluster.log_dir)
     assert partial["samples"].max() == 1 and partial["samples"].min() == 0  # available mid-render
     worker.drain(0.5)
@@ -196,24 +204,25 @@ def test_events_images_and_history_follow_the_render(make_cluster):
     assert any(e["event"] == "status" for e in events)
     resumed = read_events(cluster, job["id"], last_event_id=tiles[5]["id"])
     assert [e["id"] for e in resumed] == [e["id"] for e in events[events.index(tiles[5]) + 1:]]
-    tile = exr_from_bytes(httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt/tiles/3.exr").content,
+    tile = exr_from_bytes(get(cluster, f"/api/v1/jobs/{job['id']}/renders/pt/tiles/3.exr").content,
                           cluster.log_dir)
     assert (tile["x"], tile["y"], tile["full_width"], tile["full_height"]) == (32, 32, 64, 48)
     assert tile["rgb"].shape == (16, 32, 3) and set(tile["samples"].ravel()) == {7.0}
-    points = httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt/history").json()["points"]
+    points = get(cluster, f"/api/v1/jobs/{job['id']}/renders/pt/history").json()["points"]
     assert [p["samples"] for p in points] == [1, 3, 7] and points[0]["rel_error"] is None
 
 
 def read_events(cluster, job_id: str, last_event_id: str | None = None) -> list[dict]:
     headers = {"Last-Event-ID": last_event_id} if last_event_id else {}
     events, current = [], {}
+    headers.update(cluster.headers())
     with httpx.stream("GET", f"{cluster.url}/api/v1/jobs/{job_id}/events", headers=headers, timeout=30) as r:
         assert r.headers["content-type"].startswith("text/event-stream")
         for line in r.iter_lines():
             if line.startswith(":"):
                 continue
             if not line:
-                if current:
+                if "event" in current:
                     events.append(current)
                     if current["event"] == "end":
                         break
@@ -226,22 +235,22 @@ def read_events(cluster, job_id: str, last_event_id: str | None = None) -> list[
 
 def test_workers_params_examples_health_metrics(cluster):
     QueueClient(cluster.coordinator.grpc_address, "py-listed").lease(wait_ms=50)
-    workers = httpx.get(f"{cluster.url}/api/v1/workers").json()["workers"]
+    workers = get(cluster, "/api/v1/workers", who="admin").json()["workers"]
     assert {"worker_id", "host", "threads", "last_heartbeat_s_ago", "tiles_done", "samples_per_s", "state"} <= set(
         workers[0]) and "py-listed" in [w["worker_id"] for w in workers]
-    params = httpx.get(f"{cluster.url}/api/v1/params").json()
+    params = get(cluster, "/api/v1/params").json()
     assert [i["name"] for i in params["integrators"]] == ["pt", "pm"] and set(params["presets"]) == {
         "draft", "preview", "final"}
-    names = [s["name"] for s in httpx.get(f"{cluster.url}/api/v1/scenes/examples").json()["scenes"]]
+    names = [s["name"] for s in get(cluster, "/api/v1/scenes/examples").json()["scenes"]]
     assert "cornell" in names
-    assert "shapes" in httpx.get(f"{cluster.url}/api/v1/scenes/examples/cornell").json()
-    glass = httpx.get(f"{cluster.url}/api/v1/scenes/examples/glass").json()
+    assert "shapes" in get(cluster, "/api/v1/scenes/examples/cornell").json()
+    glass = get(cluster, "/api/v1/scenes/examples/glass").json()
     meshes = [s["mesh"] for s in glass["shapes"] if "mesh" in s]
     assert meshes and all(len(m["blob"]) == 64 for m in meshes)  # ready to submit as it is
     glass["camera"].update(width=16, height=16)
     assert post(cluster, body(glass)).status_code == 201
     assert httpx.get(f"{cluster.url}/healthz").json()["status"] == "ok"
-    text = httpx.get(f"{cluster.url}/metrics").text
+    text = get(cluster, "/metrics", who="admin").text
     assert "snell_tasks_queued" in text and 'snell_jobs{status="queued"}' in text
 
 
@@ -257,3 +266,86 @@ def test_healthz_fails_without_redis(make_cluster):
     c = make_cluster()
     c.redis.stop()
     assert httpx.get(f"{c.url}/healthz", timeout=10).status_code == 503
+
+
+# --- bad input, completed: nesting, surrogates, Last-Event-ID, empty meshes --------------
+
+DEEP = 1000
+
+
+def nested(depth: int) -> str:
+    return "[" * depth + "]" * depth
+
+
+def test_nesting_is_bounded_before_parsing(cluster):
+    r = post(cluster, content=f'{{"scene": {nested(DEEP)}}}'.encode(), headers={"content-type": "application/json"})
+    assert error_of(r) == (422, "") and str(DEEP + 1) in r.json()["detail"]["message"]
+    in_params = json.dumps(body(params={"split": 1})).replace('"split": 1', f'"split": {nested(DEEP)}')
+    r = post(cluster, content=in_params.encode(), headers={"content-type": "application/json"})
+    assert error_of(r) == (422, "") and "levels deep" in r.json()["detail"]["message"]
+    r = post(cluster, files=[("job", (None, f'{{"renders": {nested(DEEP)}}}'))])
+    assert error_of(r) == (422, "job") and "levels deep" in r.json()["detail"]["message"]
+    as_text = {"scene": nested(DEEP), "renders": body()["renders"]}
+    assert error_of(post(cluster, as_text)) == (422, "scene")
+    # brackets inside strings are not nesting
+    ok = body(with_scene(shapes=[{"mesh": {"file": "[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[.obj"}}]))
+    assert error_of(post(cluster, ok)) == (422, "scene.shapes[0].mesh.file")  # not uploaded: but parsed
+
+
+def test_a_lone_surrogate_is_422_naming_its_field(cluster):
+    text = json.dumps(body(name="SURR")).replace("SURR", "\\ud800")
+    r = post(cluster, content=text.encode(), headers={"content-type": "application/json"})
+    assert error_of(r) == (422, "renders[0].name")
+    key = '{"scene": {"\\udfff": 1}, "renders": []}'
+    assert error_of(post(cluster, content=key.encode(), headers={"content-type": "application/json"})) == (422, "scene")
+    # a pair is a character, and fine
+    pair = json.dumps(body(with_scene(shapes=[{"mesh": {"file": "PAIR.obj"}}]))).replace("PAIR", "\\ud83d\\ude00")
+    r = post(cluster, content=pair.encode(), headers={"content-type": "application/json"})
+    assert error_of(r) == (422, "scene.shapes[0].mesh.file") and "\U0001F600" in r.json()["detail"]["message"]
+
+
+@pytest.mark.parametrize("value", ["garbage", "1-2-3", "-1-0", "18446744073709551616-0", "1-"])
+def test_a_bad_last_event_id_is_400(cluster, value):
+    job = post(cluster, body()).json()
+    r = get(cluster, f"/api/v1/jobs/{job['id']}/events", headers={"Last-Event-ID": value})
+    assert error_of(r) == (400, "Last-Event-ID")
+
+
+def test_an_empty_uploaded_mesh_is_422_at_submit(cluster):
+    scene = with_scene(shapes=[{"mesh": {"file": "empty.obj"}}])
+    r = post(cluster, files=[("job", (None, json.dumps(body(scene)))), ("files", ("empty.obj", b""))])
+    assert error_of(r) == (422, "scene.shapes[0].mesh.file") and "empty" in r.json()["detail"]["message"]
+    r = httpx.post(f"{cluster.url}/api/v1/blobs", content=b"", headers=cluster.headers())
+    assert error_of(r) == (422, "file")
+
+
+# --- uploads matched to the scene's relative mesh paths ----------------------------------
+
+def glass_job() -> dict:
+    scene = json.loads((SCENES / "glass.json").read_text())
+    scene["camera"].update(width=32, height=32)
+    return body(scene)
+
+
+GLASS_OBJ = (SCENES / "meshes" / "glass_blob.obj").read_bytes() if (SCENES / "meshes").exists() else b""
+
+
+@pytest.mark.parametrize("name", ["glass_blob.obj", "meshes/glass_blob.obj", "glass/meshes/glass_blob.obj",
+                                  "meshes\\glass_blob.obj"])
+def test_glass_is_accepted_with_its_mesh_by_name_or_folder_path(cluster, name):
+    r = post(cluster, files=[("job", (None, json.dumps(glass_job()))), ("files", (name, GLASS_OBJ))])
+    assert r.status_code == 201, r.text
+
+
+def test_an_ambiguous_upload_name_is_422_naming_the_mesh(cluster):
+    two = [("files", ("a/glass_blob.obj", GLASS_OBJ)), ("files", ("b/glass_blob.obj", GLASS_OBJ))]
+    r = post(cluster, files=[("job", (None, json.dumps(glass_job())))] + two)
+    assert error_of(r) == (422, "scene.shapes[2].mesh.file") and "a/glass_blob.obj" in r.json()["detail"]["message"]
+    # one bare name for two different files of the same name
+    scene = with_scene(shapes=[{"mesh": {"file": "a/tri.obj"}}, {"mesh": {"file": "b/tri.obj"}}])
+    r = post(cluster, files=[("job", (None, json.dumps(body(scene)))), ("files", ("tri.obj", TRIANGLE_OBJ))])
+    assert error_of(r) == (422, "scene.shapes[1].mesh.file")
+    # with their folders they are told apart
+    r = post(cluster, files=[("job", (None, json.dumps(body(scene)))), ("files", ("x/a/tri.obj", TRIANGLE_OBJ)),
+                             ("files", ("x/b/tri.obj", TRIANGLE_OBJ + b"\n"))])
+    assert r.status_code == 201, r.text

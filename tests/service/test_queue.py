@@ -94,7 +94,7 @@ def test_every_tiles_pass_k_is_leased_before_any_tiles_pass_k_plus_1(cluster, cl
     assert [(t.first, t.count) for t in tasks[::4]] == [(0, 1), (1, 2), (3, 4), (7, 8), (15, 16), (31, 32)]
     done = cluster.wait_job(job["id"], 30)["renders"][0]
     assert (done["passes_done"], done["samples"]) == (6, 63)
-    history = httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt/history").json()["points"]
+    history = httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt/history", headers=cluster.headers()).json()["points"]
     assert [p["samples"] for p in history] == [1, 3, 7, 15, 31, 63]
 
 
@@ -164,7 +164,7 @@ def test_cancel_drops_queued_tasks_and_stops_leases(cluster, client):
     held = client.lease()
     r = cluster.redis.client()
     leases_before = int(r.hget(keys.job(job["id"]), "leases"))
-    cancelled = httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}").json()
+    cancelled = httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}", headers=cluster.headers()).json()
     assert cancelled["status"] == "cancelled"
     assert not client.heartbeat(held).keep_going
     assert client.lease(wait_ms=300) is None

@@ -10,6 +10,9 @@ class InputError(Exception):
         self.message = message
         self.status_code = status_code
 
+    def __reduce__(self):  # so that it survives the trip back from a parsing process
+        return type(self), (self.field, self.message, self.status_code)
+
 
 def join(path: str, name: str) -> str:
     """Field path of `name` inside `path`: "scene" + "shapes" -> "scene.shapes"."""

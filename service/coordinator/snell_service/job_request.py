@@ -11,11 +11,12 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 from google.protobuf import json_format
 from pydantic import ValidationError
 
 from .core.config import Settings
-from .errors import InputError
+from .errors import InputError, join
 from .presets import PRESETS
 from .proto import scene_pb2
 from .queue.schedule import FIXED, OPEN
@@ -49,18 +50,59 @@ class JobSpec:
     blob_refs: list[tuple[str, str]] = field(default_factory=list)  # (field path, sha256) to exist
 
 
-def loads(text: str | bytes, path: str) -> Any:
-    """JSON text to Python; NaN and Infinity are read so that validation names their field."""
+# A JSON string literal (escapes included), and every byte that is not a bracket.
+JSON_STRING = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"', re.S)
+NOT_BRACKETS = bytes(range(256)).translate(None, b"[]{}")
+# A \u escape of a UTF-16 surrogate: only these can make a string that is not Unicode.
+SURROGATE_ESCAPE = re.compile(rb"\\u[dD][89a-fA-F]")
+SURROGATE = re.compile("[\ud800-\udfff]")
+
+
+def nesting_depth(data: bytes) -> int:
+    """How deep the arrays and objects of a JSON text nest, without parsing it
+    (brackets inside strings do not count); linear in the size, in C and numpy."""
+    brackets = np.frombuffer(JSON_STRING.sub(b"", data).translate(None, NOT_BRACKETS), np.uint8)
+    if not len(brackets):
+        return 0
+    steps = ((brackets == ord("[")) | (brackets == ord("{"))).astype(np.int32) * 2 - 1
+    return int(np.cumsum(steps).max())
+
+
+def loads(text: str | bytes, path: str, max_depth: int = Settings.model_fields["max_json_depth"].default) -> Any:
+    """JSON text to Python, refused before parsing when nested deeper than max_depth;
+    NaN and Infinity are read so that validation names their field, and a string
+    that is not Unicode (a lone surrogate) is a 422 naming where it is."""
+    data = text.encode("utf-8", "surrogatepass") if isinstance(text, str) else text
+    depth = nesting_depth(data)
+    if depth > max_depth:
+        raise InputError(path, f"JSON nested {depth} levels deep; at most {max_depth} are accepted")
     try:
-        return json.loads(text, parse_constant=FLOAT_WORDS.__getitem__)
-    except (ValueError, UnicodeDecodeError) as e:
+        value = json.loads(data, parse_constant=FLOAT_WORDS.__getitem__)
+    except (ValueError, UnicodeDecodeError, RecursionError) as e:
         raise InputError(path, f"malformed JSON: {e}") from None
+    if SURROGATE_ESCAPE.search(data):
+        check_unicode(value, path)
+    return value
+
+
+def check_unicode(value: Any, path: str) -> None:
+    """Every string and key of a parsed document is valid Unicode (no lone surrogate)."""
+    if isinstance(value, str):
+        if SURROGATE.search(value):
+            raise InputError(path, "invalid string: a lone UTF-16 surrogate is not a character")
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            check_unicode(key, path)
+            check_unicode(item, join(path, key))
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            check_unicode(item, f"{path}[{i}]")
 
 
 def parse_job(body: Any, uploads: dict[str, bytes], settings: Settings) -> JobSpec:
     """Check the whole request; `uploads` maps an uploaded file's name to its bytes."""
     job = _job_create(body)
-    scene = _scene(job.scene)
+    scene = _scene(job.scene, settings.max_json_depth)
     width, height = _resolution(scene, settings)
     renders = _renders(job.renders, settings)
     spec = JobSpec(scene, width, height, job.tile_size, job.seed, renders)
@@ -92,9 +134,9 @@ def loc_path(loc) -> str:
     return path
 
 
-def _scene(raw: dict | str) -> scene_pb2.Scene:
+def _scene(raw: dict | str, max_depth: int) -> scene_pb2.Scene:
     if isinstance(raw, str):
-        raw = loads(raw, "scene")
+        raw = loads(raw, "scene", max_depth)
     scene = parse_message(raw, scene_pb2.Scene, "scene")
     apply_defaults_and_validate(scene, "scene")
     return scene
@@ -165,16 +207,17 @@ def params_public(config: scene_pb2.Integrator) -> dict:
 def _attach_meshes(spec: JobSpec, uploads: dict[str, bytes]) -> None:
     """Point every mesh at stored content: an upload of its `file`, or its `blob`.
     A scene over HTTP never reads a file on the server's disk."""
-    used = set()
+    matched = match_uploads(spec.scene, uploads)
     for i, shape in enumerate(spec.scene.shapes):
         if not shape.HasField("mesh"):
             continue
         mesh, path = shape.mesh, f"scene.shapes[{i}].mesh"
-        if mesh.file and mesh.file in uploads:
-            content = uploads[mesh.file]
+        if i in matched:
+            content = uploads[matched[i]]
+            if not content:
+                raise InputError(f"{path}.file", f"the uploaded file {matched[i]!r} is empty")
             mesh.blob = hashlib.sha256(content).hexdigest()
             spec.blobs[mesh.blob] = content
-            used.add(mesh.file)
         elif mesh.blob:
             if not SHA256.match(mesh.blob):
                 raise InputError(f"{path}.blob", "must be the lowercase hex sha256 of an uploaded blob")
@@ -182,6 +225,54 @@ def _attach_meshes(spec: JobSpec, uploads: dict[str, bytes]) -> None:
         elif mesh.file:
             raise InputError(f"{path}.file", f"no file {mesh.file!r} was uploaded with the job; a scene sent over "
                                              "HTTP cannot read files on the server (upload it, or give its blob)")
-    unused = sorted(set(uploads) - used)
+    unused = sorted(set(uploads) - set(matched.values()))
     if unused:
         raise InputError("upload", f"uploaded file {unused[0]!r} is not the file of any mesh in the scene")
+
+
+def path_parts(name: str) -> tuple[str, ...]:
+    """A relative path's components, whichever separator the client used."""
+    return tuple(p for p in re.split(r"[/\\]", name) if p not in ("", "."))
+
+
+def common_tail(a: tuple[str, ...], b: tuple[str, ...]) -> int:
+    n = 0
+    while n < min(len(a), len(b)) and a[-1 - n] == b[-1 - n]:
+        n += 1
+    return n
+
+
+def match_uploads(scene: scene_pb2.Scene, uploads: dict[str, bytes]) -> dict[int, str]:
+    """Shape index -> the uploaded file that is its mesh's `file`.
+
+    Browsers send bare file names (`glass_blob.obj` for `meshes/glass_blob.obj`),
+    or paths relative to an uploaded folder (`glass/meshes/glass_blob.obj`). So a
+    mesh takes the upload whose path shares the longest tail of components with
+    its `file`, at least the file name, when exactly one does; and one upload
+    serves one `file` (two different files may not both fall back on it)."""
+    if not uploads:
+        return {}
+    names = {u: path_parts(u) for u in uploads}
+    matched, file_of_upload = {}, {}
+    for i, shape in enumerate(scene.shapes):
+        if not shape.HasField("mesh") or not shape.mesh.file or shape.mesh.blob and shape.mesh.file not in uploads:
+            continue
+        path, want = f"scene.shapes[{i}].mesh.file", path_parts(shape.mesh.file)
+        scores = {u: common_tail(want, parts) for u, parts in names.items()}
+        best = max(scores.values())
+        if best == 0:
+            continue
+        if shape.mesh.file in uploads:
+            choice = shape.mesh.file
+        else:
+            tied = sorted(u for u, n in scores.items() if n == best)
+            if len(tied) > 1:
+                raise InputError(path, f"{shape.mesh.file!r} could be any of the uploaded files {tied}; "
+                                       "upload them with their paths relative to the scene")
+            choice = tied[0]
+        other = file_of_upload.setdefault(choice, shape.mesh.file)
+        if path_parts(other) != want:
+            raise InputError(path, f"the uploaded file {choice!r} could be {other!r} or {shape.mesh.file!r}; "
+                                   "upload them with their paths relative to the scene")
+        matched[i] = choice
+    return matched

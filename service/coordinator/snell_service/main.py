@@ -1,38 +1,76 @@
 """The coordinator: FastAPI and the grpc.aio TileQueue server in one asyncio loop."""
 import argparse
 import asyncio
+import ipaddress
+import logging
+import sys
+import typing
 from contextlib import asynccontextmanager
 
 import uvicorn
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
-from redis.asyncio import Redis
+from redis.exceptions import RedisError
 
 from .api import errors
 from .api.main import api_router
 from .api.openapi import add_job_schema
 from .api.routes import health
+from .api.security import SecurityMiddleware
+from .core.auth import TokenSource
 from .core.config import Settings
+from .core.redis import connect
 from .grpc_server import create_server
+from .offload import Offload
 from .queue.store import ensure_group
+
+log = logging.getLogger("snell.coordinator")
+GROUP_RETRY_MAX_S = 5.0
+
+
+async def ensure_group_when_reachable(r) -> None:
+    """The consumer group, created as soon as Redis answers (backing off until then)."""
+    delay = 0.1
+    while True:
+        try:
+            return await ensure_group(r)
+        except (RedisError, OSError) as e:
+            log.warning("Redis not reachable yet (%s); retrying in %.1f s", e, delay)
+            await asyncio.sleep(delay)
+            delay = min(2 * delay, GROUP_RETRY_MAX_S)
 
 
 @asynccontextmanager
 async def lifespan(app: FastAPI):
-    """Start the gRPC server beside uvicorn and stop it first on shutdown."""
-    await ensure_group(app.state.redis)
-    grpc_server = create_server(app.state.redis, app.state.settings)
+    """Start the gRPC server beside uvicorn and stop it first on shutdown. The
+    coordinator starts while Redis is down too: it answers 503 until Redis is back."""
+    state = app.state
+    state.offload.start()
+    group = asyncio.create_task(ensure_group_when_reachable(state.redis_http))
+    await asyncio.wait([group], timeout=2.0)
+    grpc_server = create_server(state.redis_grpc, state.settings)
     await grpc_server.start()
     yield
     await grpc_server.stop(grace=1.0)
-    await app.state.redis.aclose()
+    group.cancel()
+    state.offload.close()
+    for client in (state.redis_http, state.redis_grpc, state.redis_blocking):
+        await client.aclose()
 
 
 def create_app(settings: Settings) -> FastAPI:
+    """The app; its state holds the settings, the tokens, one Redis client per purpose
+    (core/redis.py: redis_http for handlers, redis_grpc and redis_blocking for the
+    TileQueue server, redis_blocking also for event streams) and the offload pools."""
     app = FastAPI(title="Snell", summary="distributed render service", version="0.1.0", lifespan=lifespan)
     app.state.settings = settings
-    app.state.redis = Redis.from_url(settings.redis_url)
+    app.state.tokens = TokenSource(settings.tokens_file, settings.tokens)
+    app.state.redis_http = connect(settings, "http")
+    app.state.redis_grpc = connect(settings, "grpc")
+    app.state.redis_blocking = connect(settings, "blocking")
+    app.state.offload = Offload(settings)
     errors.install(app)
+    app.add_middleware(SecurityMiddleware, cors_origins=settings.cors_origins, tokens=app.state.tokens)
     app.include_router(api_router, prefix="/api/v1")
     app.include_router(health.router)
     add_job_schema(app)
@@ -41,17 +79,76 @@ def create_app(settings: Settings) -> FastAPI:
     return app
 
 
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False  # a name other than localhost may resolve to anything
+
+
+def binding_refusal(settings: Settings, tokens: TokenSource) -> str | None:
+    """Why the coordinator must not start with these binds, or None. Anything beyond
+    loopback needs authentication: API and worker tokens (or, for gRPC, client
+    certificates), unless the operator says --insecure."""
+    if settings.insecure:
+        return None
+    has_tokens = tokens.current().configured
+    open_binds = [f"{what} {host}" for what, host, authed in (
+        ("HTTP", settings.http_host, has_tokens),
+        ("gRPC", settings.grpc_host, has_tokens or settings.grpc_client_ca_file is not None))
+        if not authed and not is_loopback(host)]
+    if not open_binds:
+        return None
+    return (f"refusing to bind {' and '.join(open_binds)} without authentication: anyone who can reach it could "
+            "submit, read and cancel jobs, or pose as a worker. Give tokens (--tokens-file, made with "
+            "`snell-token create`), or pass --insecure to accept the risk.")
+
+
+def _is_list(annotation) -> bool:
+    return typing.get_origin(annotation) is list
+
+
+def _is_bool(annotation) -> bool:
+    return annotation is bool
+
+
 def parse_settings(argv: list[str] | None = None) -> Settings:
-    """Settings from SNELL_* variables, each overridable by --field-name."""
+    """Settings from SNELL_* variables, each overridable by --field-name
+    (booleans as --name / --no-name, lists by repeating the flag)."""
     parser = argparse.ArgumentParser(prog="snell-coordinator", description=__doc__)
     for name, field in Settings.model_fields.items():
-        parser.add_argument(f"--{name.replace('_', '-')}", dest=name, help=f"default {field.default}")
+        flag, kw = f"--{name.replace('_', '-')}", {"dest": name, "help": f"default {field.default}", "default": None}
+        if _is_bool(field.annotation):
+            kw["action"] = argparse.BooleanOptionalAction
+        elif _is_list(field.annotation):
+            kw["action"] = "append"
+        parser.add_argument(flag, **kw)
     args = vars(parser.parse_args(argv))
     return Settings(**{k: v for k, v in args.items() if v is not None})
 
 
 def run() -> None:
     settings = parse_settings()
-    config = uvicorn.Config(create_app(settings), host=settings.http_host, port=settings.http_port,
-                            log_level=settings.log_level, timeout_graceful_shutdown=2)
+    logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        app = create_app(settings)
+    except (OSError, ValueError) as e:  # the tokens file is missing or malformed
+        print(f"snell-coordinator: cannot read the tokens: {e}", file=sys.stderr)
+        sys.exit(2)
+    refusal = binding_refusal(settings, app.state.tokens)
+    if refusal:
+        print(f"snell-coordinator: {refusal}", file=sys.stderr)
+        sys.exit(2)
+    if not app.state.tokens.current().configured:
+        log.warning("no tokens configured: every caller on loopback is an admin")
+    tls = {}
+    if settings.tls_cert_file or settings.tls_key_file:
+        if not (settings.tls_cert_file and settings.tls_key_file):
+            print("snell-coordinator: --tls-cert-file and --tls-key-file go together", file=sys.stderr)
+            sys.exit(2)
+        tls = {"ssl_certfile": str(settings.tls_cert_file), "ssl_keyfile": str(settings.tls_key_file)}
+    config = uvicorn.Config(app, host=settings.http_host, port=settings.http_port, log_level=settings.log_level,
+                            timeout_graceful_shutdown=2, **tls)
     asyncio.run(uvicorn.Server(config).serve())

@@ -1,24 +1,30 @@
 """snell-submit: send a scene to a Snell coordinator, follow it, fetch the EXRs.
 
-    snell-submit SCENE.json [--server URL] [--render NAME:INTEGRATOR:key=value,...]
+    snell-submit SCENE.json [--server URL] [--token-file PATH] [--render NAME:INTEGRATOR:key=value,...]
                  [--spp N] [--passes N] [--seed N] [--tile-size N] [--wait] [-o DIR]
 
 A --render's keys spp, passes, time_budget_s, target_rel_error and preset set
 its budget; every other key is an integrator parameter. Mesh files the scene
-names are uploaded with the job (paths relative to the scene file). Exit codes:
-0 done, 1 the job failed or was cancelled, 2 bad input (the API's field: message),
-3 the server could not be reached.
+names are uploaded with the job (paths relative to the scene file). The API
+token is the first line of --token-file, or $SNELL_TOKEN. Exit codes:
+0 done, 1 the job failed or was cancelled, 2 bad input (the API's field: message,
+a missing or refused token included), 3 the server could not be reached.
 """
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
 import httpx
 
+from .queue.status import FINAL as FINAL_STATUSES
+from .schemas import JobCreate
+
 BUDGET_KEYS = ("spp", "passes", "time_budget_s", "target_rel_error", "preset")
-FINAL = ("done", "failed", "cancelled")
+FINAL = tuple(s.value for s in FINAL_STATUSES)
+BUSY_TRIES = 6  # a 429 or 503 is retried after its Retry-After, this many times in all
 
 
 class BadInput(Exception):
@@ -34,7 +40,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--spp", type=int, default=64, help="budget of pt renders that set none (default %(default)s)")
     p.add_argument("--passes", type=int, default=16, help="budget of pm renders that set none (default %(default)s)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--tile-size", type=int, default=32)
+    p.add_argument("--tile-size", type=int, default=None,
+                   help=f"tile edge in pixels (default: the service's, {JobCreate.model_fields['tile_size'].default})")
+    p.add_argument("--token-file", type=Path, help="file whose first line is the API token (default: $SNELL_TOKEN)")
     p.add_argument("--wait", action="store_true", help="follow the job and download its EXRs when it ends")
     p.add_argument("-o", "--output", type=Path, default=Path("."), help="where --wait puts the EXRs")
     return p.parse_args(argv)
@@ -76,18 +84,48 @@ def mesh_uploads(scene: dict, base: Path) -> dict[str, bytes]:
     return files
 
 
+def read_token(token_file: Path | None) -> str | None:
+    """The API token: the first line of token_file, else $SNELL_TOKEN, else None."""
+    if token_file is not None:
+        try:
+            return token_file.read_text().splitlines()[0].strip()
+        except (OSError, IndexError) as e:
+            raise BadInput(f"--token-file {token_file}: {e if isinstance(e, OSError) else 'empty'}") from None
+    return os.environ.get("SNELL_TOKEN") or None
+
+
+def post_job(client: httpx.Client, job: dict, files: dict[str, bytes]) -> httpx.Response:
+    """POST the job; a 429 or 503 (a limit, or Redis restarting) waits its Retry-After and tries again."""
+    for attempt in range(BUSY_TRIES):
+        if files:
+            parts = [("job", (None, json.dumps(job), "application/json"))]
+            parts += [("files", (name, data, "application/octet-stream")) for name, data in files.items()]
+            r = client.post("/api/v1/jobs", files=parts)
+        else:
+            r = client.post("/api/v1/jobs", json=job)
+        if r.status_code not in (429, 503) or attempt == BUSY_TRIES - 1:
+            return r
+        wait = min(30.0, float(r.headers.get("retry-after", "1") or 1))
+        print(f"snell-submit: {r.status_code} {error_text(r)}; retrying in {wait:g} s", file=sys.stderr)
+        time.sleep(wait)
+    return r
+
+
 def submit(client: httpx.Client, job: dict, files: dict[str, bytes]) -> dict:
-    if files:
-        parts = [("job", (None, json.dumps(job), "application/json"))]
-        parts += [("files", (name, data, "application/octet-stream")) for name, data in files.items()]
-        r = client.post("/api/v1/jobs", files=parts)
-    else:
-        r = client.post("/api/v1/jobs", json=job)
+    r = post_job(client, job, files)
     if 400 <= r.status_code < 500:
-        detail = r.json().get("detail", {})
-        raise BadInput(f"{detail.get('field') or '(request)'}: {detail.get('message', r.text)}")
+        raise BadInput(error_text(r))
     r.raise_for_status()
     return r.json()
+
+
+def error_text(r: httpx.Response) -> str:
+    """"field: message" of an API error body (or its text)."""
+    try:
+        detail = r.json().get("detail", {})
+    except ValueError:
+        return r.text
+    return f"{detail.get('field') or '(request)'}: {detail.get('message', r.text)}"
 
 
 def fraction(render: dict) -> float:
@@ -120,6 +158,9 @@ def follow(client: httpx.Client, job: dict) -> dict:
         try:
             headers = {"Last-Event-ID": last_id} if last_id else {}
             with client.stream("GET", f"/api/v1/jobs/{job['id']}/events", headers=headers, timeout=60) as stream:
+                if 400 <= stream.status_code < 500:
+                    stream.read()
+                    raise BadInput(error_text(stream))
                 event = {}
                 for line in stream.iter_lines():
                     if line.startswith(":"):
@@ -164,8 +205,12 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as e:
         raise BadInput(f"scene: {e}") from None
     renders = [parse_render(s, args.spp, args.passes) for s in args.render or ["pt:pt"]]
-    job = {"scene": scene, "renders": renders, "tile_size": args.tile_size, "seed": args.seed}
-    with httpx.Client(base_url=args.server.rstrip("/"), timeout=60) as client:
+    job = {"scene": scene, "renders": renders, "seed": args.seed}
+    if args.tile_size is not None:  # else the service's default
+        job["tile_size"] = args.tile_size
+    token = read_token(args.token_file)
+    headers = {"Authorization": f"Bearer {token}"} if token else {}
+    with httpx.Client(base_url=args.server.rstrip("/"), timeout=60, headers=headers) as client:
         job = submit(client, job, mesh_uploads(scene, args.scene.resolve().parent))
         print(f"job {job['id']}: {args.server.rstrip('/')}/api/v1/jobs/{job['id']}")
         print(f"viewer: {args.server.rstrip('/')}/#job={job['id']}")

@@ -32,14 +32,14 @@ def _cluster_module():
 class EventWatcher(threading.Thread):
     """Reads a job's SSE stream; records when the first tile and the end arrive."""
 
-    def __init__(self, url: str):
+    def __init__(self, url: str, headers: dict):
         super().__init__(daemon=True)
-        self.url, self.first_tile, self.end, self.tiles, self.error = url, None, None, 0, None
+        self.url, self.headers, self.first_tile, self.end, self.tiles, self.error = url, None, None, 0, None
         self.first_index = None
 
     def run(self) -> None:
         try:
-            with httpx.stream("GET", self.url, timeout=httpx.Timeout(600, connect=10)) as resp:
+            with httpx.stream("GET", self.url, headers=self.headers, timeout=httpx.Timeout(600, connect=10)) as resp:
                 event = None
                 for line in resp.iter_lines():
                     if line.startswith("event: "):
@@ -56,12 +56,12 @@ class EventWatcher(threading.Thread):
             self.error = e
 
 
-def run_job(url: str, job: dict) -> dict:
+def run_job(url: str, job: dict, headers: dict) -> dict:
     t0 = time.perf_counter()
-    r = httpx.post(f"{url}/api/v1/jobs", json=job, timeout=30)
+    r = httpx.post(f"{url}/api/v1/jobs", json=job, timeout=30, headers=headers)
     r.raise_for_status()
     job_id = r.json()["id"]
-    watcher = EventWatcher(f"{url}/api/v1/jobs/{job_id}/events")
+    watcher = EventWatcher(f"{url}/api/v1/jobs/{job_id}/events", headers)
     watcher.start()
     while watcher.first_tile is None and watcher.is_alive():
         time.sleep(0.002)
@@ -69,14 +69,15 @@ def run_job(url: str, job: dict) -> dict:
     if watcher.first_tile is not None:
         render = job["renders"][0]["name"]
         httpx.get(f"{url}/api/v1/jobs/{job_id}/renders/{render}/tiles/{watcher.first_index}.exr",
-                  timeout=30).raise_for_status()
+                  timeout=30, headers=headers).raise_for_status()
         visible = time.perf_counter() - t0
     watcher.join(900)
     if watcher.error or watcher.end is None:
         raise RuntimeError(f"job {job_id} did not end: {watcher.error}")
-    status = httpx.get(f"{url}/api/v1/jobs/{job_id}", timeout=10).json()
+    status = httpx.get(f"{url}/api/v1/jobs/{job_id}", timeout=10, headers=headers).json()
     t_exr = time.perf_counter()
-    httpx.get(f"{url}/api/v1/jobs/{job_id}/renders/{job['renders'][0]['name']}.exr", timeout=60).raise_for_status()
+    httpx.get(f"{url}/api/v1/jobs/{job_id}/renders/{job['renders'][0]['name']}.exr", timeout=60,
+              headers=headers).raise_for_status()
     return {"job": job_id, "status": status["status"], "end_to_end_s": watcher.end - t0,
             "first_tile_event_s": watcher.first_tile - t0, "first_tile_visible_s": visible,
             "exr_download_s": time.perf_counter() - t_exr, "tile_events": watcher.tiles,
@@ -100,7 +101,8 @@ def scaling(env: Env) -> dict:
         # The coordinator's own defaults for leases and heartbeats, not the tests' fast ones.
         with cluster.Cluster(logs, workers=workers, threads=threads, log_level="warning", lease_timeout_s=10.0,
                              heartbeat_ms=2000) as c:
-            cluster.wait_until(lambda: len(httpx.get(f"{c.url}/api/v1/workers", timeout=5).json()["workers"])
+            cluster.wait_until(lambda: len(httpx.get(f"{c.url}/api/v1/workers", timeout=5,
+                                                     headers=c.headers("admin")).json()["workers"])
                                >= workers, 30, "workers to connect")
             for tile in tile_sizes:
                 cli_threads = workers * threads
@@ -108,7 +110,7 @@ def scaling(env: Env) -> dict:
                              seed=3, tile_size=tile)
                 job = {"scene": scene, "renders": [{"name": "pt", "integrator": "pt", "spp": spp}],
                        "tile_size": tile, "seed": 3}
-                res = run_job(c.url, job)
+                res = run_job(c.url, job, c.headers("admin"))
                 tiles = ((size + tile - 1) // tile) ** 2
                 row = {"layout": layout, "workers": workers, "threads": threads, "tile_size": tile,
                        "tiles": tiles, "spp": spp, "cli_seconds": cli["seconds"],

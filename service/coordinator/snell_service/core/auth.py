@@ -16,8 +16,13 @@ import enum
 import hashlib
 import hmac
 import json
+import logging
+import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
+
+log = logging.getLogger("snell.auth")
 
 TOKEN_PREFIX = "snell_"
 
@@ -78,6 +83,44 @@ class TokenStore:
             if hmac.compare_digest(sha, presented):
                 return principal
         return None
+
+
+# Who calls when no token is configured at all: only allowed on loopback binds
+# (or with --insecure), where the coordinator is a developer's own.
+ANONYMOUS = Principal("anonymous", Role.ADMIN)
+
+
+class TokenSource:
+    """The token store of Settings, read again when the tokens file changes
+    (checked at most once per `recheck_s`), so tokens can be added or revoked
+    without a restart. A file that no longer parses keeps the last good store."""
+
+    def __init__(self, tokens_file: Path | None, tokens_json: str = "", recheck_s: float = 1.0):
+        self.file, self.json, self.recheck_s = tokens_file, tokens_json, recheck_s
+        self._stamp = self._file_stamp()
+        self._store = TokenStore.load(tokens_file, tokens_json)  # a bad file at start is an error
+        self._checked = time.monotonic()
+
+    def _file_stamp(self) -> tuple | None:
+        try:
+            st = os.stat(self.file) if self.file else None
+        except OSError:
+            return None
+        return (st.st_mtime_ns, st.st_size, st.st_ino) if st else None
+
+    def current(self) -> TokenStore:
+        now = time.monotonic()
+        if self.file is not None and now - self._checked >= self.recheck_s:
+            self._checked = now
+            stamp = self._file_stamp()
+            if stamp != self._stamp:
+                self._stamp = stamp
+                try:
+                    self._store = TokenStore.load(self.file, self.json)
+                    log.info("tokens reloaded from %s", self.file)
+                except (OSError, ValueError) as e:
+                    log.error("tokens file %s not reloaded, keeping the previous tokens: %s", self.file, e)
+        return self._store
 
 
 def bearer(header_value: str | None) -> str | None:

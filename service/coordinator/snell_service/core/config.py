@@ -11,7 +11,11 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="SNELL_")
 
     # redis://[user:password@]host:port/db, or rediss:// for TLS (core/redis.py).
+    # Give a password through SNELL_REDIS_URL (e.g. from a Secret), not a flag,
+    # which other users of the machine can read in the process list.
     redis_url: str = "redis://127.0.0.1:6379/0"
+    # The CA that signed Redis's certificate, for rediss:// (default: the system's).
+    redis_tls_ca_file: Path | None = None
     # Connections per purpose (core/redis.py); a full pool waits this long, then the call fails.
     redis_pool_http: int = 64
     redis_pool_grpc: int = 64
@@ -36,6 +40,34 @@ class Settings(BaseSettings):
     tls_cert_file: Path | None = None
     tls_key_file: Path | None = None
     grpc_client_ca_file: Path | None = None
+    # Browser origins (scheme://host:port) allowed to call the API besides the
+    # coordinator's own; any other Origin is refused (403) before a handler runs.
+    cors_origins: list[str] = []
+
+    # Per principal, counted in Redis so that every coordinator agrees. Past a
+    # limit the answer is 429 with Retry-After. 0 turns a limit off.
+    rate_limit_rps: float = 200.0        # sustained requests per second
+    rate_limit_burst: int = 400          # requests allowed at once above the sustained rate
+    quota_jobs: int = 16                 # jobs queued or running at once
+    quota_work: float = 64 * 4096 * 4096  # pixels x samples of those jobs
+    # What an open-ended render (time_budget_s, target_rel_error) counts per pixel.
+    quota_open_samples: int = 1024
+    quota_retry_after_s: int = 10
+
+    # Work proportional to input size runs off the event loop: a request body
+    # over offload_bytes is parsed and validated in one of parse_processes
+    # processes; EXR encoding runs on at most encode_threads threads. At most
+    # offload_queue requests wait for either; more get a 429.
+    offload_bytes: int = 256 * 1024
+    parse_processes: int = 2
+    encode_threads: int = 2
+    offload_queue: int = 32
+    # A JSON document nested deeper than this is refused before it is parsed.
+    max_json_depth: int = 32
+    # Event streams send a comment at least this often while a job is quiet.
+    sse_keepalive_s: float = 10.0
+    # How long clients are told to wait (Retry-After) while Redis is unreachable.
+    redis_retry_after_s: int = 2
 
     # A lease not heartbeated for this long is reclaimed and handed to another worker.
     lease_timeout_s: float = 10.0

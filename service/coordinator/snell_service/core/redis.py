@@ -32,8 +32,9 @@ def connect(settings: Settings, purpose: str) -> Redis:
     """A client for one purpose, with its own blocking pool."""
     if purpose not in PURPOSES:
         raise ValueError(f"unknown Redis purpose {purpose!r}")
+    tls = {"ssl_ca_certs": str(settings.redis_tls_ca_file)} if settings.redis_tls_ca_file else {}
     pool = BlockingConnectionPool.from_url(
-        settings.redis_url, max_connections=pool_size(settings, purpose), timeout=settings.redis_pool_timeout_s,
+        settings.redis_url, **tls, max_connections=pool_size(settings, purpose), timeout=settings.redis_pool_timeout_s,
         socket_timeout=settings.redis_block_max_ms / 1000 + settings.redis_socket_timeout_s,
         socket_connect_timeout=settings.redis_socket_timeout_s, health_check_interval=30,
         retry=Retry(ExponentialWithJitterBackoff(base=0.05, cap=1.0), retries=3),

@@ -100,3 +100,25 @@ def job_keys(job_id: str, renders: list[str], tiles: int) -> list[str]:
         keys += [render(job_id, name), history(job_id, name), tile_errors(job_id, name)]
         keys += [accumulator(job_id, name, t) for t in range(tiles)]
     return keys
+
+
+# --- API limits and ownership (snell_service/limits.py, api/routes/blobs.py) ---
+
+def blobs_of(owner: str) -> str:
+    """Set: the sha256 of every blob one principal uploaded (what it may read or refer to)."""
+    return f"{PREFIX}owner:{owner}:blobs"
+
+
+def request_rate(owner: str) -> str:
+    """String: the principal's theoretical arrival time in ms (GCRA rate limit)."""
+    return f"{PREFIX}owner:{owner}:rate"
+
+
+def work_of(owner: str) -> str:
+    """Hash: job id (or admission ticket) -> pixels x samples, the queued-work quota."""
+    return f"{PREFIX}owner:{owner}:work"
+
+
+def admissions_of(owner: str) -> str:
+    """Zset: admission tickets of submissions being stored, by time in ms (they count against the quotas)."""
+    return f"{PREFIX}owner:{owner}:admissions"

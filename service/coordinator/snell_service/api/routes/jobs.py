@@ -2,18 +2,21 @@
 from typing import Any
 
 from fastapi import APIRouter, Request
+from redis.asyncio import Redis
 
+from ... import limits
 from ...errors import InputError
-from ...job_request import parse_job
-from ...queue import control, store
+from ...queue import control, keys, store
+from ...queue.records import Job, Render
 from ...schemas import ErrorPublic, JobPublic, JobsPublic
 from ...views import job_public
-from ..deps import JobDep, RedisDep, SettingsDep
-from ..uploads import read_submission
+from ..deps import JobDep, OffloadDep, PrincipalDep, RedisDep, SettingsDep
+from ..uploads import read_limited
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
-ERRORS = {413: {"model": ErrorPublic}, 422: {"model": ErrorPublic}}
+ERRORS = {413: {"model": ErrorPublic}, 422: {"model": ErrorPublic}, 429: {"model": ErrorPublic}}
+LIST_LIMIT = 200
 SUBMISSION = {"requestBody": {"required": True, "content": {
     "application/json": {"schema": {"$ref": "#/components/schemas/JobCreate"}},
     "multipart/form-data": {"schema": {"type": "object", "required": ["job"], "properties": {
@@ -23,26 +26,57 @@ SUBMISSION = {"requestBody": {"required": True, "content": {
 
 
 @router.post("", status_code=201, response_model=JobPublic, responses=ERRORS, openapi_extra=SUBMISSION)
-async def create_job(*, request: Request, r: RedisDep, settings: SettingsDep) -> Any:
+async def create_job(*, request: Request, r: RedisDep, settings: SettingsDep, principal: PrincipalDep,
+                     offload: OffloadDep) -> Any:
     """Submit a job: JSON, or multipart/form-data with a `job` part and one file per mesh."""
-    body, uploads = await read_submission(request, settings.max_upload_bytes)
-    spec = parse_job(body, uploads, settings)
-    missing = await store.missing_blob(r, spec.blob_refs)
-    if missing:
-        raise InputError(missing[0], f"no blob {missing[1]} is stored; upload it first (POST /api/v1/blobs)")
-    job = await store.create_job(r, settings, spec)
+    body = await read_limited(request, settings.max_upload_bytes)
+    spec = await offload.submission(request.headers.get("content-type", ""), body)
+    await check_blob_refs(r, principal, spec.blob_refs)
+    admission = await limits.admit(r, settings, principal.name, limits.job_work(spec, settings))
+    job = None
+    try:
+        job = await store.create_job(r, settings, spec, principal.name)
+        if spec.blobs:  # the uploaded meshes can be named by their hash from now on
+            await r.sadd(keys.blobs_of(principal.name), *spec.blobs)
+    finally:
+        await limits.settle(r, admission, job.id if job else None)
     return job_public(job, await store.load_renders(r, job))
 
 
+async def check_blob_refs(r: Redis, principal, refs: list[tuple[str, str]]) -> None:
+    """Every blob a scene names is stored and was uploaded by the caller (an admin may name any)."""
+    if not refs:
+        return
+    async with r.pipeline(transaction=False) as pipe:
+        for _path, sha in refs:
+            pipe.exists(keys.blob(sha))
+            pipe.sismember(keys.blobs_of(principal.name), sha)
+        found = await pipe.execute()
+    for i, (path, sha) in enumerate(refs):
+        if not found[2 * i] or not (found[2 * i + 1] or principal.is_admin):
+            raise InputError(path, f"no blob {sha} is stored; upload it first (POST /api/v1/blobs)")
+
+
 @router.get("", response_model=JobsPublic)
-async def list_jobs(*, r: RedisDep) -> Any:
-    """The most recent jobs, newest first."""
-    jobs = []
-    for job_id in await store.recent_job_ids(r):
-        job = await store.load_job(r, job_id)
-        if job is not None:
-            jobs.append(job_public(job, await store.load_renders(r, job)))
-    return {"jobs": jobs}
+async def list_jobs(*, r: RedisDep, principal: PrincipalDep) -> Any:
+    """The most recent jobs, newest first: the caller's own, or every job for an admin."""
+    owner = None if principal.is_admin else principal.name
+    jobs = await load_jobs(r, await store.recent_job_ids(r, LIST_LIMIT, owner=owner))
+    return {"jobs": [job_public(job, renders) for job, renders in jobs]}
+
+
+async def load_jobs(r: Redis, job_ids: list[str]) -> list[tuple[Job, list[Render]]]:
+    """Jobs and their renders in two pipelined round trips, whatever their number."""
+    async with r.pipeline(transaction=False) as pipe:
+        for job_id in job_ids:
+            pipe.hgetall(keys.job(job_id))
+        jobs = [Job.from_redis(f) for f in await pipe.execute() if f]
+    async with r.pipeline(transaction=False) as pipe:
+        for job in jobs:
+            for name in job.renders:
+                pipe.hgetall(keys.render(job.id, name))
+        rows = iter(await pipe.execute())
+    return [(job, [Render.from_redis(next(rows)) for _ in job.renders]) for job in jobs]
 
 
 @router.get("/{job_id}", response_model=JobPublic, responses={404: {"model": ErrorPublic}})

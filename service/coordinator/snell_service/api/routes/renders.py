@@ -8,7 +8,7 @@ from ... import exr
 from ...errors import InputError
 from ...queue import images, keys
 from ...schemas import ErrorPublic, HistoryPublic
-from ..deps import JobDep, RedisDep, render_name
+from ..deps import JobDep, OffloadDep, RedisDep, render_name
 
 router = APIRouter(prefix="/jobs/{job_id}/renders", tags=["renders"])
 
@@ -22,20 +22,21 @@ def exr_response(data: bytes, filename: str) -> Response:
 
 
 @router.get("/{name}.exr", response_class=Response, responses=EXR)
-async def render_exr(*, r: RedisDep, job: JobDep, name: str) -> Response:
+async def render_exr(*, r: RedisDep, offload: OffloadDep, job: JobDep, name: str) -> Response:
     """The render's current merged image, at any time during the render."""
     pixels = await images.render_pixels(r, job, render_name(job, name))
-    return exr_response(exr.encode(pixels), f"{job.id}-{name}.exr")
+    return exr_response(await offload.in_thread(exr.encode, pixels, size=pixels.nbytes), f"{job.id}-{name}.exr")
 
 
 @router.get("/{name}/tiles/{index}.exr", response_class=Response, responses=EXR)
-async def tile_exr(*, r: RedisDep, job: JobDep, name: str, index: int) -> Response:
+async def tile_exr(*, r: RedisDep, offload: OffloadDep, job: JobDep, name: str, index: int) -> Response:
     """One tile's current merged pixels (index = ty * tiles_x + tx); the data window places it."""
     if not 0 <= index < job.tiles:
         raise InputError("index", f"tile index must be in [0, {job.tiles})", 404)
     pixels = await images.tile_pixels(r, job, render_name(job, name), index)
     x, y, _w, _h = job.tile_rect(index)
-    return exr_response(exr.encode(pixels, x, y, job.width, job.height), f"{job.id}-{name}-{index}.exr")
+    data = await offload.in_thread(exr.encode, pixels, x, y, job.width, job.height, size=pixels.nbytes)
+    return exr_response(data, f"{job.id}-{name}-{index}.exr")
 
 
 @router.get("/{name}/history", response_model=HistoryPublic, responses={404: {"model": ErrorPublic}})

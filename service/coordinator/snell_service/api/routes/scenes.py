@@ -6,9 +6,9 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Path as PathParam
 
 from ...errors import InputError
-from ...queue import store
 from ...schemas import ErrorPublic, ExampleScenesPublic
-from ..deps import RedisDep, SettingsDep
+from ..deps import PrincipalDep, RedisDep, SettingsDep
+from .blobs import keep_blob
 
 router = APIRouter(prefix="/scenes/examples", tags=["scenes"])
 
@@ -21,7 +21,7 @@ async def list_examples(*, settings: SettingsDep) -> Any:
 
 
 @router.get("/{name}", responses={404: {"model": ErrorPublic}})
-async def read_example(*, r: RedisDep, settings: SettingsDep,
+async def read_example(*, r: RedisDep, settings: SettingsDep, principal: PrincipalDep,
                        name: Annotated[str, PathParam(pattern=r"^[A-Za-z0-9_-]+$")]) -> Any:
     """One example scene's JSON, ready to submit: the mesh files it names are put in
     the blob store and their `blob` is set (a submitted scene never reads files)."""
@@ -32,7 +32,7 @@ async def read_example(*, r: RedisDep, settings: SettingsDep,
     for shape in scene.get("shapes", []):
         mesh = shape.get("mesh") or {}
         if mesh.get("file") and not mesh.get("blob"):
-            mesh["blob"] = await store.store_blob(r, _example_file(settings.scenes_dir, mesh["file"]).read_bytes())
+            mesh["blob"] = await keep_blob(r, principal, _example_file(settings.scenes_dir, mesh["file"]).read_bytes())
     return scene
 
 
