@@ -6,6 +6,7 @@ import json
 import os
 import signal
 import socket
+import ssl
 import subprocess
 import tempfile
 import time
@@ -158,7 +159,7 @@ class Coordinator:
         self.redis_url, self.log_dir = redis_url, log_dir
         self.http_port, self.grpc_port = free_port(), free_port()
         self.settings = {"lease_timeout_s": 2.0, "heartbeat_ms": 300, "log_level": "warning", **settings}
-        self.verify = str(http_ca) if http_ca else True  # the CA of tls_cert_file, for https
+        self.verify = ssl.create_default_context(cafile=str(http_ca)) if http_ca else True  # for https
         self.starts = 0
         self.start()
 

@@ -1,0 +1,137 @@
+"""The coordinator under a Redis outage, quiet event streams, and load: real
+redis-server (with AOF), coordinators and workers. Bounded in count and time;
+nothing here is timed, only counted."""
+import asyncio
+import json
+import threading
+import time
+
+import httpx
+import pytest
+
+from cluster import wait_until
+from test_http_auth import JOB, MATRIX
+
+SMALL = {"scene": {"camera": {"width": 8, "height": 8},
+                   "shapes": [{"sphere": {"radius": 1}, "emission": {"radiance": [1, 1, 1]}}]},
+         "renders": [{"name": "pt", "integrator": "pt", "spp": 1}], "tile_size": 8}
+
+
+def submit(cluster, job=JOB, who="alice") -> dict:
+    r = httpx.post(f"{cluster.url}/api/v1/jobs", json=job, headers=cluster.headers(who), timeout=30)
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+def read_stream(cluster, job_id: str, out: list, who="alice") -> None:
+    """Every line of the job's event stream until it ends (appended to `out`)."""
+    with httpx.stream("GET", f"{cluster.url}/api/v1/jobs/{job_id}/events", headers=cluster.headers(who),
+                      timeout=httpx.Timeout(60, connect=10)) as r:
+        out.append(("status", r.status_code))
+        for line in r.iter_lines():
+            out.append(("line", line))
+
+
+def test_a_redis_crash_is_ridden_out_and_loses_no_accepted_job(make_cluster):
+    cluster = make_cluster(redis={"appendonly": True})
+    jobs = [submit(cluster)["id"], submit(cluster)["id"]]
+    lines: list = []
+    streaming = threading.Thread(target=read_stream, args=(cluster, jobs[0], lines), daemon=True)
+    streaming.start()
+    wait_until(lambda: lines, 10, "the event stream to open")
+
+    cluster.redis.proc.kill()  # SIGKILL: what reached Redis's AOF file survives
+    streaming.join(30)
+    assert not streaming.is_alive() and lines[0] == ("status", 200)  # the stream ended, cleanly
+    for method, _route, path, *_ in MATRIX:
+        kw = {"json": JOB} if (method, path) == ("POST", "/api/v1/jobs") else {}
+        r = httpx.request(method, f"{cluster.url}{path.format(job=jobs[0], spare=jobs[1], blob='0' * 64)}",
+                          headers=cluster.headers("admin"), timeout=30, **kw)
+        assert r.status_code == 503, (method, path, r.status_code, r.text)
+        assert int(r.headers["retry-after"]) >= 1
+        if method != "HEAD":
+            assert "unavailable" in r.json()["detail"]["message"]
+    health = httpx.get(f"{cluster.url}/healthz", timeout=30)
+    assert health.status_code == 503 and health.json()["status"] == "unhealthy"
+
+    cluster.redis.start()  # same port and directory: the AOF is read back
+    wait_until(lambda: httpx.get(f"{cluster.url}/healthz", timeout=30).status_code == 200, 30, "healthz to recover")
+    cluster.add_worker()
+    for job_id in jobs:
+        assert cluster.wait_job(job_id, 60)["status"] == "done"
+
+
+def test_an_event_stream_outlives_a_quiet_period(make_cluster):
+    """Longer than the 10 s keep-alive (and than redis-py's default 5 s socket
+    timeout, which used to cut streams): comments keep it open, then events flow."""
+    cluster = make_cluster()
+    job = submit(cluster)
+    lines: list = []
+    streaming = threading.Thread(target=read_stream, args=(cluster, job["id"], lines), daemon=True)
+    streaming.start()
+    quiet_s = 12.0
+    time.sleep(quiet_s)  # nothing renders: the stream is quiet for this long
+    assert streaming.is_alive() and ("line", ": keep-alive") in lines
+    assert ("line", "event: tile") not in lines
+    cluster.add_worker()
+    streaming.join(60)
+    events = [text for kind, text in lines if kind == "line" and text.startswith("event:")]
+    assert events[-1] == "event: end" and "event: tile" in events
+
+
+POOLS = {"default pools": {}, "a pool of 4": {"redis_pool_http": 4, "redis_pool_timeout_s": 0.2}}
+
+
+@pytest.mark.parametrize("pools", POOLS.values(), ids=POOLS.keys())
+def test_200_concurrent_submits_are_accepted_and_done_or_told_to_wait(make_cluster, pools):
+    """One principal, its job quota out of the way. With a small Redis pool and a
+    short pool wait some submits find no connection: those must be 429s with
+    Retry-After, never a 5xx."""
+    cluster = make_cluster(workers=2, quota_jobs=1000, **pools)
+
+    async def one(client: httpx.AsyncClient) -> httpx.Response:
+        return await client.post(f"{cluster.url}/api/v1/jobs", json=SMALL, headers=cluster.headers())
+
+    async def all_at_once() -> list[httpx.Response]:
+        limits = httpx.Limits(max_connections=200, max_keepalive_connections=0)
+        async with httpx.AsyncClient(timeout=120, limits=limits) as client:
+            return await asyncio.gather(*(one(client) for _ in range(200)))
+
+    replies = asyncio.run(all_at_once())
+    statuses = [r.status_code for r in replies]
+    assert set(statuses) <= {201, 429}, sorted(set(statuses))
+    assert all(int(r.headers["retry-after"]) >= 1 for r in replies if r.status_code == 429)
+    accepted = [r.json()["id"] for r in replies if r.status_code == 201]
+    assert accepted
+    for job_id in accepted:
+        assert cluster.wait_job(job_id, 120)["status"] == "done"
+    print(f"\n  200 concurrent submits: {len(accepted)} accepted, {statuses.count(429)} x 429")
+
+
+def test_100_event_streams_on_one_job(make_cluster):
+    cluster = make_cluster()
+    job = submit(cluster, {**SMALL, "renders": [{"name": "pt", "integrator": "pt", "spp": 7}]})
+
+    async def follow(client: httpx.AsyncClient) -> list[str]:
+        async with client.stream("GET", f"{cluster.url}/api/v1/jobs/{job['id']}/events",
+                                 headers=cluster.headers()) as r:
+            assert r.status_code == 200
+            events = []
+            async for line in r.aiter_lines():
+                if line.startswith("event:"):
+                    events.append(line)
+            return events
+
+    async def all_streams() -> list[list[str]]:
+        limits = httpx.Limits(max_connections=100)
+        async with httpx.AsyncClient(timeout=httpx.Timeout(120, connect=30), limits=limits) as client:
+            tasks = [asyncio.create_task(follow(client)) for _ in range(100)]
+            await asyncio.sleep(1.0)  # let them open, then render
+            cluster.add_worker()
+            return await asyncio.gather(*tasks)
+
+    streams = asyncio.run(all_streams())
+    tiles = 3  # 1, 2 and 4 spp passes of the one tile (7 spp)
+    for events in streams:
+        assert events.count("event: tile") == tiles and events[-1] == "event: end", events
+    assert cluster.wait_job(job["id"], 10)["status"] == "done"
