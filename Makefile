@@ -5,7 +5,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 PYTEST := .venv/bin/python -m pytest
 
-.PHONY: all setup build test test-cpp test-py run bench clean
+.PHONY: all setup build test test-cpp test-py run bench fuzz clean
 
 all: build
 
@@ -31,6 +31,11 @@ run: build
 
 bench: build
 	@tests/bench/run.sh
+
+# Long fuzzing runs (make test runs each fuzzer briefly). FUZZ_S: seconds per fuzzer.
+FUZZ_S ?= 600
+fuzz: build
+	SNELL_HTTP_FUZZ_S=$(FUZZ_S) $(PYTEST) tests/service/test_http_fuzz.py -q -s
 
 clean:
 	rm -rf $(BUILD)

@@ -10,6 +10,7 @@ from contextlib import asynccontextmanager
 import uvicorn
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
+from starlette.routing import Match, Mount
 from redis.exceptions import RedisError
 
 from .api import errors
@@ -75,8 +76,19 @@ def create_app(settings: Settings) -> FastAPI:
     app.include_router(health.router)
     add_job_schema(app)
     if settings.web_dir.is_dir():  # last, so the API routes win
-        app.mount("/", StaticFiles(directory=settings.web_dir, html=True), name="web")
+        app.router.routes.append(WebMount("/", StaticFiles(directory=settings.web_dir, html=True), name="web"))
     return app
+
+
+class WebMount(Mount):
+    """The viewer's files at /, but never in the API's paths: a wrong method there is
+    the API's 405, and an unknown API path its JSON 404."""
+    API_PATHS = ("/api/", "/healthz", "/metrics", "/openapi.json", "/docs", "/redoc")
+
+    def matches(self, scope):
+        if scope.get("path", "").startswith(self.API_PATHS):
+            return Match.NONE, {}
+        return super().matches(scope)
 
 
 def is_loopback(host: str) -> bool:

@@ -24,9 +24,14 @@ class RenderCreate(BaseModel):
     params: dict[str, Any] = Field(default_factory=dict, description="integrator parameters, see /api/v1/params")
 
 
+EXAMPLE_JOB = {"scene": {"camera": {"width": 32, "height": 32},
+                         "shapes": [{"sphere": {"radius": 1}, "emission": {"radiance": [1, 1, 1]}}]},
+               "renders": [{"name": "pt", "integrator": "pt", "spp": 4}]}
+
+
 class JobCreate(BaseModel):
     """A scene and the renders to make of it. Over multipart, this is the `job` part."""
-    model_config = ConfigDict(extra="forbid", strict=True)
+    model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [EXAMPLE_JOB]})
     scene: dict[str, Any] | str = Field(description="snell.v1.Scene as JSON (object, or its text)")
     renders: list[RenderCreate] = Field(min_length=1)
     # 64: at 32 and below the fixed per-task cost (lease, report, merge: 5-7 ms)

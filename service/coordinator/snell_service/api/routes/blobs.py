@@ -32,7 +32,13 @@ def checked_blob(content_type: str, body: bytes) -> tuple[bytes, str]:
     return content, hashlib.sha256(content).hexdigest()
 
 
-@router.post("", status_code=201, response_model=BlobPublic,
+UPLOAD = {"requestBody": {"required": True, "content": {
+    "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
+    "multipart/form-data": {"schema": {"type": "object", "properties": {
+        "file": {"type": "string", "format": "binary", "description": "the content (the first file part)"}}}}}}}
+
+
+@router.post("", status_code=201, response_model=BlobPublic, openapi_extra=UPLOAD,
              responses={413: {"model": ErrorPublic}, 422: {"model": ErrorPublic}})
 async def upload_blob(*, request: Request, r: RedisDep, settings: SettingsDep, principal: PrincipalDep,
                       offload: OffloadDep) -> Any:

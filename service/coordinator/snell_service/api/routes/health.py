@@ -9,9 +9,13 @@ from ...queue import metrics
 from ..deps import AdminDep, RedisDep, SettingsDep
 
 router = APIRouter(tags=["health"])
+UNHEALTHY = {503: {"description": "Redis does not answer (see Retry-After)"}}
+# Spelled out: a `model` here would be documented as the route's text/plain.
+ERROR_JSON = {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorPublic"}}}
+ADMIN_ONLY = {status: {"description": "see ErrorPublic", "content": ERROR_JSON} for status in (401, 403, 429, 503)}
 
 
-@router.get("/healthz")
+@router.get("/healthz", responses=UNHEALTHY)
 async def healthz(*, r: RedisDep, settings: SettingsDep) -> Any:
     """200 when Redis answers, 503 (with Retry-After) when it does not. No token needed (probes)."""
     try:
@@ -22,7 +26,7 @@ async def healthz(*, r: RedisDep, settings: SettingsDep) -> Any:
     return {"status": "ok", "redis": "ok"}
 
 
-@router.get("/metrics", response_class=PlainTextResponse)
+@router.get("/metrics", response_class=PlainTextResponse, responses=ADMIN_ONLY)
 async def prometheus_metrics(*, r: RedisDep, settings: SettingsDep, _admin: AdminDep) -> PlainTextResponse:
     """Tasks queued / leased / done / reclaimed / stale-dropped, jobs by status, tiles/s, workers (admins only)."""
     text = metrics.prometheus(await metrics.snapshot(r, settings.lease_timeout_s))
