@@ -2,7 +2,8 @@
 redis-server (with AOF), coordinators and workers. Bounded in count and time;
 nothing here is timed, only counted."""
 import asyncio
-import json
+import select
+import socket
 import threading
 import time
 
@@ -135,3 +136,34 @@ def test_100_event_streams_on_one_job(make_cluster):
     for events in streams:
         assert events.count("event: tile") == tiles and events[-1] == "event: end", events
     assert cluster.wait_job(job["id"], 10)["status"] == "done"
+
+
+def inline_mesh_job(triangles: int) -> bytes:
+    """A job whose scene holds a mesh inline: JSON proportional to `triangles`."""
+    positions = ",".join(f"{i % 97 * 0.01:.4f},{i % 89 * 0.01:.4f},{i % 83 * 0.01:.4f}" for i in range(3 * triangles))
+    indices = ",".join(str(i) for i in range(3 * triangles))
+    scene = ('{"camera": {"width": 8, "height": 8}, "shapes": [{"mesh": {"positions": [' + positions +
+             '], "indices": [' + indices + ']}}]}')
+    return ('{"scene": ' + scene + ', "renders": [{"name": "pt", "integrator": "pt", "spp": 1}]}').encode()
+
+
+def test_healthz_answers_while_a_big_submission_is_parsed(make_cluster):
+    """The submission's body is all sent before /healthz is asked; while the
+    coordinator parses and checks it (in a parsing process, off its event loop),
+    /healthz keeps answering. Counted, not timed."""
+    cluster = make_cluster()
+    body = inline_mesh_job(200_000)  # about 8 MB of JSON
+    head = (f"POST /api/v1/jobs HTTP/1.1\r\nHost: 127.0.0.1:{cluster.coordinator.http_port}\r\n"
+            f"Authorization: Bearer {cluster.tokens['alice']}\r\nContent-Type: application/json\r\n"
+            f"Content-Length: {len(body)}\r\nConnection: close\r\n\r\n").encode()
+    with socket.create_connection(("127.0.0.1", cluster.coordinator.http_port), timeout=120) as s:
+        s.sendall(head + body)
+        answered = 0
+        with httpx.Client(timeout=30) as probe:
+            while not select.select([s], [], [], 0)[0]:  # until the submission's answer begins
+                answered += probe.get(f"{cluster.url}/healthz").status_code == 200
+        reply = s.recv(65536).decode(errors="replace")
+    assert reply.startswith("HTTP/1.1 201"), reply[:500]
+    # parsed on the loop, it answers at most a couple of times, after the parse
+    assert answered >= 20, f"/healthz answered {answered} times while the submission was parsed"
+    print(f"\n  /healthz answered {answered} times while an 8 MB submission was parsed")
