@@ -2,6 +2,8 @@
 snell-worker processes, all on 127.0.0.1 and free ports. Every process is
 started here and stopped by its own PID, never by name."""
 import atexit
+import functools
+import http.server
 import json
 import os
 import signal
@@ -9,8 +11,9 @@ import socket
 import ssl
 import subprocess
 import tempfile
+import threading
 import time
-from contextlib import closing
+from contextlib import closing, contextmanager
 from pathlib import Path
 
 import httpx
@@ -31,6 +34,22 @@ def free_port() -> int:
     with closing(socket.socket(socket.AF_INET, socket.SOCK_STREAM)) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+@contextmanager
+def serve_directory(directory: Path):
+    """A static web server for `directory` on a free port of 127.0.0.1 (a site of
+    another origin than the coordinator's); yields its base URL."""
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(directory))
+    handler.log_message = lambda *a, **k: None
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{server.server_address[1]}"
+    finally:
+        server.shutdown()
+        server.server_close()
 
 
 def child_env(**extra: str) -> dict:

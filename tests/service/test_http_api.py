@@ -2,12 +2,14 @@
 the field path; the read endpoints have the documented shapes. No renderer needed."""
 import hashlib
 import json
+import subprocess
 
 import httpx
 
 from snell_service.presets import PRESETS
+from snell_service.schemas import JobCreate
 import pytest
-from cluster import SCENES, Cluster, exr_from_bytes
+from cluster import SCENES, VENV_BIN, Cluster, child_env, exr_from_bytes
 from queue_client import QueueClient
 
 UPLOAD_LIMIT = 1024 * 1024
@@ -349,3 +351,18 @@ def test_an_ambiguous_upload_name_is_422_naming_the_mesh(cluster):
     r = post(cluster, files=[("job", (None, json.dumps(body(scene)))), ("files", ("x/a/tri.obj", TRIANGLE_OBJ)),
                              ("files", ("x/b/tri.obj", TRIANGLE_OBJ + b"\n"))])
     assert r.status_code == 201, r.text
+
+
+def test_snell_submit_uses_the_service_tile_size_and_a_token(cluster, tmp_path):
+    scene = tmp_path / "quad.json"
+    scene.write_text(json.dumps(SCENE))
+    argv = [str(VENV_BIN / "snell-submit"), str(scene), "--server", cluster.url, "--render", "pt:pt:spp=2"]
+    refused = subprocess.run(argv, capture_output=True, text=True, timeout=60, env=child_env(SNELL_TOKEN=""))
+    assert refused.returncode == 2 and "Authorization:" in refused.stderr
+    (tmp_path / "token").write_text(cluster.tokens["bob"] + "\n")
+    run = subprocess.run(argv + ["--token-file", str(tmp_path / "token")], capture_output=True, text=True,
+                         timeout=60, env=child_env())
+    assert run.returncode == 0, run.stderr
+    job_id = run.stdout.split()[1].rstrip(":")
+    job = get(cluster, f"/api/v1/jobs/{job_id}", who="bob").json()
+    assert job["owner"] == "bob" and job["tile_size"] == JobCreate.model_fields["tile_size"].default

@@ -3,13 +3,10 @@ pages served from other ports of 127.0.0.1, against a real coordinator. A page
 whose origin is not allowed cannot submit a job by any means (a CORS fetch even
 with a valid token, a no-cors text/plain POST, a multipart form); a page of an
 origin in `cors_origins` can, and reads the answer."""
-import threading
-from contextlib import contextmanager
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
-
 import httpx
 import pytest
 
+from cluster import serve_directory
 from web.viewer_browser import chromium
 
 JOB = {"scene": {"camera": {"width": 16, "height": 16},
@@ -31,32 +28,6 @@ ATTACKS = """async ([url, token, job]) => {
   await fetch(url + '/api/v1/jobs', {method: 'POST', mode: 'no-cors', body: form}).catch(() => null);
   return out;
 }"""
-
-
-class Page(BaseHTTPRequestHandler):
-    def do_GET(self):
-        body = b"<!doctype html><title>another site</title>"
-        self.send_response(200)
-        self.send_header("Content-Type", "text/html")
-        self.send_header("Content-Length", str(len(body)))
-        self.end_headers()
-        self.wfile.write(body)
-
-    def log_message(self, *args):
-        pass
-
-
-@contextmanager
-def site():
-    """A page on a port of its own (another origin than the coordinator's)."""
-    server = ThreadingHTTPServer(("127.0.0.1", 0), Page)
-    thread = threading.Thread(target=server.serve_forever, daemon=True)
-    thread.start()
-    try:
-        yield f"http://127.0.0.1:{server.server_address[1]}"
-    finally:
-        server.shutdown()
-        server.server_close()
 
 
 @pytest.fixture(scope="module")
@@ -82,8 +53,9 @@ def attack(browser, origin: str, cluster) -> tuple[dict, list[tuple[str, int]]]:
         context.close()
 
 
-def test_cross_origin_posts_are_refused_and_allowed_origins_are_served(make_cluster, browser):
-    with site() as evil, site() as friend:
+def test_cross_origin_posts_are_refused_and_allowed_origins_are_served(make_cluster, browser, tmp_path):
+    (tmp_path / "page.html").write_text("<!doctype html><title>another site</title>")
+    with serve_directory(tmp_path) as evil, serve_directory(tmp_path) as friend:
         cluster = make_cluster(cors_origins=[friend])
         result, seen = attack(browser, evil, cluster)
         assert result["cors"] == "blocked"

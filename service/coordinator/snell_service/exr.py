@@ -25,6 +25,19 @@ def pixels(sum_: np.ndarray, sum_sq: np.ndarray, samples: np.ndarray, width: int
 def encode(data: np.ndarray, x: int = 0, y: int = 0, full_width: int | None = None,
            full_height: int | None = None) -> bytes:
     """EXR file content of (h, w, 7) float32 data placed at (x, y) in the full image."""
+    fd, path = tempfile.mkstemp(suffix=".exr")
+    os.close(fd)
+    try:
+        write(data, path, x, y, full_width, full_height)
+        with open(path, "rb") as f:
+            return f.read()
+    finally:
+        os.unlink(path)
+
+
+def write(data: np.ndarray, path: str, x: int = 0, y: int = 0, full_width: int | None = None,
+          full_height: int | None = None) -> None:
+    """Write (h, w, 7) float32 data placed at (x, y) in the full image as an EXR file."""
     height, width = data.shape[:2]
     spec = oiio.ImageSpec(width, height, len(CHANNELS), oiio.FLOAT)
     spec.channelnames = CHANNELS
@@ -32,14 +45,7 @@ def encode(data: np.ndarray, x: int = 0, y: int = 0, full_width: int | None = No
     spec.full_x, spec.full_y = 0, 0
     spec.full_width, spec.full_height = full_width or width, full_height or height
     spec.attribute("compression", "zip")
-    fd, path = tempfile.mkstemp(suffix=".exr")
-    os.close(fd)
-    try:
-        out = oiio.ImageOutput.create(path)
-        if out is None or not out.open(path, spec) or not out.write_image(np.ascontiguousarray(data)):
-            raise RuntimeError(f"EXR encoding failed: {oiio.geterror()}")
-        out.close()
-        with open(path, "rb") as f:
-            return f.read()
-    finally:
-        os.unlink(path)
+    out = oiio.ImageOutput.create(path)
+    if out is None or not out.open(path, spec) or not out.write_image(np.ascontiguousarray(data)):
+        raise RuntimeError(f"EXR encoding failed: {oiio.geterror()}")
+    out.close()

@@ -5,14 +5,17 @@ HTTP and gRPC, and bounded.
   GIL for most of its time, so it runs in a small pool of processes (spawned,
   not forked: the coordinator has gRPC threads). Small ones run inline, where a
   process round trip would cost more than the work.
-- EXR encoding spends its time in OpenImageIO and zlib, which release the GIL,
-  so it runs on a few threads.
+- A whole render's EXR (up to hundreds of MB of sums to read from Redis, merge
+  and compress) is made in the same processes, which write it to a file that the
+  loop streams. A tile's EXR, small, is encoded on a few threads.
 
 At most `offload_queue` requests wait for either; more get a 429.
 """
 import asyncio
 import logging
 import multiprocessing
+import os
+import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import asynccontextmanager
@@ -21,11 +24,15 @@ from typing import Callable, TypeVar
 import anyio.to_thread
 from anyio import CapacityLimiter
 
+from . import exr
 from .api.uploads import submission_spec
 from .core.config import Settings
+from .core.redis import connect
 from .errors import InputError
 from .job_request import JobSpec
 from .limits import TooMany
+from .queue import images
+from .queue.records import Job
 
 log = logging.getLogger("snell.offload")
 T = TypeVar("T")
@@ -33,6 +40,27 @@ T = TypeVar("T")
 
 def _warm() -> None:
     """Run once in each new process, so its imports are done before a request needs it."""
+
+
+def render_exr_file(settings: Settings, job: Job, name: str) -> str:
+    """In a parsing process: read the render's accumulators from Redis, merge them and
+    write the EXR to a temporary file; returns its path (the caller deletes it). The
+    coordinator's loop then only streams a file."""
+    async def pixels():
+        r = connect(settings, "http")
+        try:
+            return await images.render_pixels(r, job, name)
+        finally:
+            await r.aclose()
+    data = asyncio.run(pixels())
+    fd, path = tempfile.mkstemp(prefix="snell-", suffix=".exr")
+    os.close(fd)
+    try:
+        exr.write(data, path)
+    except BaseException:
+        os.unlink(path)
+        raise
+    return path
 
 
 class Offload:
@@ -77,6 +105,11 @@ class Offload:
                 self.close()
                 self.start()
                 raise InputError("", "the coordinator could not process this request; try again", 503) from None
+
+    async def render_exr(self, job: Job, name: str) -> str:
+        """The path of a temporary EXR file of the render's current image (see render_exr_file)."""
+        async with self._slot():
+            return await asyncio.wrap_future(self._pool.submit(render_exr_file, self.settings, job, name))
 
     async def in_thread(self, fn: Callable[..., T], *args, size: int | None = None) -> T:
         """fn(*args) on one of the bounded threads, or inline when `size` (the bytes

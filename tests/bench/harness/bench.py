@@ -22,7 +22,7 @@ from .common import EXAMPLES, REPO, Env, machine, scene_variant
 from .refs import reference
 from .sweep import sweep_scene, write_csv
 
-PARTS = ("trade", "throughput", "peer", "service", "viewer")
+PARTS = ("trade", "throughput", "peer", "service", "api", "viewer")
 
 
 def part_trade(env: Env, results: dict) -> None:
@@ -81,6 +81,12 @@ def part_service(env: Env, results: dict) -> None:
         write_csv(env.out / "service_scaling.csv", out["rows"], list(out["rows"][0].keys()))
 
 
+def part_api(env: Env, results: dict) -> None:
+    from . import api_load
+    env.say("api: /healthz under a 50 MB upload, an inline mesh, a 2048^2 EXR read and 200 concurrent submits")
+    results["api"] = api_load.load(env)
+
+
 def part_viewer(env: Env, results: dict) -> None:
     from . import viewer
     env.say("viewer: two 1024x1024 renders updating")
@@ -132,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         env.say(f"== {part}")
         try:
             {"refs": part_refs, "trade": part_trade, "throughput": part_throughput, "peer": part_peer,
-             "service": part_service, "viewer": part_viewer}[part](env, results)
+             "service": part_service, "api": part_api, "viewer": part_viewer}[part](env, results)
         except Exception as e:  # one part failing must not lose the others' results
             import traceback
             traceback.print_exc()

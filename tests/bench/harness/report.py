@@ -111,6 +111,14 @@ def config_ranking(trade: dict, integrator: str) -> list[tuple[str, float, dict]
 
 def targets(results: dict) -> list[list]:
     rows = []
+    api = results.get("api") or {}
+    if api.get("phases"):
+        worst = max(api["phases"][p]["healthz_p99_ms"] for p in ("upload", "exr"))
+        rows.append(["/healthz p99 under 100 ms under a 50 MB upload and a 2048^2 EXR read",
+                     f"{worst:.1f} ms (idle {api['phases']['idle']['healthz_p99_ms']:.1f} ms)", worst < 100])
+        rows.append(["200 concurrent submits: each accepted or 429, never 5xx",
+                     f"{api['submits']['accepted']} accepted, {api['submits']['429']} x 429, "
+                     f"{api['submits']['5xx']} x 5xx", api["submits"]["5xx"] == 0])
     peer = results.get("peer") or {}
     if peer.get("time_ratio"):
         rows.append(["PT reaches Mitsuba's relMSE on the Cornell box in at most half its time",
@@ -296,6 +304,7 @@ def summary(results: dict) -> str:
                         r["first_tile_visible_s"]] for r in svc["rows"]]), ""]
     elif svc:
         out += ["## 4. Worker scaling", "", f"Skipped: {svc.get('skipped')}", ""]
+    out += api_section(results.get("api"))
     view = results.get("viewer")
     if view and view.get("rows"):
         r = view["rows"][0]
@@ -322,3 +331,26 @@ def console_table(results: dict) -> str:
         lines.append(f"  {scene:<20} T={eq['T']:.2f}s best pt {eq['best'].get('pt', {}).get('config')} "
                      f"best pm {eq['best'].get('pm', {}).get('config')} PT/PM relMSE {fmt(eq.get('pt_over_pm_relmse'))}")
     return "\n".join(lines)
+
+
+def api_section(api: dict | None) -> list[str]:
+    """Section 4b: the coordinator's HTTP side under big requests and load (harness/api_load.py)."""
+    if not api:
+        return []
+    if api.get("skipped"):
+        return ["## 4b. HTTP API under load", "", f"Skipped: {api['skipped']}", ""]
+    ph, sub, rss = api["phases"], api["submits"], api["rss"]
+    return ["## 4b. HTTP API under load", "",
+            "A probe asks /healthz every 10 ms while the coordinator takes, in turn: a "
+            f"{api['upload']['bytes'] / 2**20:.0f} MB OBJ uploaded with a job ({api['upload']['seconds']:.1f} s), a job "
+            f"with a {api['inline']['bytes'] / 2**20:.0f} MB inline mesh ({api['inline']['seconds']:.1f} s), the EXR of "
+            f"a {api['exr']['size']}^2 render read three times ({api['exr']['seconds']:.2f} s each), and "
+            f"{sub['n']} concurrent submissions. Baseline: the probe on the idle coordinator, and one idle submission "
+            f"({sub['idle_accept_ms']:.1f} ms).", "",
+            table(["phase", "probes", "/healthz p50 ms", "p99 ms", "max ms", "p99 / idle p99"],
+                  [[k, v["n"], v["healthz_p50_ms"], v["healthz_p99_ms"], v["healthz_max_ms"], v["p99_over_idle"]]
+                   for k, v in ph.items()]), "",
+            f"Submissions: {sub['accepted']} accepted, {sub['429']} x 429, {sub['5xx']} x 5xx; accept p50 "
+            f"{sub['accept_p50_ms']:.0f} ms ({sub['p50_over_idle']:.1f}x idle), p99 {sub['accept_p99_ms']:.0f} ms "
+            f"({sub['p99_over_idle']:.1f}x idle). Coordinator RSS {rss['before_mb']:.0f} MB before, "
+            f"{rss['after_mb']:.0f} MB after ({rss['after_over_before']:.2f}x).", ""]

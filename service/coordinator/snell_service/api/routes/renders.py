@@ -1,8 +1,11 @@
 """A render's merged image, its tiles and its convergence history."""
 import json
+import os
 from typing import Any
 
 from fastapi import APIRouter, Response
+from fastapi.responses import FileResponse
+from starlette.background import BackgroundTask
 
 from ... import exr
 from ...errors import InputError
@@ -16,16 +19,16 @@ EXR = {200: {"content": {"image/x-exr": {}}, "description": "EXR: R, G, B, varia
        404: {"model": ErrorPublic}}
 
 
-def exr_response(data: bytes, filename: str) -> Response:
-    return Response(data, media_type="image/x-exr",
-                    headers={"Content-Disposition": f'inline; filename="{filename}"', "Cache-Control": "no-store"})
+def exr_headers(filename: str) -> dict:
+    return {"Content-Disposition": f'inline; filename="{filename}"', "Cache-Control": "no-store"}
 
 
 @router.get("/{name}.exr", response_class=Response, responses=EXR)
-async def render_exr(*, r: RedisDep, offload: OffloadDep, job: JobDep, name: str) -> Response:
+async def render_exr(*, offload: OffloadDep, job: JobDep, name: str) -> Response:
     """The render's current merged image, at any time during the render."""
-    pixels = await images.render_pixels(r, job, render_name(job, name))
-    return exr_response(await offload.in_thread(exr.encode, pixels, size=pixels.nbytes), f"{job.id}-{name}.exr")
+    path = await offload.render_exr(job, render_name(job, name))
+    return FileResponse(path, media_type="image/x-exr", background=BackgroundTask(os.unlink, path),
+                        headers=exr_headers(f"{job.id}-{name}.exr"))
 
 
 @router.get("/{name}/tiles/{index}.exr", response_class=Response, responses=EXR)
@@ -36,7 +39,7 @@ async def tile_exr(*, r: RedisDep, offload: OffloadDep, job: JobDep, name: str, 
     pixels = await images.tile_pixels(r, job, render_name(job, name), index)
     x, y, _w, _h = job.tile_rect(index)
     data = await offload.in_thread(exr.encode, pixels, x, y, job.width, job.height, size=pixels.nbytes)
-    return exr_response(data, f"{job.id}-{name}-{index}.exr")
+    return Response(data, media_type="image/x-exr", headers=exr_headers(f"{job.id}-{name}-{index}.exr"))
 
 
 @router.get("/{name}/history", response_model=HistoryPublic, responses={404: {"model": ErrorPublic}})
