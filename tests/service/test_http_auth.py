@@ -193,3 +193,10 @@ def test_without_tokens_loopback_is_open_but_only_by_loopback_names(make_cluster
     assert httpx.post(f"{c.url}/api/v1/jobs", json=JOB).status_code == 403
     r = httpx.post(f"{c.url}/api/v1/jobs", json=JOB, headers={"X-Snell-Request": "1"})
     assert r.status_code == 201 and r.json()["owner"] == "anonymous"
+
+
+def test_insecure_without_tokens_serves_any_host(make_cluster):
+    """--insecure is for a coordinator deliberately open on a network: its callers use
+    the machine's own names and addresses as Host."""
+    c = make_cluster(tokens_file=None, insecure=True)
+    assert httpx.get(f"{c.url}/api/v1/jobs", headers={"Host": "render-farm.lan:8080"}).status_code == 200

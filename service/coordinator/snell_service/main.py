@@ -71,7 +71,8 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.redis_blocking = connect(settings, "blocking")
     app.state.offload = Offload(settings)
     errors.install(app)
-    app.add_middleware(SecurityMiddleware, cors_origins=settings.cors_origins, tokens=app.state.tokens)
+    app.add_middleware(SecurityMiddleware, cors_origins=settings.cors_origins, tokens=app.state.tokens,
+                       insecure=settings.insecure)
     app.include_router(api_router, prefix="/api/v1")
     app.include_router(health.router)
     add_job_schema(app)

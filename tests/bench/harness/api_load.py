@@ -127,7 +127,7 @@ def load(env: Env) -> dict:
         rss_before = rss.memory_info().rss
         probe = Probe(c.url)
         probe.start()
-        time.sleep(3.0)
+        time.sleep(5.0)  # the idle baseline
         out: dict = {"phases": {}}
 
         # one idle submission: the baseline of the accept latency

@@ -11,7 +11,8 @@
   tokens are configured, the X-Snell-Request header, which no page can add to
   a cross-site request without a preflight.
 - With no tokens configured (a developer's loopback coordinator) the Host
-  must be a loopback name, which stops DNS rebinding from reaching it.
+  must be a loopback name, which stops DNS rebinding from reaching it; unless
+  the operator said --insecure, which serves any Host.
 - Every response says nosniff and no-referrer; the viewer's pages get the
   Content-Security-Policy of contract 3d and may not be framed.
 """
@@ -41,8 +42,8 @@ def host_name(host: str) -> str:
 
 
 class SecurityMiddleware:
-    def __init__(self, app: ASGIApp, cors_origins: list[str], tokens):
-        self.app, self.tokens = app, tokens
+    def __init__(self, app: ASGIApp, cors_origins: list[str], tokens, insecure: bool = False):
+        self.app, self.tokens, self.insecure = app, tokens, insecure
         self.allowed = {o.rstrip("/") for o in cors_origins}
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
@@ -79,7 +80,7 @@ class SecurityMiddleware:
         """(a response refusing the request, or None; the allowed cross origin, or "")."""
         host = headers.get("host", "")
         open_mode = not self.tokens.current().configured  # with tokens, a write without one is a 401
-        if open_mode and host_name(host).lower() not in LOOPBACK_HOSTS:
+        if open_mode and not self.insecure and host_name(host).lower() not in LOOPBACK_HOSTS:
             return error_response(403, "Host", f"Host {host!r} is not a loopback name, and this coordinator "
                                                "has no tokens configured"), ""
         origin = headers.get("origin")
