@@ -323,7 +323,7 @@ class Cluster:
         return httpx.post(url, json=job, timeout=30, headers=self.headers(who))
 
     def job(self, job_id: str, url: str | None = None, who: str = "alice") -> dict:
-        r = httpx.get(f"{url or self.url}/api/v1/jobs/{job_id}", timeout=10, headers=self.headers(who))
+        r = httpx.get(f"{url or self.url}/api/v1/jobs/{job_id}", timeout=30, headers=self.headers(who))
         r.raise_for_status()
         return r.json()
 

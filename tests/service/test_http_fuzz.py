@@ -27,7 +27,7 @@ def test_the_api_matches_its_openapi_document(make_cluster, capsys):
         argv += ["--max-examples", "3", "--seed", "1", "--generation-deterministic"]
     run = subprocess.run(argv, capture_output=True, text=True, timeout=1800 + int(FUZZ_S or 0),
                          env=child_env(), cwd=cluster.log_dir)
-    summary = run.stdout[run.stdout.rfind("SUMMARY"):]
+    counts = [line.strip() for line in run.stdout.splitlines() if " generated" in line]
     with capsys.disabled():
-        print("\n  schemathesis: " + " ".join(line.strip() for line in summary.splitlines()[-3:-1]))
+        print(f"\n  schemathesis: {counts[-1] if counts else run.stdout[-300:]}")
     assert run.returncode == 0, run.stdout[-6000:] + run.stderr[-2000:]

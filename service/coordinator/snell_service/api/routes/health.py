@@ -7,6 +7,7 @@ from redis.exceptions import RedisError
 
 from ...queue import metrics
 from ..deps import AdminDep, RedisDep, SettingsDep
+from ..errors import pool_exhausted
 
 router = APIRouter(tags=["health"])
 UNHEALTHY = {503: {"description": "Redis does not answer (see Retry-After)"}}
@@ -17,10 +18,13 @@ ADMIN_ONLY = {status: {"description": "see ErrorPublic", "content": ERROR_JSON} 
 
 @router.get("/healthz", responses=UNHEALTHY)
 async def healthz(*, r: RedisDep, settings: SettingsDep) -> Any:
-    """200 when Redis answers, 503 (with Retry-After) when it does not. No token needed (probes)."""
+    """200 when Redis answers, 503 (with Retry-After) when it does not. No token needed (probes).
+    Every connection busy with other requests is load, not a fault: 200, "busy"."""
     try:
         await r.ping()
-    except (RedisError, OSError) as e:  # any failure to reach Redis is "unhealthy"
+    except (RedisError, OSError) as e:  # any other failure to reach Redis is "unhealthy"
+        if isinstance(e, RedisError) and pool_exhausted(e):
+            return {"status": "ok", "redis": "busy"}
         return JSONResponse({"status": "unhealthy", "redis": str(e)}, status_code=503,
                             headers={"Retry-After": str(settings.redis_retry_after_s)})
     return {"status": "ok", "redis": "ok"}
