@@ -5,7 +5,7 @@ A probe thread asks /healthz every 10 ms throughout. Phases, each with the probe
 latencies recorded separately:
 - idle: the probe alone (the baseline of every /healthz figure);
 - upload: a 50 MB OBJ uploaded with a job (multipart; split and hashed off the loop);
-- inline: a job with an 8 MB inline mesh (JSON parsed and checked in a parsing process);
+- inline: a job with a 16 MB inline mesh (JSON parsed and checked in a parsing process);
 - exr: a 2048x2048 render's EXR read three times (encoded on a thread);
 - submits: 200 concurrent small submissions; accept latency p50/p99, against one
   submission on an idle coordinator.
