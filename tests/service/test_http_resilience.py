@@ -152,7 +152,7 @@ def test_healthz_answers_while_a_big_submission_is_parsed(make_cluster):
     coordinator parses and checks it (in a parsing process, off its event loop),
     /healthz keeps answering. Counted, not timed."""
     cluster = make_cluster()
-    body = inline_mesh_job(200_000)  # about 8 MB of JSON
+    body = inline_mesh_job(200_000)  # about 16 MB of JSON
     head = (f"POST /api/v1/jobs HTTP/1.1\r\nHost: 127.0.0.1:{cluster.coordinator.http_port}\r\n"
             f"Authorization: Bearer {cluster.tokens['alice']}\r\nContent-Type: application/json\r\n"
             f"Content-Length: {len(body)}\r\nConnection: close\r\n\r\n").encode()
@@ -166,4 +166,4 @@ def test_healthz_answers_while_a_big_submission_is_parsed(make_cluster):
     assert reply.startswith("HTTP/1.1 201"), reply[:500]
     # parsed on the loop, it answers at most a couple of times, after the parse
     assert answered >= 20, f"/healthz answered {answered} times while the submission was parsed"
-    print(f"\n  /healthz answered {answered} times while an 8 MB submission was parsed")
+    print(f"\n  /healthz answered {answered} times while a 16 MB submission was parsed")
