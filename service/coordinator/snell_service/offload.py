@@ -1,0 +1,120 @@
+"""Work proportional to the size of a request, kept off the event loop that serves
+HTTP and gRPC, and bounded.
+
+- Parsing and checking a big submission (JSON, protobuf, mesh hashing) holds the
+  GIL for most of its time, so it runs in a small pool of processes (spawned,
+  not forked: the coordinator has gRPC threads). Small ones run inline, where a
+  process round trip would cost more than the work.
+- A whole render's EXR (up to hundreds of MB of sums to read from Redis, merge
+  and compress) is made in the same processes, which write it to a file that the
+  loop streams. A tile's EXR, small, is encoded on a few threads.
+
+At most `offload_queue` requests wait for either; more get a 429.
+"""
+import asyncio
+import logging
+import multiprocessing
+import os
+import tempfile
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import asynccontextmanager
+from typing import Callable, TypeVar
+
+import anyio.to_thread
+from anyio import CapacityLimiter
+
+from . import exr
+from .api.uploads import submission_spec
+from .core.config import Settings
+from .core.redis import connect
+from .errors import InputError
+from .job_request import JobSpec
+from .limits import TooMany
+from .queue import images
+from .queue.records import Job
+
+log = logging.getLogger("snell.offload")
+T = TypeVar("T")
+
+
+def _warm() -> None:
+    """Run once in each new process, so its imports are done before a request needs it."""
+
+
+def render_exr_file(settings: Settings, job: Job, name: str) -> str:
+    """In a parsing process: read the render's accumulators from Redis, merge them and
+    write the EXR to a temporary file; returns its path (the caller deletes it). The
+    coordinator's loop then only streams a file."""
+    async def pixels():
+        r = connect(settings, "http")
+        try:
+            return await images.render_pixels(r, job, name)
+        finally:
+            await r.aclose()
+    data = asyncio.run(pixels())
+    fd, path = tempfile.mkstemp(prefix="snell-", suffix=".exr")
+    os.close(fd)
+    try:
+        exr.write(data, path)
+    except BaseException:
+        os.unlink(path)
+        raise
+    return path
+
+
+class Offload:
+    def __init__(self, settings: Settings):
+        self.settings = settings
+        self._pool: ProcessPoolExecutor | None = None
+        self._threads: CapacityLimiter | None = None
+        self._waiting = 0
+
+    def start(self) -> None:
+        self._pool = ProcessPoolExecutor(max_workers=self.settings.parse_processes,
+                                         mp_context=multiprocessing.get_context("spawn"))
+        for _ in range(self.settings.parse_processes):
+            self._pool.submit(_warm)
+        self._threads = CapacityLimiter(self.settings.encode_threads)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+    @asynccontextmanager
+    async def _slot(self):
+        if self._waiting >= self.settings.offload_queue:
+            raise TooMany("", f"{self._waiting} large requests are being processed; try again shortly", 1)
+        self._waiting += 1
+        try:
+            yield
+        finally:
+            self._waiting -= 1
+
+    async def submission(self, content_type: str, body: bytes) -> JobSpec:
+        """A submission's bytes to a checked JobSpec (api/uploads.py), off the loop when big."""
+        if len(body) < self.settings.offload_bytes or self._pool is None:
+            return submission_spec(content_type, body, self.settings)
+        async with self._slot():
+            try:
+                return await asyncio.wrap_future(self._pool.submit(submission_spec, content_type, body,
+                                                                   self.settings))
+            except BrokenProcessPool:  # a parser process died (killed, out of memory): start new ones
+                log.error("a parsing process died; restarting the pool")
+                self.close()
+                self.start()
+                raise InputError("", "the coordinator could not process this request; try again", 503) from None
+
+    async def render_exr(self, job: Job, name: str) -> str:
+        """The path of a temporary EXR file of the render's current image (see render_exr_file)."""
+        async with self._slot():
+            return await asyncio.wrap_future(self._pool.submit(render_exr_file, self.settings, job, name))
+
+    async def in_thread(self, fn: Callable[..., T], *args, size: int | None = None) -> T:
+        """fn(*args) on one of the bounded threads, or inline when `size` (the bytes
+        it works on) is under offload_bytes."""
+        if size is not None and size < self.settings.offload_bytes:
+            return fn(*args)
+        async with self._slot():
+            return await anyio.to_thread.run_sync(fn, *args, limiter=self._threads)
