@@ -167,3 +167,18 @@ def test_healthz_answers_while_a_big_submission_is_parsed(make_cluster):
     # parsed on the loop, it answers at most a couple of times, after the parse
     assert answered >= 20, f"/healthz answered {answered} times while the submission was parsed"
     print(f"\n  /healthz answered {answered} times while a 16 MB submission was parsed")
+
+
+def test_a_killed_coordinator_leaves_no_parsing_processes(make_cluster):
+    """The pool processes that parse big submissions end with their coordinator, even
+    on SIGKILL (offload.py sets PR_SET_PDEATHSIG): orphans of killed coordinators once
+    filled this machine's memory."""
+    import psutil
+    cluster = make_cluster()
+    coordinator = psutil.Process(cluster.coordinator.proc.pid)
+    pool = wait_until(lambda: [c for c in coordinator.children() if "multiprocessing" in " ".join(c.cmdline())],
+                      30, "the coordinator's parsing processes")
+    cluster.coordinator.proc.kill()
+    gone, alive = psutil.wait_procs(pool, timeout=10)
+    assert not alive, f"parsing processes outlived their coordinator: {[p.pid for p in alive]}"
+    assert len(gone) == len(pool) >= 1

@@ -12,9 +12,11 @@ HTTP and gRPC, and bounded.
 At most `offload_queue` requests wait for either; more get a 429.
 """
 import asyncio
+import ctypes
 import logging
 import multiprocessing
 import os
+import signal
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -36,6 +38,21 @@ from .queue.records import Job
 
 log = logging.getLogger("snell.offload")
 T = TypeVar("T")
+
+
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_the_coordinator() -> None:
+    """The pool initializer: a pool process ends when the coordinator does, even when
+    the coordinator is SIGKILLed, so that a killed coordinator leaves no parsers behind
+    (each holds ~80 MB; test runs that kill coordinators leaked hundreds of them).
+    The pool is created on the loop's thread, which lives as long as the process."""
+    libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL) != 0:
+        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+    if os.getppid() == 1:  # the coordinator died before prctl took effect
+        os._exit(0)
 
 
 def _warm() -> None:
@@ -72,7 +89,8 @@ class Offload:
 
     def start(self) -> None:
         self._pool = ProcessPoolExecutor(max_workers=self.settings.parse_processes,
-                                         mp_context=multiprocessing.get_context("spawn"))
+                                         mp_context=multiprocessing.get_context("spawn"),
+                                         initializer=_die_with_the_coordinator)
         for _ in range(self.settings.parse_processes):
             self._pool.submit(_warm)
         self._threads = CapacityLimiter(self.settings.encode_threads)
