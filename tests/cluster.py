@@ -1,6 +1,7 @@
 """Real processes for service tests: a redis-server in a temp dir, coordinators and
-snell-worker processes, all on 127.0.0.1 and free ports. Every process is
-started here and stopped by its own PID, never by name."""
+snell-worker processes, all on 127.0.0.1 and free ports (or, given `netns` and
+`host`, inside a network namespace on that host's address: tests/netns/). Every
+process is started here and stopped by its own PID, never by name."""
 import atexit
 import json
 import os
@@ -67,12 +68,14 @@ class Process:
     Each runs in a session of its own, so a Ctrl-C of pytest reaches only pytest,
     which then stops its processes one by one."""
 
-    def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict | None = None):
+    def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict | None = None, netns: str | None = None):
         self.name, self.argv = name, argv
         self.log_path = log_dir / f"{name}.log"
         self.log = open(self.log_path, "ab")
-        self.popen = subprocess.Popen(argv, stdout=self.log, stderr=subprocess.STDOUT, env=env or child_env(),
-                                      start_new_session=True)
+        # `ip netns exec` execs the command in place, so the PID is the process's own.
+        prefix = ["ip", "netns", "exec", netns] if netns else []
+        self.popen = subprocess.Popen(prefix + argv, stdout=self.log, stderr=subprocess.STDOUT,
+                                      env=env or child_env(), start_new_session=True)
         self.pid = self.popen.pid
         STARTED.append(self)
 
@@ -100,20 +103,43 @@ class Process:
 
 
 class RedisServer:
-    def __init__(self, log_dir: Path):
-        self.port = free_port()
+    """redis-server on host:port. appendonly: AOF with appendfsync everysec, as
+    `make run` and the manifests run it; password: requirepass (AUTH)."""
+
+    def __init__(self, log_dir: Path, appendonly: bool = False, password: str | None = None,
+                 host: str = "127.0.0.1", port: int | None = None, netns: str | None = None):
+        self.log_dir, self.host, self.netns, self.password = log_dir, host, netns, password
+        self.port = port or free_port()
         self.dir = Path(tempfile.mkdtemp(prefix="redis-", dir=log_dir))
-        self.proc = Process(f"redis-{self.port}", [
-            "redis-server", "--bind", "127.0.0.1", "--port", str(self.port), "--dir", str(self.dir),
-            "--save", "", "--appendonly", "no", "--protected-mode", "yes"], log_dir)
-        self.url = f"redis://127.0.0.1:{self.port}/0"
+        self.argv = ["redis-server", "--bind", host, "--port", str(self.port), "--dir", str(self.dir),
+                     "--save", "", "--protected-mode", "yes"]
+        self.argv += ["--appendonly", "yes", "--appendfsync", "everysec"] if appendonly else ["--appendonly", "no"]
+        self.argv += ["--requirepass", password] if password else []
+        auth = f":{password}@" if password else ""
+        self.url = f"redis://{auth}{host}:{self.port}/0"
+        self.starts = 0
+        self.start()
+
+    def start(self) -> None:
+        self.starts += 1
+        self.proc = Process(f"redis-{self.port}-{self.starts}", self.argv, self.log_dir, netns=self.netns)
         wait_until(self._pings, START_TIMEOUT_S, "redis-server")
 
+    def restart(self, kill: bool = False, down_s: float = 0.0) -> None:
+        """Stop (SIGTERM, or SIGKILL: no final fsync), stay down for down_s, and start
+        again on the same port and directory."""
+        self.proc.kill() if kill else self.proc.stop()
+        self.proc.log.close()
+        time.sleep(down_s)
+        self.start()
+
     def _pings(self) -> bool:
+        if not self.proc.alive():
+            raise RuntimeError(f"redis-server exited:\n{self.proc.log_text()}")
         try:
-            with socket.create_connection(("127.0.0.1", self.port), timeout=1) as s:
-                s.sendall(b"PING\r\n")
-                return s.recv(16).startswith(b"+PONG")
+            with socket.create_connection((self.host, self.port), timeout=1) as s:
+                s.sendall((f"AUTH {self.password}\r\n" if self.password else "").encode() + b"PING\r\n")
+                return b"+PONG" in s.recv(64)
         except OSError:
             return False
 
@@ -128,20 +154,23 @@ class RedisServer:
 class Coordinator:
     """snell-coordinator on fixed ports, so a restart comes back where workers look."""
 
-    def __init__(self, redis_url: str, log_dir: Path, **settings):
-        self.redis_url, self.log_dir = redis_url, log_dir
-        self.http_port, self.grpc_port = free_port(), free_port()
+    def __init__(self, redis_url: str, log_dir: Path, host: str = "127.0.0.1", netns: str | None = None,
+                 http_port: int | None = None, grpc_port: int | None = None, **settings):
+        self.redis_url, self.log_dir, self.host, self.netns = redis_url, log_dir, host, netns
+        self.http_port, self.grpc_port = http_port or free_port(), grpc_port or free_port()
         self.settings = {"lease_timeout_s": 2.0, "heartbeat_ms": 300, "log_level": "warning", **settings}
+        if host != "127.0.0.1":
+            self.settings.update(http_host=host, grpc_host=host)
         self.starts = 0
         self.start()
 
     @property
     def url(self) -> str:
-        return f"http://127.0.0.1:{self.http_port}"
+        return f"http://{self.host}:{self.http_port}"
 
     @property
     def grpc_address(self) -> str:
-        return f"127.0.0.1:{self.grpc_port}"
+        return f"{self.host}:{self.grpc_port}"
 
     def start(self) -> None:
         argv = [str(VENV_BIN / "snell-coordinator"), "--redis-url", self.redis_url,
@@ -149,7 +178,8 @@ class Coordinator:
         for name, value in self.settings.items():
             argv += [f"--{name.replace('_', '-')}", str(value)]
         self.starts += 1
-        self.proc = Process(f"coordinator-{self.http_port}-{self.starts}", argv, self.log_dir)
+        self.proc = Process(f"coordinator-{self.host}-{self.http_port}-{self.starts}", argv, self.log_dir,
+                            netns=self.netns)
         wait_until(self._healthy, START_TIMEOUT_S, f"coordinator on {self.http_port}")
 
     def _healthy(self) -> bool:
@@ -169,14 +199,20 @@ class Coordinator:
 
 
 class Worker:
-    def __init__(self, coordinator: Coordinator, log_dir: Path, threads: int = 1, name: str | None = None,
-                 extra: list[str] | None = None, token_file: Path | None = None):
+    """snell-worker leasing from one coordinator, or from a list of them in order
+    (`--coordinator A,B`), or from any `address` (e.g. a proxy's)."""
+
+    def __init__(self, coordinator: "Coordinator | list[Coordinator] | None", log_dir: Path, threads: int = 1,
+                 name: str | None = None, extra: list[str] | None = None, token_file: Path | None = None,
+                 netns: str | None = None, address: str | None = None):
         if not WORKER_BIN.exists():
             raise FileNotFoundError(f"{WORKER_BIN} is not built (make build)")
         self.name = name or f"worker-{free_port()}"
-        argv = [str(WORKER_BIN), "--coordinator", coordinator.grpc_address, "--threads", str(threads),
+        coordinators = coordinator if isinstance(coordinator, list) else [coordinator] if coordinator else []
+        address = address or ",".join(c.grpc_address for c in coordinators)
+        argv = [str(WORKER_BIN), "--coordinator", address, "--threads", str(threads),
                 "--id", self.name] + (["--token-file", str(token_file)] if token_file else []) + (extra or [])
-        self.proc = Process(self.name, argv, log_dir)
+        self.proc = Process(self.name, argv, log_dir, netns=netns)
 
     def stop(self, timeout: float = 10.0) -> int | None:
         return self.proc.stop(timeout)
@@ -234,9 +270,12 @@ class Cluster:
         self.coordinators.append(Coordinator(self.redis.url, self.log_dir, **settings))
         return self.coordinators[-1]
 
-    def add_worker(self, coordinator: Coordinator | None = None, threads: int = 1, **kw) -> Worker:
+    def add_worker(self, coordinator: Coordinator | list[Coordinator] | None = None, threads: int = 1,
+                   **kw) -> Worker:
         kw.setdefault("token_file", self.log_dir / "worker.token")
-        self.workers.append(Worker(coordinator or self.coordinator, self.log_dir, threads, **kw))
+        if coordinator is None and "address" not in kw:
+            coordinator = self.coordinator
+        self.workers.append(Worker(coordinator, self.log_dir, threads, **kw))
         return self.workers[-1]
 
     def stop(self) -> None:
