@@ -1,6 +1,9 @@
 # Images for deploy/compose.yaml and deploy/k8s: `worker` and `coordinator`.
-# NOT TESTED on the machine this was written on (no Docker engine there); the
-# package names are those deploy/setup.sh installs on Debian 12.
+# NOT BUILT on the machines this was written on (no Docker engine there);
+# tests/deploy/ checks what can be checked offline: the stages the manifests
+# name exist and every COPY source is in the repository. The package names are
+# those deploy/setup.sh installs on Debian 12. Dockerfile.dockerignore keeps
+# build trees, the venv and deploy/secrets/ out of the build context.
 # Build from the repository root:
 #   docker build -f deploy/Dockerfile --target worker -t snell-worker .
 #   docker build -f deploy/Dockerfile --target coordinator -t snell-coordinator .
@@ -18,8 +21,11 @@ RUN cmake -S . -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release -DSNELL_BUILD_TESTS
     && cmake --build /build --target snell-worker snell
 
 # The worker runs in the build image: it has every shared library the binary needs.
+# It runs as an unprivileged user (uid 10001, as the manifests' securityContext says).
 FROM build AS worker
-RUN cp /build/service/worker/snell-worker /build/renderer/snell /usr/local/bin/
+RUN cp /build/service/worker/snell-worker /build/renderer/snell /usr/local/bin/ \
+    && useradd --system --uid 10001 --no-create-home snell
+USER 10001
 # SIGTERM: finish the tile in hand (or hand it back after --grace-s), then exit 0.
 STOPSIGNAL SIGTERM
 ENTRYPOINT ["snell-worker"]
@@ -40,5 +46,8 @@ ENV PYTHONPATH=/srv/snell/gen \
     SNELL_GRPC_HOST=0.0.0.0 \
     SNELL_WEB_DIR=/srv/snell/web \
     SNELL_SCENES_DIR=/srv/snell/renderer/scenes
+RUN useradd --system --uid 10001 --no-create-home snell
+USER 10001
 EXPOSE 8080 50051
+HEALTHCHECK CMD ["python", "-c", "import httpx; httpx.get('http://127.0.0.1:8080/healthz').raise_for_status()"]
 ENTRYPOINT ["snell-coordinator"]
