@@ -15,11 +15,13 @@
 # written on, TOOLCHAIN pitfall 9).
 name: snell
 
-# The worker's size, written once: its CPU limit and render threads, and its
-# memory limit and --memory-budget (what its scene, mesh and photon-map caches
-# are sized from), in bytes.
+# The worker's size, written once: its CPU limit is its render threads; its
+# --memory-budget, what its scene, mesh and photon-map caches may hold, is half
+# its memory limit (the rest is for rendering: scene builds, photon tracing,
+# gRPC messages), as deploy/k8s/worker.yaml says and tests/deploy/ checks.
 x-worker-cpus: &worker-cpus "2"
-x-worker-memory: &worker-memory "4294967296"
+x-worker-memory-limit: &worker-memory-limit 4g
+x-worker-memory-budget: &worker-memory-budget 2g
 
 secrets:
   redis_password:
@@ -107,7 +109,7 @@ services:
       dockerfile: deploy/Dockerfile
       target: worker
     image: snell-worker
-    command: ["--coordinator", "coordinator:50051", "--threads", *worker-cpus, "--memory-budget", *worker-memory,
+    command: ["--coordinator", "coordinator:50051", "--threads", *worker-cpus, "--memory-budget", *worker-memory-budget,
               "--token-file", "/run/secrets/worker_token", "--grace-s", "20"]
     secrets: [worker_token]
     networks: [backend]
@@ -119,4 +121,4 @@ services:
     deploy:
       replicas: 2
       resources:
-        limits: {cpus: *worker-cpus, memory: *worker-memory}
+        limits: {cpus: *worker-cpus, memory: *worker-memory-limit}

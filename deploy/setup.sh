@@ -10,7 +10,7 @@ APT_PACKAGES=(
   libembree-dev libtbb-dev libopenimageio-dev openimageio-tools
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
   libgtest-dev nlohmann-json3-dev libassimp-dev libcli11-dev libnanoflann-dev libssl-dev
-  redis-server chromium python3-venv
+  redis-server chromium python3-venv iproute2
 )
 
 as_root() { if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi; }

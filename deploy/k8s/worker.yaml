@@ -1,11 +1,14 @@
 # Snell render workers: scale with `kubectl scale deployment/snell-worker --replicas=N`.
 # Image: docker build -f deploy/Dockerfile --target worker -t snell-worker .
 # Secret (deploy/secrets.sh makes it): snell-worker (token: the worker token).
-# The container's limits are the one source of its size: the render threads
-# are its CPU limit and --memory-budget (what the worker's scene, mesh and
-# photon-map caches are sized from) is its memory limit, both passed in by the
-# downward API. Requests equal limits, so the pod is Guaranteed and is not the
-# first to go under memory pressure.
+# Its size: the render threads are its CPU limit (passed in by the downward
+# API), and --memory-budget, what its scene, mesh and photon-map caches may
+# hold, is half its memory limit: the other half is for rendering (scene
+# builds, photon tracing, gRPC messages). That is the worker's own default
+# share of a container's limit, written out so the coordinator's admission of
+# photon-map jobs and this limit visibly agree (tests/deploy/ checks the two).
+# Requests equal limits, so the pod is Guaranteed and is not the first to go
+# under memory pressure.
 # Validated offline by tests/deploy/; not run on a cluster here (no container
 # engine on the machines this was written on).
 # Workers outside the cluster can join through a published gRPC port, with TLS
@@ -36,15 +39,13 @@ spec:
               valueFrom: {secretKeyRef: {name: snell-worker, key: token}}
             - name: WORKER_CPUS
               valueFrom: {resourceFieldRef: {containerName: worker, resource: limits.cpu}}
-            - name: WORKER_MEMORY_BYTES
-              valueFrom: {resourceFieldRef: {containerName: worker, resource: limits.memory}}
           args:
             - --coordinator
             - snell-grpc:50051
             - --threads
             - $(WORKER_CPUS)
             - --memory-budget
-            - $(WORKER_MEMORY_BYTES)
+            - 2Gi  # half of limits.memory
             - --grace-s
             - "20"
           resources:

@@ -329,16 +329,30 @@ def test_every_container_has_cpu_and_memory_limits():
         assert {"cpus", "memory"} <= set(s["deploy"]["resources"]["limits"]), name
 
 
-def test_a_workers_threads_and_memory_budget_are_its_limits():
+# A worker's caches may hold this share of its container's memory limit; the rest
+# is for rendering. The worker's own default (service/worker: kDefaultBudgetShare).
+BUDGET_SHARE = 0.5
+# snell-worker's byte counts: binary K/M/G/T, optionally followed by i and/or B.
+WORKER_UNITS = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}
+
+
+def worker_bytes(text: str) -> int:
+    number, unit = re.fullmatch(r"(\d+)([KMGTkmgt]?)i?B?", text).groups()
+    return int(number) * WORKER_UNITS[unit.lower()]
+
+
+def test_a_workers_threads_and_memory_budget_follow_its_limits():
     worker = pod_spec(find(k8s(), "Deployment", "snell-worker"))["containers"][0]
     args, env = worker["args"], env_of(worker)
-    for flag, resource in (("--threads", "limits.cpu"), ("--memory-budget", "limits.memory")):
-        var = re.fullmatch(r"\$\((\w+)\)", args[args.index(flag) + 1]).group(1)
-        assert env[var]["valueFrom"]["resourceFieldRef"] == {"containerName": worker["name"], "resource": resource}
+    var = re.fullmatch(r"\$\((\w+)\)", args[args.index("--threads") + 1]).group(1)
+    assert env[var]["valueFrom"]["resourceFieldRef"] == {"containerName": worker["name"], "resource": "limits.cpu"}
+    limit = quantity(worker["resources"]["limits"]["memory"], K8S_UNITS)
+    assert worker_bytes(args[args.index("--memory-budget") + 1]) == BUDGET_SHARE * limit
     assert worker["resources"]["requests"] == worker["resources"]["limits"]  # Guaranteed: evicted last
     service = compose()["services"]["worker"]
     command, limits = service["command"], service["deploy"]["resources"]["limits"]
-    assert int(command[command.index("--memory-budget") + 1]) == quantity(limits["memory"], DOCKER_UNITS)
+    limit = quantity(limits["memory"], DOCKER_UNITS)
+    assert worker_bytes(command[command.index("--memory-budget") + 1]) == BUDGET_SHARE * limit
     assert command[command.index("--threads") + 1] == limits["cpus"]
 
 
@@ -383,7 +397,7 @@ def test_the_image_stages_the_manifests_name_exist_and_copy_what_is_there():
 
 
 # Packages deploy/setup.sh installs for tests and `make run` only, not to build the images.
-NOT_IN_IMAGES = {"openimageio-tools", "redis-server", "chromium", "python3-venv"}
+NOT_IN_IMAGES = {"openimageio-tools", "redis-server", "chromium", "python3-venv", "iproute2"}
 
 
 def test_the_build_image_installs_the_build_dependencies_setup_installs():
