@@ -125,14 +125,6 @@ class RedisServer:
         self.proc = Process(f"redis-{self.port}-{self.starts}", self.argv, self.log_dir, netns=self.netns)
         wait_until(self._pings, START_TIMEOUT_S, "redis-server")
 
-    def restart(self, kill: bool = False, down_s: float = 0.0) -> None:
-        """Stop (SIGTERM, or SIGKILL: no final fsync), stay down for down_s, and start
-        again on the same port and directory."""
-        self.proc.kill() if kill else self.proc.stop()
-        self.proc.log.close()
-        time.sleep(down_s)
-        self.start()
-
     def _pings(self) -> bool:
         if not self.proc.alive():
             raise RuntimeError(f"redis-server exited:\n{self.proc.log_text()}")
@@ -147,7 +139,11 @@ class RedisServer:
         import redis
         return redis.Redis.from_url(self.url)
 
-    def stop(self) -> None:
+    def stop(self, kill: bool = False) -> None:
+        """SIGTERM (Redis fsyncs its AOF and exits), or SIGKILL (no last fsync); start() again
+        comes back on the same port and directory."""
+        if kill:
+            self.proc.kill()
         self.proc.stop()
 
 

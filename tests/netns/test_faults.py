@@ -23,6 +23,7 @@ pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
 # 64x64 Cornell box at this many spp is about 6 s of one worker's work on a
 # shared 2-core machine: long enough to still run when a fault is healed.
 SPP = 192
+SEED = 11  # one seed, so the CLI renders one reference for every test
 REDIS_DOWN_S = 3.0  # longer than a lease timeout (2 s) and many heartbeats
 LATENCY_MS = 25  # one way: a 50 ms round trip, a worker in another region
 PROXY = __import__("pathlib").Path(__file__).with_name("latency_proxy.py")
@@ -49,7 +50,7 @@ def counter(cluster, name: str) -> float:
 def test_a_partitioned_worker_loses_its_lease_and_its_late_report_is_dropped(net, topo, references, capsys):
     cluster = net()
     w1, _ = cluster.add_worker("w1", cluster.a), cluster.add_worker("w2", cluster.b)
-    job = submit(cluster, job_body("cornell", pt(SPP), seed=11, tile_size=16))
+    job = submit(cluster, job_body("cornell", pt(SPP), seed=SEED, tile_size=16))
     wait_until(lambda: progress(cluster, job["id"]) >= 4, 60, "some progress")
     held = {e["message_id"] for e in freeze_holding_a_lease(cluster, w1)}
     topo.partition("w1")  # w1's packets are lost from now on; it renders on, unaware
@@ -63,7 +64,7 @@ def test_a_partitioned_worker_loses_its_lease_and_its_late_report_is_dropped(net
     wait_until(lambda: counter(cluster, "results_stale_dropped") > stale_before, 60, "w1's late report")
     done = cluster.wait_job(job["id"], 120)
     assert done["status"] == "done", done["error"]
-    figures = compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", SPP, seed=11))
+    figures = compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", SPP, seed=SEED))
     assert w1.proc.alive()
     with capsys.disabled():
         print(f"\n  partition of w1 holding {len(held)} lease(s): reclaimed, late report dropped; {figures}")
@@ -73,7 +74,7 @@ def test_killing_coordinator_a_moves_the_workers_to_b(net, references):
     cluster = net()
     workers = [cluster.add_worker(h, [cluster.a, cluster.b]) for h in ("w1", "w2")]
     require_failover(cluster, workers)
-    job = submit(cluster, job_body("cornell", pt(SPP), seed=12, tile_size=16))
+    job = submit(cluster, job_body("cornell", pt(SPP), seed=SEED, tile_size=16))
     wait_until(lambda: progress(cluster, job["id"]) >= 4, 60, "some progress")
     at_kill = tiles_done(cluster.a, cluster)
     assert running(cluster, job["id"]), "the job ended before A was killed"
@@ -81,7 +82,7 @@ def test_killing_coordinator_a_moves_the_workers_to_b(net, references):
     cluster.front = cluster.b
     done = cluster.wait_job(job["id"], 120)
     assert done["status"] == "done", done["error"]
-    compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", SPP, seed=12))
+    compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", SPP, seed=SEED))
     after = tiles_done(cluster.b, cluster)
     assert all(after[w.name] > at_kill.get(w.name, 0) for w in workers), (at_kill, after)  # both moved to B
     assert all(w.proc.alive() for w in workers)
@@ -115,16 +116,21 @@ def test_redis_restarted_with_aof_mid_render_loses_nothing(net, references, stop
     cluster = net()
     cluster.add_worker("w1", cluster.a)
     cluster.add_worker("w2", cluster.b)
-    job = submit(cluster, job_body("cornell", pt(SPP), seed=13, tile_size=16))
+    job = submit(cluster, job_body("cornell", pt(SPP), seed=SEED, tile_size=16))
     wait_until(lambda: progress(cluster, job["id"]) >= 4, 60, "some progress")
     time.sleep(1.2)  # the job's record is older than the fsync window, as an accepted job an hour old is
-    cluster.redis.restart(kill=stop == "sigkill", down_s=REDIS_DOWN_S)
+    cluster.redis.stop(kill=stop == "sigkill")
+    down_at = time.monotonic()
+    for c in cluster.coordinators:  # both coordinators say so, and stay up
+        assert httpx.get(f"{c.url}/healthz", timeout=30).status_code == 503
+    time.sleep(max(0.0, REDIS_DOWN_S - (time.monotonic() - down_at)))
+    cluster.redis.start()
     assert re.search(r"DB loaded from (append only file|disk)", cluster.redis.proc.log_text())
     assert cluster.job(job["id"])["status"] in ("queued", "running")
     done = cluster.wait_job(job["id"], 120)
     assert done["status"] == "done", done["error"]
-    compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", SPP, seed=13))
-    assert all(w.proc.alive() for w in cluster.workers)
+    compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", SPP, seed=SEED))
+    assert all(p.proc.alive() for p in cluster.workers + cluster.coordinators)
 
 
 def test_latency_on_a_worker_link_costs_round_trips_not_results(net, topo, log_dir, references, capsys):
