@@ -55,19 +55,38 @@ def test_a_partitioned_worker_loses_its_lease_and_its_late_report_is_dropped(net
     held = {e["message_id"] for e in freeze_holding_a_lease(cluster, w1)}
     topo.partition("w1")  # w1's packets are lost from now on; it renders on, unaware
     w1.proc.popen.send_signal(signal.SIGCONT)
+    tasks = task_ids(cluster, held)
     stale_before = counter(cluster, "results_stale_dropped")
     wait_until(lambda: counter(cluster, "tasks_reclaimed") >= 1 and not held_by(cluster, "w1") & held, 30,
                "w1's lease to be reclaimed")
     assert running(cluster, job["id"]), "the job ended before the heal: a late report could not double-count"
     topo.heal("w1")
-    # w1 kept its finished result and retries the report: it arrives, and is dropped as stale.
-    wait_until(lambda: counter(cluster, "results_stale_dropped") > stale_before, 60, "w1's late report")
+
+    # w1 kept its finished result and retries the report. Either the report arrives
+    # and the coordinator drops it as stale, or a heartbeat tells w1 first that the
+    # lease is lost and w1 drops it itself; either way it is not merged (the sample
+    # counts below would show it).
+    def dropped() -> str | None:
+        if counter(cluster, "results_stale_dropped") > stale_before:
+            return "by the coordinator, as stale"
+        log = w1.proc.log_text()
+        if any(re.search(rf"result of {re.escape(t)}\S* (dropped|refused|not delivered)", log) for t in tasks):
+            return "by w1, told its lease was lost"
+        return None
+    how = wait_until(dropped, 60, "w1's late report to be dropped")
     done = cluster.wait_job(job["id"], 120)
     assert done["status"] == "done", done["error"]
     figures = compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", SPP, seed=SEED))
     assert w1.proc.alive()
     with capsys.disabled():
-        print(f"\n  partition of w1 holding {len(held)} lease(s): reclaimed, late report dropped; {figures}")
+        print(f"\n  partition of w1 holding {len(held)} lease(s): reclaimed; late report dropped {how}; {figures}")
+
+
+def task_ids(cluster, entries: set) -> list[str]:
+    """The task ids (the start of their lease ids) of stream entries."""
+    r = cluster.redis.client()
+    fields = [{k.decode(): v.decode() for k, v in r.xrange(keys.TASKS, e, e)[0][1].items()} for e in entries]
+    return [keys.task_id(f["job"], f["render"], int(f["pass"]), int(f["tile"])) for f in fields]
 
 
 def test_killing_coordinator_a_moves_the_workers_to_b(net, references):
