@@ -12,8 +12,8 @@ import time
 import httpx
 import pytest
 from cluster import CLI_BIN, VENV_BIN, WORKER_BIN, Process, wait_until
-from conftest import REPORTS
 from image_compare import compare
+from netcluster import REPORTS
 from snell_service.queue import keys
 from test_end_to_end import freeze_holding_a_lease, job_body, progress, references, submit  # noqa: F401
 
