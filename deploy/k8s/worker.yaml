@@ -29,6 +29,8 @@ spec:
     spec:
       # On SIGTERM a worker finishes its tile or hands it back after --grace-s;
       # a worker killed anyway loses nothing: its lease is reclaimed.
+      # No probes: a worker serves nothing, and one that stops heartbeating
+      # loses its leases to others, so restarting it would add nothing.
       terminationGracePeriodSeconds: 30
       securityContext: {runAsNonRoot: true, runAsUser: 10001, runAsGroup: 10001}
       containers:
