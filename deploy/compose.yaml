@@ -43,7 +43,9 @@ services:
   redis:
     image: redis:7.0
     # The password is read from the secret by a shell, so it is in no file of
-    # this repository. docker-entrypoint.sh then drops to the redis user.
+    # this repository. docker-entrypoint.sh then drops to the redis user. It is
+    # the default user's password, not an ACL user's with the default user off:
+    # Redis 7 would drop the AOF's transactions on replay (deploy/k8s/redis.yaml).
     # maxmemory below the memory limit, with noeviction: a full Redis refuses
     # writes (the coordinator answers 503) rather than evicting jobs.
     entrypoint:

@@ -103,20 +103,30 @@ class Process:
 
 
 class RedisServer:
-    """redis-server on host:port. appendonly: AOF with appendfsync everysec, as
-    `make run` and the manifests run it; password: requirepass (AUTH)."""
+    """redis-server on a free port of 127.0.0.1 (or on `host`:`port`, inside network
+    namespace `netns`), in a directory of its own.
 
-    def __init__(self, log_dir: Path, appendonly: bool = False, password: str | None = None,
+    Options: `appendonly` (AOF, fsync every second unless `appendfsync` says
+    otherwise), `user`/`password` (an ACL user, and the default user off), or
+    `password` alone (requirepass: the default user's password, as the
+    manifests run Redis; with the default user off, Redis 7 drops every MULTI/EXEC
+    when it replays an AOF, see tests/deploy/). stop() and start() come back on
+    the same port with the same directory, so an AOF is read again."""
+
+    def __init__(self, log_dir: Path, appendonly: bool = False, appendfsync: str = "everysec",
+                 user: str | None = None, password: str | None = None,
                  host: str = "127.0.0.1", port: int | None = None, netns: str | None = None):
-        self.log_dir, self.host, self.netns, self.password = log_dir, host, netns, password
-        self.port = port or free_port()
+        self.port, self.log_dir, self.host, self.netns = port or free_port(), log_dir, host, netns
         self.dir = Path(tempfile.mkdtemp(prefix="redis-", dir=log_dir))
-        self.argv = ["redis-server", "--bind", host, "--port", str(self.port), "--dir", str(self.dir),
-                     "--save", "", "--protected-mode", "yes"]
-        self.argv += ["--appendonly", "yes", "--appendfsync", "everysec"] if appendonly else ["--appendonly", "no"]
-        self.argv += ["--requirepass", password] if password else []
-        auth = f":{password}@" if password else ""
-        self.url = f"redis://{auth}{host}:{self.port}/0"
+        self.argv = ["redis-server", "--bind", host, "--port", str(self.port), "--dir", str(self.dir), "--save", "",
+                     "--appendonly", "yes" if appendonly else "no", "--appendfsync", appendfsync,
+                     "--protected-mode", "yes"]
+        if user:
+            self.argv += ["--user", "default", "off", "--user", user, "on", f">{password}", "~*", "&*", "+@all"]
+        elif password:
+            self.argv += ["--requirepass", password]
+        creds = f"{user or ''}:{password}@" if password else ""
+        self.url = f"redis://{creds}{host}:{self.port}/0"
         self.starts = 0
         self.start()
 
@@ -129,15 +139,13 @@ class RedisServer:
         if not self.proc.alive():
             raise RuntimeError(f"redis-server exited:\n{self.proc.log_text()}")
         try:
-            with socket.create_connection((self.host, self.port), timeout=1) as s:
-                s.sendall((f"AUTH {self.password}\r\n" if self.password else "").encode() + b"PING\r\n")
-                return b"+PONG" in s.recv(64)
-        except OSError:
+            return bool(self.client().ping())
+        except Exception:  # not up yet, whatever the error
             return False
 
     def client(self):
         import redis
-        return redis.Redis.from_url(self.url)
+        return redis.Redis.from_url(self.url, socket_timeout=5)
 
     def stop(self, kill: bool = False) -> None:
         """SIGTERM (Redis fsyncs its AOF and exits), or SIGKILL (no last fsync); start() again
@@ -195,18 +203,17 @@ class Coordinator:
 
 
 class Worker:
-    """snell-worker leasing from one coordinator, or from a list of them in order
-    (`--coordinator A,B`), or from any `address` (e.g. a proxy's)."""
+    """snell-worker; `coordinator` may be a list of coordinators or addresses, tried in
+    order; `netns`: run inside that network namespace."""
 
-    def __init__(self, coordinator: "Coordinator | list[Coordinator] | None", log_dir: Path, threads: int = 1,
-                 name: str | None = None, extra: list[str] | None = None, token_file: Path | None = None,
-                 netns: str | None = None, address: str | None = None):
+    def __init__(self, coordinator: "Coordinator | list", log_dir: Path, threads: int = 1, name: str | None = None,
+                 extra: list[str] | None = None, token_file: Path | None = None, netns: str | None = None):
         if not WORKER_BIN.exists():
             raise FileNotFoundError(f"{WORKER_BIN} is not built (make build)")
         self.name = name or f"worker-{free_port()}"
-        coordinators = coordinator if isinstance(coordinator, list) else [coordinator] if coordinator else []
-        address = address or ",".join(c.grpc_address for c in coordinators)
-        argv = [str(WORKER_BIN), "--coordinator", address, "--threads", str(threads),
+        targets = coordinator if isinstance(coordinator, list) else [coordinator]
+        addresses = ",".join(t if isinstance(t, str) else t.grpc_address for t in targets)
+        argv = [str(WORKER_BIN), "--coordinator", addresses, "--threads", str(threads),
                 "--id", self.name] + (["--token-file", str(token_file)] if token_file else []) + (extra or [])
         self.proc = Process(self.name, argv, log_dir, netns=netns)
 
@@ -266,12 +273,9 @@ class Cluster:
         self.coordinators.append(Coordinator(self.redis.url, self.log_dir, **settings))
         return self.coordinators[-1]
 
-    def add_worker(self, coordinator: Coordinator | list[Coordinator] | None = None, threads: int = 1,
-                   **kw) -> Worker:
+    def add_worker(self, coordinator: "Coordinator | list | None" = None, threads: int = 1, **kw) -> Worker:
         kw.setdefault("token_file", self.log_dir / "worker.token")
-        if coordinator is None and "address" not in kw:
-            coordinator = self.coordinator
-        self.workers.append(Worker(coordinator, self.log_dir, threads, **kw))
+        self.workers.append(Worker(coordinator or self.coordinator, self.log_dir, threads, **kw))
         return self.workers[-1]
 
     def stop(self) -> None:

@@ -6,6 +6,10 @@
 # committed in that second is rendered again (its lease is still pending after
 # the restart and is reclaimed); a job accepted in that second may be gone.
 # The password comes from the Secret snell-redis (deploy/secrets.sh makes it).
+# It is the default user's (requirepass), not an ACL user's with the default
+# user turned off: Redis 7 replays the AOF's transactions as the default user
+# and silently drops those it may not run (redis/redis#14541), and every tile
+# commit is a transaction (tests/deploy/ shows both).
 # Validated offline against the Kubernetes schemas by tests/deploy/; not run on
 # a cluster here (no container engine on the machines this was written on).
 apiVersion: v1

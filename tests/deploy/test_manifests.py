@@ -200,32 +200,72 @@ def test_redis_refuses_writes_when_full_rather_than_be_killed_or_evict_jobs():
 
 
 @pytest.mark.parametrize("manifest", ["compose", "k8s"])
-def test_redis_runs_with_the_manifests_options(manifest, tmp_path):
+def test_redis_runs_with_the_manifests_options_and_replays_transactions(manifest, tmp_path):
     """The options as the manifest gives them, to this machine's redis-server (Debian's 7.0,
-    the image's major version), on loopback: it starts, wants the password, keeps an AOF."""
+    the image's major version), on loopback: it starts, wants the password, keeps an AOF, and
+    a MULTI/EXEC (every tile commit is one) is there after a restart. That last part is why
+    the manifests give the default user a password rather than turning it off for an ACL
+    user: Redis 7 replays an AOF's transactions as the default user and silently drops those
+    it may not run (redis/redis#14541), which here lost every committed tile of a job."""
     argv = compose_redis_argv() if manifest == "compose" else ["redis-server"] + k8s_redis()[1]["args"][1:]
     argv = argv[argv.index("redis-server"):]
     password = "manifest-test-password"
     argv = [a.replace("$(cat /run/secrets/redis_password)", password).replace("$(REDIS_PASSWORD)", password)
             .replace("/data", str(tmp_path)) for a in argv]
     port = free_port()
-    proc = Process(f"redis-{manifest}", argv + ["--bind", "127.0.0.1", "--port", str(port)], tmp_path)
+    argv += ["--bind", "127.0.0.1", "--port", str(port)]
+    proc = start_redis(argv, tmp_path, f"redis-{manifest}")
     try:
-        wait_until(lambda: "Ready to accept connections" in proc.log_text() or not proc.alive(), 30,
-                   "redis-server with the manifest's options")
-        assert proc.alive(), proc.log_text()
-        client = redis.Redis(port=port, password=password)
         with socket.create_connection(("127.0.0.1", port), timeout=5) as s:  # redis-py would retry for seconds
             s.sendall(b"PING\r\n")
             assert s.recv(64).startswith(b"-NOAUTH")
+        client = redis.Redis(port=port, password=password)
         config = {k: v for k, v in client.config_get("*").items()
                   if k in ("appendonly", "appendfsync", "maxmemory-policy", "dir")}
         assert config == {"appendonly": "yes", "appendfsync": "everysec", "maxmemory-policy": "noeviction",
                           "dir": str(tmp_path)}
-        client.set("k", "v")
-        wait_until(lambda: any(tmp_path.glob("appendonlydir/*.incr.aof")), 10, "the AOF")
+        with client.pipeline(transaction=True) as pipe:
+            pipe.set("plain", "1")
+            pipe.hset("tile", mapping={"sum": "1.5", "samples": "4"})
+            pipe.execute()
+        proc.stop()  # SIGTERM: Redis fsyncs the AOF
+        proc = start_redis(argv, tmp_path, f"redis-{manifest}-again")
+        assert client.hgetall("tile") == {b"sum": b"1.5", b"samples": b"4"}, proc.log_text()
     finally:
         proc.stop()
+
+
+def test_why_the_default_user_keeps_a_password_an_acl_user_with_default_off_loses_transactions(tmp_path):
+    """The control of the test above: the same transaction, with the default user turned
+    off for an ACL user, is gone after the AOF is replayed (Redis 7, redis/redis#14541),
+    while a lone write outside a transaction survives."""
+    version = subprocess.run(["redis-server", "--version"], capture_output=True, text=True).stdout
+    if not re.search(r"v=7\.", version):
+        pytest.skip(f"the replay of transactions was seen on Redis 7; this is {version.strip()}")
+    port = free_port()
+    argv = ["redis-server", "--appendonly", "yes", "--save", "", "--dir", str(tmp_path), "--bind", "127.0.0.1",
+            "--port", str(port), "--user", "default", "off", "--user", "snell", "on", ">pw", "~*", "&*", "+@all"]
+    proc = start_redis(argv, tmp_path, "redis-acl")
+    try:
+        client = redis.Redis(port=port, username="snell", password="pw")
+        client.set("alone", "1")
+        with client.pipeline(transaction=True) as pipe:
+            pipe.set("plain", "1")
+            pipe.hset("tile", mapping={"sum": "1.5", "samples": "4"})
+            pipe.execute()
+        proc.stop()
+        proc = start_redis(argv, tmp_path, "redis-acl-again")
+        assert client.get("alone") == b"1" and client.hgetall("tile") == {}
+        assert "NOPERM" in proc.log_text()
+    finally:
+        proc.stop()
+
+
+def start_redis(argv: list[str], log_dir: Path, name: str) -> Process:
+    proc = Process(name, argv, log_dir)
+    wait_until(lambda: "Ready to accept connections" in proc.log_text() or not proc.alive(), 30, name)
+    assert proc.alive(), proc.log_text()
+    return proc
 
 
 # --- what is published -----------------------------------------------------------

@@ -166,7 +166,7 @@ def test_latency_on_a_worker_link_costs_round_trips_not_results(net, topo, log_d
                     log_dir, netns=topo.ns("w1"))
     try:
         wait_until(lambda: "proxy" in proxy.log_text(), 30, "the proxy to listen")
-        cluster.add_worker("w1", address="127.0.0.1:7000", name="w1-slow")
+        cluster.add_worker("w1", ["127.0.0.1:7000"], name="w1-slow")
         t_slow, job_id = timed_job(cluster, body, with_id=True)
     finally:
         proxy.stop()
