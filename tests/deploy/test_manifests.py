@@ -407,9 +407,8 @@ def test_coordinator_environment_names_are_settings():
     assert used and used <= fields, used - fields
 
 
+@pytest.mark.needs_built(WORKER_BIN)
 def test_worker_flags_in_the_manifests_exist():
-    if not WORKER_BIN.exists():
-        pytest.skip("snell-worker is not built (make build)")
     help_text = subprocess.run([str(WORKER_BIN), "--help"], capture_output=True, text=True, timeout=10).stdout
     worker = pod_spec(find(k8s(), "Deployment", "snell-worker"))["containers"][0]
     flags = {a for a in worker["args"] + compose()["services"]["worker"]["command"] if a.startswith("--")}

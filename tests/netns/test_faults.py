@@ -17,8 +17,7 @@ from netcluster import REPORTS
 from snell_service.queue import keys
 from test_end_to_end import freeze_holding_a_lease, job_body, progress, references, submit  # noqa: F401
 
-pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
-                                reason="snell-worker and snell are not built (make build)")
+pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
 
 # 64x64 Cornell box at this many spp is about 6 s of one worker's work on a
 # shared 2-core machine: long enough to still run when a fault is healed.
