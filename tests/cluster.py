@@ -1,6 +1,7 @@
 """Real processes for service tests: a redis-server in a temp dir, coordinators and
-snell-worker processes, all on 127.0.0.1 and free ports. Every process is
-started here and stopped by its own PID, never by name."""
+snell-worker processes, all on 127.0.0.1 and free ports (or, given `netns` and
+`host`, inside a network namespace on that host's address: tests/netns/). Every
+process is started here and stopped by its own PID, never by name."""
 import atexit
 import functools
 import http.server
@@ -87,12 +88,14 @@ class Process:
     Each runs in a session of its own, so a Ctrl-C of pytest reaches only pytest,
     which then stops its processes one by one."""
 
-    def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict | None = None):
+    def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict | None = None, netns: str | None = None):
         self.name, self.argv = name, argv
         self.log_path = log_dir / f"{name}.log"
         self.log = open(self.log_path, "ab")
-        self.popen = subprocess.Popen(argv, stdout=self.log, stderr=subprocess.STDOUT, env=env or child_env(),
-                                      start_new_session=True)
+        # `ip netns exec` execs the command in place, so the PID is the process's own.
+        prefix = ["ip", "netns", "exec", netns] if netns else []
+        self.popen = subprocess.Popen(prefix + argv, stdout=self.log, stderr=subprocess.STDOUT,
+                                      env=env or child_env(), start_new_session=True)
         self.pid = self.popen.pid
         STARTED.append(self)
 
@@ -120,18 +123,23 @@ class Process:
 
 
 class RedisServer:
-    """redis-server on a free port of 127.0.0.1, in a directory of its own.
+    """redis-server on a free port of 127.0.0.1 (or on `host`:`port`, inside network
+    namespace `netns`), in a directory of its own.
 
     Options: `appendonly` (AOF, fsync every second unless `appendfsync` says
-    otherwise), `user`/`password` (an ACL user, and the default user off), `tls`
-    (cert, key, CA files: the port speaks only TLS). restart() comes back on the
+    otherwise), `user`/`password` (an ACL user, and the default user off), or
+    `password` alone (requirepass: the default user's password, as the
+    manifests run Redis; with the default user off, Redis 7 drops every MULTI/EXEC
+    when it replays an AOF, see tests/deploy/), `tls` (cert, key, CA files: the
+    port speaks only TLS). stop() and start() (or restart()) come back on the
     same port with the same directory, so an AOF is read again."""
 
     def __init__(self, log_dir: Path, appendonly: bool = False, appendfsync: str = "everysec",
-                 user: str | None = None, password: str | None = None, tls: tuple[Path, Path, Path] | None = None):
-        self.port, self.log_dir = free_port(), log_dir
+                 user: str | None = None, password: str | None = None, tls: tuple[Path, Path, Path] | None = None,
+                 host: str = "127.0.0.1", port: int | None = None, netns: str | None = None):
+        self.port, self.log_dir, self.host, self.netns = port or free_port(), log_dir, host, netns
         self.dir = Path(tempfile.mkdtemp(prefix="redis-", dir=log_dir))
-        self.argv = ["redis-server", "--bind", "127.0.0.1", "--dir", str(self.dir), "--save", "",
+        self.argv = ["redis-server", "--bind", host, "--dir", str(self.dir), "--save", "",
                      "--appendonly", "yes" if appendonly else "no", "--appendfsync", appendfsync,
                      "--protected-mode", "yes"]
         self.argv += ["--port", "0", "--tls-port", str(self.port), "--tls-cert-file", str(tls[0]),
@@ -139,15 +147,17 @@ class RedisServer:
                       "--tls-auth-clients", "no"] if tls else ["--port", str(self.port)]
         if user:
             self.argv += ["--user", "default", "off", "--user", user, "on", f">{password}", "~*", "&*", "+@all"]
+        elif password:
+            self.argv += ["--requirepass", password]
         self.tls = tls
-        creds = f"{user}:{password}@" if user else ""
-        self.url = f"{'rediss' if tls else 'redis'}://{creds}127.0.0.1:{self.port}/0"
+        creds = f"{user or ''}:{password}@" if password else ""
+        self.url = f"{'rediss' if tls else 'redis'}://{creds}{host}:{self.port}/0"
         self.starts = 0
         self.start()
 
     def start(self) -> None:
         self.starts += 1
-        self.proc = Process(f"redis-{self.port}-{self.starts}", self.argv, self.log_dir)
+        self.proc = Process(f"redis-{self.port}-{self.starts}", self.argv, self.log_dir, netns=self.netns)
         wait_until(self._pings, START_TIMEOUT_S, "redis-server")
 
     def restart(self) -> None:
@@ -167,17 +177,24 @@ class RedisServer:
         return redis.Redis.from_url(self.url, **({"ssl_ca_certs": str(self.tls[2])} if self.tls else {}),
                                     socket_timeout=5)
 
-    def stop(self) -> None:
+    def stop(self, kill: bool = False) -> None:
+        """SIGTERM (Redis fsyncs its AOF and exits), or SIGKILL (no last fsync); start() again
+        comes back on the same port and directory."""
+        if kill:
+            self.proc.kill()
         self.proc.stop()
 
 
 class Coordinator:
     """snell-coordinator on fixed ports, so a restart comes back where workers look."""
 
-    def __init__(self, redis_url: str, log_dir: Path, http_ca: Path | None = None, **settings):
-        self.redis_url, self.log_dir = redis_url, log_dir
-        self.http_port, self.grpc_port = free_port(), free_port()
+    def __init__(self, redis_url: str, log_dir: Path, http_ca: Path | None = None, host: str = "127.0.0.1",
+                 netns: str | None = None, http_port: int | None = None, grpc_port: int | None = None, **settings):
+        self.redis_url, self.log_dir, self.host, self.netns = redis_url, log_dir, host, netns
+        self.http_port, self.grpc_port = http_port or free_port(), grpc_port or free_port()
         self.settings = {"lease_timeout_s": 2.0, "heartbeat_ms": 300, "log_level": "warning", **settings}
+        if host != "127.0.0.1":
+            self.settings.update(http_host=host, grpc_host=host)
         self.verify = ssl.create_default_context(cafile=str(http_ca)) if http_ca else True  # for https
         self.starts = 0
         self.start()
@@ -185,11 +202,11 @@ class Coordinator:
     @property
     def url(self) -> str:
         scheme = "https" if self.settings.get("tls_cert_file") else "http"
-        return f"{scheme}://127.0.0.1:{self.http_port}"
+        return f"{scheme}://{self.host}:{self.http_port}"
 
     @property
     def grpc_address(self) -> str:
-        return f"127.0.0.1:{self.grpc_port}"
+        return f"{self.host}:{self.grpc_port}"
 
     def start(self) -> None:
         argv = [str(VENV_BIN / "snell-coordinator"), "--redis-url", self.redis_url,
@@ -203,7 +220,8 @@ class Coordinator:
             for item in value if isinstance(value, list) else [value]:
                 argv += [f"--{name.replace('_', '-')}", str(item)]
         self.starts += 1
-        self.proc = Process(f"coordinator-{self.http_port}-{self.starts}", argv, self.log_dir)
+        self.proc = Process(f"coordinator-{self.host}-{self.http_port}-{self.starts}", argv, self.log_dir,
+                            netns=self.netns)
         wait_until(self._healthy, START_TIMEOUT_S, f"coordinator on {self.http_port}")
 
     def _healthy(self) -> bool:
@@ -223,14 +241,19 @@ class Coordinator:
 
 
 class Worker:
-    def __init__(self, coordinator: Coordinator, log_dir: Path, threads: int = 1, name: str | None = None,
-                 extra: list[str] | None = None, token_file: Path | None = None):
+    """snell-worker; `coordinator` may be a list of coordinators or addresses, tried in
+    order; `netns`: run inside that network namespace."""
+
+    def __init__(self, coordinator: "Coordinator | list", log_dir: Path, threads: int = 1, name: str | None = None,
+                 extra: list[str] | None = None, token_file: Path | None = None, netns: str | None = None):
         if not WORKER_BIN.exists():
             raise FileNotFoundError(f"{WORKER_BIN} is not built (make build)")
         self.name = name or f"worker-{free_port()}"
-        argv = [str(WORKER_BIN), "--coordinator", coordinator.grpc_address, "--threads", str(threads),
+        targets = coordinator if isinstance(coordinator, list) else [coordinator]
+        addresses = ",".join(t if isinstance(t, str) else t.grpc_address for t in targets)
+        argv = [str(WORKER_BIN), "--coordinator", addresses, "--threads", str(threads),
                 "--id", self.name] + (["--token-file", str(token_file)] if token_file else []) + (extra or [])
-        self.proc = Process(self.name, argv, log_dir)
+        self.proc = Process(self.name, argv, log_dir, netns=netns)
 
     def stop(self, timeout: float = 10.0) -> int | None:
         return self.proc.stop(timeout)
@@ -289,7 +312,7 @@ class Cluster:
         self.coordinators.append(Coordinator(self.redis.url, self.log_dir, **settings))
         return self.coordinators[-1]
 
-    def add_worker(self, coordinator: Coordinator | None = None, threads: int = 1, **kw) -> Worker:
+    def add_worker(self, coordinator: "Coordinator | list | None" = None, threads: int = 1, **kw) -> Worker:
         kw.setdefault("token_file", self.log_dir / "worker.token")
         self.workers.append(Worker(coordinator or self.coordinator, self.log_dir, threads, **kw))
         return self.workers[-1]
