@@ -5,7 +5,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 PYTEST := .venv/bin/python -m pytest
 
-.PHONY: all setup build test test-cpp test-py run bench clean
+.PHONY: all setup build test test-cpp test-py run bench fuzz clean
 
 all: build
 
@@ -23,14 +23,21 @@ test: build
 test-cpp:
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
 
+# Under make test every binary is built, so a test that needs a missing one
+# fails instead of skipping (tests/conftest.py, needs_built).
 test-py:
-	$(PYTEST) tests -q
+	SNELL_REQUIRE_BUILT=1 BUILD=$(BUILD) $(PYTEST) tests -q
 
 run: build
 	@deploy/run.sh
 
 bench: build
 	@tests/bench/run.sh
+
+# Long fuzzing runs (make test runs each fuzzer briefly). FUZZ_S: seconds per fuzzer.
+FUZZ_S ?= 600
+fuzz: build
+	SNELL_HTTP_FUZZ_S=$(FUZZ_S) $(PYTEST) tests/service/test_http_fuzz.py -q -s
 
 clean:
 	rm -rf $(BUILD)

@@ -1,15 +1,20 @@
 """Real processes for service tests: a redis-server in a temp dir, coordinators and
-snell-worker processes, all on 127.0.0.1 and free ports. Every process is
-started here and stopped by its own PID, never by name."""
+snell-worker processes, all on 127.0.0.1 and free ports (or, given `netns` and
+`host`, inside a network namespace on that host's address: tests/netns/). Every
+process is started here and stopped by its own PID, never by name."""
 import atexit
+import functools
+import http.server
 import json
 import os
 import signal
 import socket
+import ssl
 import subprocess
 import tempfile
+import threading
 import time
-from contextlib import closing
+from contextlib import closing, contextmanager
 from pathlib import Path
 
 import httpx
@@ -30,6 +35,22 @@ def free_port() -> int:
     with closing(socket.socket(socket.AF_INET, socket.SOCK_STREAM)) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+@contextmanager
+def serve_directory(directory: Path):
+    """A static web server for `directory` on a free port of 127.0.0.1 (a site of
+    another origin than the coordinator's); yields its base URL."""
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(directory))
+    handler.log_message = lambda *a, **k: None
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{server.server_address[1]}"
+    finally:
+        server.shutdown()
+        server.server_close()
 
 
 def child_env(**extra: str) -> dict:
@@ -67,12 +88,14 @@ class Process:
     Each runs in a session of its own, so a Ctrl-C of pytest reaches only pytest,
     which then stops its processes one by one."""
 
-    def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict | None = None):
+    def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict | None = None, netns: str | None = None):
         self.name, self.argv = name, argv
         self.log_path = log_dir / f"{name}.log"
         self.log = open(self.log_path, "ab")
-        self.popen = subprocess.Popen(argv, stdout=self.log, stderr=subprocess.STDOUT, env=env or child_env(),
-                                      start_new_session=True)
+        # `ip netns exec` execs the command in place, so the PID is the process's own.
+        prefix = ["ip", "netns", "exec", netns] if netns else []
+        self.popen = subprocess.Popen(prefix + argv, stdout=self.log, stderr=subprocess.STDOUT,
+                                      env=env or child_env(), start_new_session=True)
         self.pid = self.popen.pid
         STARTED.append(self)
 
@@ -100,63 +123,112 @@ class Process:
 
 
 class RedisServer:
-    def __init__(self, log_dir: Path):
-        self.port = free_port()
+    """redis-server on a free port of 127.0.0.1 (or on `host`:`port`, inside network
+    namespace `netns`), in a directory of its own.
+
+    Options: `appendonly` (AOF, fsync every second unless `appendfsync` says
+    otherwise), `user`/`password` (an ACL user, and the default user off), or
+    `password` alone (requirepass: the default user's password, as the
+    manifests run Redis; with the default user off, Redis 7 drops every MULTI/EXEC
+    when it replays an AOF, see tests/deploy/), `tls` (cert, key, CA files: the
+    port speaks only TLS). stop() and start() (or restart()) come back on the
+    same port with the same directory, so an AOF is read again."""
+
+    def __init__(self, log_dir: Path, appendonly: bool = False, appendfsync: str = "everysec",
+                 user: str | None = None, password: str | None = None, tls: tuple[Path, Path, Path] | None = None,
+                 host: str = "127.0.0.1", port: int | None = None, netns: str | None = None):
+        self.port, self.log_dir, self.host, self.netns = port or free_port(), log_dir, host, netns
         self.dir = Path(tempfile.mkdtemp(prefix="redis-", dir=log_dir))
-        self.proc = Process(f"redis-{self.port}", [
-            "redis-server", "--bind", "127.0.0.1", "--port", str(self.port), "--dir", str(self.dir),
-            "--save", "", "--appendonly", "no", "--protected-mode", "yes"], log_dir)
-        self.url = f"redis://127.0.0.1:{self.port}/0"
+        self.argv = ["redis-server", "--bind", host, "--dir", str(self.dir), "--save", "",
+                     "--appendonly", "yes" if appendonly else "no", "--appendfsync", appendfsync,
+                     "--protected-mode", "yes"]
+        self.argv += ["--port", "0", "--tls-port", str(self.port), "--tls-cert-file", str(tls[0]),
+                      "--tls-key-file", str(tls[1]), "--tls-ca-cert-file", str(tls[2]),
+                      "--tls-auth-clients", "no"] if tls else ["--port", str(self.port)]
+        if user:
+            self.argv += ["--user", "default", "off", "--user", user, "on", f">{password}", "~*", "&*", "+@all"]
+        elif password:
+            self.argv += ["--requirepass", password]
+        self.tls = tls
+        creds = f"{user or ''}:{password}@" if password else ""
+        self.url = f"{'rediss' if tls else 'redis'}://{creds}{host}:{self.port}/0"
+        self.starts = 0
+        self.start()
+
+    def start(self) -> None:
+        self.starts += 1
+        self.proc = Process(f"redis-{self.port}-{self.starts}", self.argv, self.log_dir, netns=self.netns)
         wait_until(self._pings, START_TIMEOUT_S, "redis-server")
 
+    def restart(self) -> None:
+        self.proc.stop()
+        self.start()
+
     def _pings(self) -> bool:
+        if not self.proc.alive():
+            raise RuntimeError(f"redis-server exited:\n{self.proc.log_text()}")
         try:
-            with socket.create_connection(("127.0.0.1", self.port), timeout=1) as s:
-                s.sendall(b"PING\r\n")
-                return s.recv(16).startswith(b"+PONG")
-        except OSError:
+            return bool(self.client().ping())
+        except Exception:  # not up yet, whatever the error
             return False
 
     def client(self):
         import redis
-        return redis.Redis.from_url(self.url)
+        return redis.Redis.from_url(self.url, **({"ssl_ca_certs": str(self.tls[2])} if self.tls else {}),
+                                    socket_timeout=5)
 
-    def stop(self) -> None:
+    def stop(self, kill: bool = False) -> None:
+        """SIGTERM (Redis fsyncs its AOF and exits), or SIGKILL (no last fsync); start() again
+        comes back on the same port and directory."""
+        if kill:
+            self.proc.kill()
         self.proc.stop()
 
 
 class Coordinator:
     """snell-coordinator on fixed ports, so a restart comes back where workers look."""
 
-    def __init__(self, redis_url: str, log_dir: Path, **settings):
-        self.redis_url, self.log_dir = redis_url, log_dir
-        self.http_port, self.grpc_port = free_port(), free_port()
+    def __init__(self, redis_url: str, log_dir: Path, http_ca: Path | None = None, host: str = "127.0.0.1",
+                 netns: str | None = None, http_port: int | None = None, grpc_port: int | None = None, **settings):
+        self.redis_url, self.log_dir, self.host, self.netns = redis_url, log_dir, host, netns
+        self.http_port, self.grpc_port = http_port or free_port(), grpc_port or free_port()
         self.settings = {"lease_timeout_s": 2.0, "heartbeat_ms": 300, "log_level": "warning", **settings}
+        if host != "127.0.0.1":
+            self.settings.update(http_host=host, grpc_host=host)
+        self.verify = ssl.create_default_context(cafile=str(http_ca)) if http_ca else True  # for https
         self.starts = 0
         self.start()
 
     @property
     def url(self) -> str:
-        return f"http://127.0.0.1:{self.http_port}"
+        scheme = "https" if self.settings.get("tls_cert_file") else "http"
+        return f"{scheme}://{self.host}:{self.http_port}"
 
     @property
     def grpc_address(self) -> str:
-        return f"127.0.0.1:{self.grpc_port}"
+        return f"{self.host}:{self.grpc_port}"
 
     def start(self) -> None:
         argv = [str(VENV_BIN / "snell-coordinator"), "--redis-url", self.redis_url,
                 "--http-port", str(self.http_port), "--grpc-port", str(self.grpc_port)]
         for name, value in self.settings.items():
-            argv += [f"--{name.replace('_', '-')}", str(value)]
+            if value is None:  # None: the coordinator's default (e.g. tokens_file=None for no tokens)
+                continue
+            if isinstance(value, bool):
+                argv.append(f"--{'' if value else 'no-'}{name.replace('_', '-')}")
+                continue
+            for item in value if isinstance(value, list) else [value]:
+                argv += [f"--{name.replace('_', '-')}", str(item)]
         self.starts += 1
-        self.proc = Process(f"coordinator-{self.http_port}-{self.starts}", argv, self.log_dir)
+        self.proc = Process(f"coordinator-{self.host}-{self.http_port}-{self.starts}", argv, self.log_dir,
+                            netns=self.netns)
         wait_until(self._healthy, START_TIMEOUT_S, f"coordinator on {self.http_port}")
 
     def _healthy(self) -> bool:
         if not self.proc.alive():
             raise RuntimeError(f"coordinator exited:\n{self.proc.log_text()}")
         try:
-            return httpx.get(f"{self.url}/healthz", timeout=1).status_code == 200
+            return httpx.get(f"{self.url}/healthz", timeout=1, verify=self.verify).status_code == 200
         except httpx.HTTPError:
             return False
 
@@ -169,14 +241,19 @@ class Coordinator:
 
 
 class Worker:
-    def __init__(self, coordinator: Coordinator, log_dir: Path, threads: int = 1, name: str | None = None,
-                 extra: list[str] | None = None, token_file: Path | None = None):
+    """snell-worker; `coordinator` may be a list of coordinators or addresses, tried in
+    order; `netns`: run inside that network namespace."""
+
+    def __init__(self, coordinator: "Coordinator | list", log_dir: Path, threads: int = 1, name: str | None = None,
+                 extra: list[str] | None = None, token_file: Path | None = None, netns: str | None = None):
         if not WORKER_BIN.exists():
             raise FileNotFoundError(f"{WORKER_BIN} is not built (make build)")
         self.name = name or f"worker-{free_port()}"
-        argv = [str(WORKER_BIN), "--coordinator", coordinator.grpc_address, "--threads", str(threads),
+        targets = coordinator if isinstance(coordinator, list) else [coordinator]
+        addresses = ",".join(t if isinstance(t, str) else t.grpc_address for t in targets)
+        argv = [str(WORKER_BIN), "--coordinator", addresses, "--threads", str(threads),
                 "--id", self.name] + (["--token-file", str(token_file)] if token_file else []) + (extra or [])
-        self.proc = Process(self.name, argv, log_dir)
+        self.proc = Process(self.name, argv, log_dir, netns=netns)
 
     def stop(self, timeout: float = 10.0) -> int | None:
         return self.proc.stop(timeout)
@@ -206,11 +283,12 @@ class Cluster:
     Every cluster has tokens for the PRINCIPALS: HTTP helpers act as `alice`
     (a user) unless told otherwise, workers present the worker token."""
 
-    def __init__(self, log_dir: Path, coordinators: int = 1, workers: int = 0, threads: int = 1, **settings):
+    def __init__(self, log_dir: Path, coordinators: int = 1, workers: int = 0, threads: int = 1,
+                 redis: dict | None = None, **settings):
         self.log_dir = log_dir
         self.tokens_file, self.tokens = make_tokens(log_dir)
         settings.setdefault("tokens_file", self.tokens_file)
-        self.redis = RedisServer(log_dir)
+        self.redis = RedisServer(log_dir, **(redis or {}))  # redis: RedisServer options
         self.coordinators: list[Coordinator] = []
         self.workers: list[Worker] = []
         try:
@@ -234,7 +312,7 @@ class Cluster:
         self.coordinators.append(Coordinator(self.redis.url, self.log_dir, **settings))
         return self.coordinators[-1]
 
-    def add_worker(self, coordinator: Coordinator | None = None, threads: int = 1, **kw) -> Worker:
+    def add_worker(self, coordinator: "Coordinator | list | None" = None, threads: int = 1, **kw) -> Worker:
         kw.setdefault("token_file", self.log_dir / "worker.token")
         self.workers.append(Worker(coordinator or self.coordinator, self.log_dir, threads, **kw))
         return self.workers[-1]
@@ -268,7 +346,7 @@ class Cluster:
         return httpx.post(url, json=job, timeout=30, headers=self.headers(who))
 
     def job(self, job_id: str, url: str | None = None, who: str = "alice") -> dict:
-        r = httpx.get(f"{url or self.url}/api/v1/jobs/{job_id}", timeout=10, headers=self.headers(who))
+        r = httpx.get(f"{url or self.url}/api/v1/jobs/{job_id}", timeout=30, headers=self.headers(who))
         r.raise_for_status()
         return r.json()
 
