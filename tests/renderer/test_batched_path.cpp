@@ -15,7 +15,35 @@
 namespace snell::test {
 namespace {
 
-const std::vector<std::string> kExamples = {"cornell", "underwater", "underwater_reverse", "glass"};
+const std::vector<std::string> kExamples = {"cornell", "underwater", "underwater_reverse", "glass", "metals", "lights"};
+
+// Besides the example scenes: metals under one quad light (the glossy and
+// specular kernels), and every light type at once (the scalar shading path,
+// the environment, a point light, light selection).
+const char* kMetals = R"({
+  "camera": {"position": [0, 1.4, 4], "look_at": [0, 0.5, 0], "fov_deg": 45, "width": 48, "height": 36},
+  "shapes": [
+    {"quad": {"corner": [-3, 0, 3], "edge_u": [6, 0, 0], "edge_v": [0, 0, -6]},
+     "material": {"diffuse": {"reflectance": [0.6, 0.6, 0.6]}}},
+    {"sphere": {"center": [-0.6, 0.5, 0], "radius": 0.5}, "material": {"rough_conductor": {"roughness": 0.3}}},
+    {"sphere": {"center": [0.7, 0.4, 0.4], "radius": 0.4}, "material": {"conductor": {}}},
+    {"quad": {"corner": [-0.5, 2.2, -0.5], "edge_u": [1, 0, 0], "edge_v": [0, 0, 1]}, "emission": {"radiance": [8, 8, 8]}}]})";
+const char* kLights = R"({
+  "camera": {"position": [0, 1.6, 4.5], "look_at": [0, 0.5, 0], "fov_deg": 45, "width": 48, "height": 36},
+  "shapes": [
+    {"quad": {"corner": [-3, 0, 3], "edge_u": [6, 0, 0], "edge_v": [0, 0, -6]},
+     "material": {"diffuse": {"reflectance": [0.6, 0.6, 0.6]}}},
+    {"sphere": {"center": [-0.6, 0.5, 0], "radius": 0.5}, "material": {"diffuse": {"reflectance": [0.8, 0.3, 0.2]}}},
+    {"sphere": {"center": [0.7, 0.4, 0.4], "radius": 0.4}, "material": {"rough_conductor": {"roughness": 0.3}}},
+    {"quad": {"corner": [1, 2.2, -0.5], "edge_u": [0, 0, 1], "edge_v": [1, 0, 0]}, "emission": {"radiance": [4, 4, 4]}}],
+  "lights": [{"point": {"position": [-1, 2.5, 1.5], "intensity": [3, 3, 3]}},
+             {"environment": {"radiance": [0.25, 0.3, 0.4]}}]})";
+
+std::shared_ptr<const Scene> test_scene(const std::string& name) {
+  if (name == "metals") return build(scene_from_json(kMetals));
+  if (name == "lights") return build(scene_from_json(kLights));
+  return build(example_scene(name, 48, 36));
+}
 
 void expect_identical(const TileBuffer& a, const TileBuffer& b, const std::string& what) {
   ASSERT_EQ(a.sum().size(), b.sum().size());
@@ -91,7 +119,7 @@ class AgainstReference : public ::testing::TestWithParam<std::string> {};
 // region, 12 regions per scene), plus 0.2% of the mean for float summation
 // order, which differs between the loops in no way that should show.
 TEST_P(AgainstReference, RegionsAgreeWithinNoise) {
-  auto scene = build(example_scene(GetParam(), 48, 36));
+  auto scene = test_scene(GetParam());
   const v1::Integrator config = pt_config();
   constexpr int kBatches = 12, kGx = 4, kGy = 3;
   constexpr uint32_t kSpp = 4;
@@ -101,7 +129,9 @@ TEST_P(AgainstReference, RegionsAgreeWithinNoise) {
   const Regions reference = batch_regions(scene, kBatches, kSpp, kGx, kGy, [&](uint64_t first, uint32_t spp) {
     return render_reference_loop(scene, config, first, spp, 22);
   });
-  double worst = 0;
+  double worst = 0, brightest = 0;
+  for (double m : reference.mean) brightest = std::max(brightest, m);
+  EXPECT_GT(brightest, 0.01) << GetParam() << ": a dark image would test nothing";
   for (size_t r = 0; r < batched.mean.size(); ++r) {
     const double diff = std::fabs(batched.mean[r] - reference.mean[r]);
     const double se = std::hypot(batched.standard_error[r], reference.standard_error[r]);
@@ -118,7 +148,7 @@ TEST_P(AgainstReference, RegionsAgreeWithinNoise) {
 // a ray traced alone as in a packet (every ray, on the machines this was run
 // on; an edge hit can differ on some ISAs: 1 ray in 10^6 on AVX2 Embree).
 TEST_P(AgainstReference, SameSeedGivesTheSamePixels) {
-  auto scene = build(example_scene(GetParam(), 48, 36));
+  auto scene = test_scene(GetParam());
   const v1::Integrator config = pt_config();
   const TileBuffer a = render_batched_loop(scene, config, 0, 4, 5, 256);
   const TileBuffer b = render_reference_loop(scene, config, 0, 4, 5);
@@ -132,7 +162,7 @@ TEST_P(AgainstReference, SameSeedGivesTheSamePixels) {
   EXPECT_TRUE(a.samples() == b.samples());
 }
 
-INSTANTIATE_TEST_SUITE_P(Examples, AgainstReference, ::testing::ValuesIn(kExamples),
+INSTANTIATE_TEST_SUITE_P(Scenes, AgainstReference, ::testing::ValuesIn(kExamples),
                          [](const auto& info) { return info.param; });
 
 // A batch of 16 lanes holds 4 camera samples at split 4, so with 5 samples

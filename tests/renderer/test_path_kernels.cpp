@@ -9,12 +9,15 @@
 
 #include <hwy/targets.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <random>
 #include <string>
 
 #include "core/lanes.h"
+#include "core/sampling.h"
 #include "core/sampler.h"
 #include "integrators/path_kernels.h"
 #include "support.h"
@@ -75,6 +78,22 @@ TEST(PathKernels, SamplerMatchesTheScalarSamplerOnEveryTarget) {
   }
 }
 
+// GGX sampling takes cos and sin of 2 pi u from cos_sin_2pi, which the
+// kernels repeat bit for bit; it must be as good as libm's. The bound is the
+// quarter-range polynomial's truncation (3.2e-9) plus a few float roundings
+// of values up to 1: 2e-7.
+TEST(PathKernels, CosSin2PiIsWithinTwoTenMillionthsOfLibm) {
+  double worst = 0;
+  for (int i = 0; i < 1 << 22; ++i) {
+    const float u = float(i) * 0x1p-22f;
+    const Vec2f cs = cos_sin_2pi(u);
+    const double phi = 2 * 3.14159265358979323846 * double(u);
+    worst = std::max({worst, std::fabs(cs.x - std::cos(phi)), std::fabs(cs.y - std::sin(phi))});
+  }
+  std::printf("cos_sin_2pi: worst error %.3g over 2^22 points of [0, 1)\n", worst);
+  EXPECT_LT(worst, 2e-7);
+}
+
 TEST(PathKernels, Dim2WithoutTheTableIsTheTable) {
   std::mt19937 rng(5);
   for (int i = 0; i < 1 << 20; ++i) {
@@ -83,12 +102,23 @@ TEST(PathKernels, Dim2WithoutTheTableIsTheTable) {
   }
 }
 
+// A rough conductor sphere and a mirror under one quad light: the glossy and
+// the specular kernels.
+const char* kMetals = R"({
+  "camera": {"position": [0, 1.4, 4], "look_at": [0, 0.5, 0], "fov_deg": 45, "width": 40, "height": 30},
+  "shapes": [
+    {"quad": {"corner": [-3, 0, 3], "edge_u": [6, 0, 0], "edge_v": [0, 0, -6]},
+     "material": {"diffuse": {"reflectance": [0.6, 0.6, 0.6]}}},
+    {"sphere": {"center": [-0.6, 0.5, 0], "radius": 0.5}, "material": {"rough_conductor": {"roughness": 0.3}}},
+    {"sphere": {"center": [0.7, 0.4, 0.4], "radius": 0.4}, "material": {"conductor": {}}},
+    {"quad": {"corner": [-0.5, 2.2, -0.5], "edge_u": [1, 0, 0], "edge_v": [0, 0, 1]}, "emission": {"radiance": [8, 8, 8]}}]})";
+
 // Whole images, each target against the first: glass (triangles with vertex
 // normals, a dielectric), underwater (quads, a water surface, total internal
-// reflection) and the Cornell box (the dense kernels).
+// reflection), the Cornell box (the dense kernels) and the metals.
 TEST(PathKernels, ImagesAreBitIdenticalOnEveryTarget) {
-  for (const std::string name : {"glass", "underwater", "cornell"}) {
-    auto scene = build(example_scene(name, 40, 30));
+  for (const std::string name : {"glass", "underwater", "cornell", "metals"}) {
+    auto scene = build(name == "metals" ? scene_from_json(kMetals) : example_scene(name, 40, 30));
     std::vector<int64_t> targets = kernel_targets();
     std::vector<TileBuffer> images;
     for (int64_t t : targets) {

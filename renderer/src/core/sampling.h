@@ -19,6 +19,29 @@ inline Vec2f cos_sin_quarter(float a) {
   return {c, s};
 }
 
+// cos and sin of 2 pi u for u in [0, 1): the quadrant and the half-quadrant
+// exactly, then cos_sin_quarter on the rest (to within 2e-7 of libm). The
+// vector kernels repeat it operation for operation, which they could not do
+// with libm's cosf and sinf.
+inline Vec2f cos_sin_2pi(float u) {
+  const float t = 4.0f * u;  // exact: quarter turns
+  const float q = std::floor(t);
+  const float f = t - q;     // exact: the fraction of the quarter turn
+  const bool upper = f >= 0.5f;
+  // Within the quarter turn, a in [-pi/4, pi/4) about 0 or about pi/2.
+  const Vec2f cs = cos_sin_quarter((upper ? f - 1.0f : f) * (kPi / 2));
+  float c = upper ? -cs.y : cs.x, s = upper ? cs.x : cs.y;
+  // Rotate by the whole quarter turns.
+  const int quadrant = int(q) & 3;
+  if (quadrant & 2) c = -c, s = -s;
+  if (quadrant & 1) {
+    const float c0 = c;
+    c = -s;
+    s = c0;
+  }
+  return {c, s};
+}
+
 // Concentric map of the square onto the unit disk (Shirley & Chiu 1997). Its
 // angle is pi/4 * ratio, or pi/2 minus that, so a quarter-range sin and cos
 // suffice.

@@ -181,6 +181,26 @@ HWY_INLINE void CosSinQuarter(VF a, VF* c, VF* s) {
                                                                                            hn::Mul(a2, hn::Set(d, 1.0f / 362880))))))))));
 }
 
+// cos_sin_2pi (sampling.h).
+HWY_INLINE void CosSin2Pi(VF u, VF* c, VF* s) {
+  const DF d;
+  const DI di;
+  const VF t = hn::Mul(hn::Set(d, 4.0f), u);
+  const VF q = hn::Floor(t);
+  const VF f = hn::Sub(t, q);
+  const MF upper = hn::Ge(f, hn::Set(d, 0.5f));
+  VF cq, sq;
+  CosSinQuarter(hn::Mul(hn::IfThenElse(upper, hn::Sub(f, hn::Set(d, 1.0f)), f), hn::Set(d, kPi / 2)), &cq, &sq);
+  VF cc = hn::IfThenElse(upper, hn::Neg(sq), cq), ss = hn::IfThenElse(upper, cq, sq);
+  const VI quadrant = hn::And(hn::ConvertTo(di, q), hn::Set(di, 3));
+  const MF half = hn::RebindMask(d, hn::Eq(hn::And(quadrant, hn::Set(di, 2)), hn::Set(di, 2)));
+  cc = hn::IfThenElse(half, hn::Neg(cc), cc);
+  ss = hn::IfThenElse(half, hn::Neg(ss), ss);
+  const MF odd = hn::RebindMask(d, hn::Eq(hn::And(quadrant, hn::Set(di, 1)), hn::Set(di, 1)));
+  *c = hn::IfThenElse(odd, hn::Neg(ss), cc);
+  *s = hn::IfThenElse(odd, cc, ss);
+}
+
 // sample_disk_concentric: both of its branches as one, by selecting the ratio.
 HWY_INLINE void SampleDiskConcentric(VF ux, VF uy, VF* dx, VF* dy) {
   const DF d;

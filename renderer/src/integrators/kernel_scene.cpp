@@ -34,6 +34,7 @@ KernelScene::KernelScene(const Scene& scene) {
     const MaterialParams m = scene.material_of_shape(s).params();
     kind.push_back(uint8_t(m.kind));
     push3(albedo, {m.reflectance.r, m.reflectance.g, m.reflectance.b});
+    alpha.push_back(m.alpha);
     interior_ior.push_back(m.interior_ior);
     exterior_ior.push_back(m.exterior_ior);
     push3(emission, {shape.emission.r, shape.emission.g, shape.emission.b});

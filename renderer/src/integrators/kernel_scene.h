@@ -28,6 +28,7 @@ struct KernelScene {
   std::vector<int32_t> first_vertex;
   std::vector<uint8_t> kind;            // MaterialKind
   std::vector<float> albedo[3];         // reflectance
+  std::vector<float> alpha;             // rough conductor: GGX alpha
   std::vector<float> interior_ior, exterior_ior;
   std::vector<float> emission[3];
   std::vector<uint8_t> two_sided;

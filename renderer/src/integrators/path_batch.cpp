@@ -54,7 +54,7 @@ PathBatch::PathBatch(const Scene& scene, const KernelScene& kernel_scene, const 
   // One lane more than the batch: lane capacity_ is the scratch lane that
   // the kernels' padding entries write to.
   lanes_.reset(capacity_ + 1);
-  for (LaneArray<uint32_t>* a : {&scalar_list_, &diffuse_list_, &specular_list_, &scalar_shade_list_})
+  for (LaneArray<uint32_t>* a : {&scalar_list_, &diffuse_list_, &specular_list_, &glossy_list_, &scalar_shade_list_})
     a->reset(capacity_ + kLanePadding);
 }
 
@@ -62,7 +62,7 @@ PathBatch::~PathBatch() = default;
 
 size_t PathBatch::bytes() const {
   size_t lists = 0;
-  for (const LaneArray<uint32_t>* a : {&scalar_list_, &diffuse_list_, &specular_list_, &scalar_shade_list_})
+  for (const LaneArray<uint32_t>* a : {&scalar_list_, &diffuse_list_, &specular_list_, &glossy_list_, &scalar_shade_list_})
     lists += a->bytes();
   return lanes_.bytes() + closest_.bytes() + shadow_.bytes() + rings_->bytes() + lists;
 }
@@ -154,7 +154,12 @@ void PathBatch::trace_closest() {
 // takes the environment and the camera segment's surfaces.
 void PathBatch::resolve_hits() {
   PathLanes& l = lanes_;
-  lists_ = {scalar_list_.data(), 0, diffuse_list_.data(), 0, specular_list_.data(), 0, scalar_shade_list_.data(), 0};
+  lists_ = {};
+  lists_.scalar = scalar_list_.data();
+  lists_.diffuse = diffuse_list_.data();
+  lists_.specular = specular_list_.data();
+  lists_.glossy = glossy_list_.data();
+  lists_.scalar_shade = scalar_shade_list_.data();
   kernel_hits(kscene_, settings_, l, active_, lists_);
   const LightSet& lights = scene_.lights();
   const Rgb* env = lights.environment();
@@ -200,6 +205,9 @@ void PathBatch::queue_for_shading(uint32_t lane) {
   } else if (kind == MaterialKind::Conductor || kind == MaterialKind::Dielectric) {
     lanes_.role[lane] = kRoleSpecular;
     specular_list_[lists_.specular_count++] = lane;
+  } else if (kind == MaterialKind::RoughConductor && kscene_.single_quad_light) {
+    lanes_.role[lane] = kRoleGlossy;
+    glossy_list_[lists_.glossy_count++] = lane;
   } else {
     lanes_.role[lane] = kRoleScalarShade;
     scalar_shade_list_[lists_.scalar_shade_count++] = lane;
@@ -287,25 +295,30 @@ void PathBatch::specular_branches(uint32_t lane) {
 
 // --- 4. Shading ------------------------------------------------------------------
 
-// Grouped by material kind: diffuse vertices (in a scene the kernels can
-// light) and smooth specular ones go to the vector kernels, the rest to the
-// scalar code, lane by lane.
+// Grouped by material kind: diffuse and rough conductor vertices (in a scene
+// the kernels can light) and smooth specular ones go to the vector kernels,
+// the rest to the scalar code, lane by lane.
 void PathBatch::shade() {
   shadow_.clear();
   ShadowSink sink = shadow_.sink();
-  // Dense when at least half the lanes shade diffuse (path_kernels.h): on the
-  // example scenes that is the Cornell box and both pools at most bounces.
-  const uint32_t diffuse = lists_.diffuse_count;
-  if (2 * diffuse >= active_) {
-    kernel_shade_diffuse(kscene_, settings_, lanes_, nullptr, 0, active_, sink);
-  } else {
-    pad_list(diffuse_list_.data(), diffuse);
-    kernel_shade_diffuse(kscene_, settings_, lanes_, diffuse_list_.data(), diffuse, 0, sink);
-  }
+  shade_nonspecular(kRoleDiffuse, diffuse_list_.data(), lists_.diffuse_count, sink);
+  shade_nonspecular(kRoleGlossy, glossy_list_.data(), lists_.glossy_count, sink);
   shadow_.set_size(sink.count);
   pad_list(specular_list_.data(), lists_.specular_count);
   kernel_shade_specular(kscene_, settings_, lanes_, specular_list_.data(), lists_.specular_count);
   for (uint32_t e = 0; e < lists_.scalar_shade_count; ++e) shade_scalar(scalar_shade_list_[e]);
+}
+
+// Dense when at least half the lanes take the role (path_kernels.h): on the
+// example scenes, diffuse vertices in the Cornell box and both pools.
+void PathBatch::shade_nonspecular(LaneRole role, uint32_t* list, uint32_t count, ShadowSink& sink) {
+  if (count == 0) return;
+  if (2 * count >= active_) {
+    kernel_shade_nonspecular(kscene_, settings_, lanes_, role, nullptr, 0, active_, sink);
+  } else {
+    pad_list(list, count);
+    kernel_shade_nonspecular(kscene_, settings_, lanes_, role, list, count, 0, sink);
+  }
 }
 
 // A vertex the kernels do not cover (several lights, or other light shapes,

@@ -96,6 +96,7 @@ class PathBatch {
   void specular_branches(uint32_t lane);
   void queue_for_shading(uint32_t lane);
   void shade();
+  void shade_nonspecular(LaneRole role, uint32_t* list, uint32_t count, ShadowSink& sink);
   void shade_scalar(uint32_t lane);
   void pad_list(uint32_t* list, uint32_t n) const;
   void trace_shadows();
@@ -114,7 +115,7 @@ class PathBatch {
   PathLanes lanes_;
   RayQueue closest_, shadow_;
   std::unique_ptr<Rings> rings_;
-  LaneArray<uint32_t> scalar_list_, diffuse_list_, specular_list_, scalar_shade_list_;
+  LaneArray<uint32_t> scalar_list_, diffuse_list_, specular_list_, glossy_list_, scalar_shade_list_;
   LaneLists lists_;
   uint32_t active_ = 0;     // lanes [0, active_) hold paths
   uint32_t reserved_ = 0;   // first-bounce rays the live lanes stand for; never above capacity_

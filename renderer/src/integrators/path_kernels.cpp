@@ -8,6 +8,8 @@
 
 #include "core/simd-inl.h"
 #include "integrators/path_batch.h"
+#include "materials/diffuse-inl.h"
+#include "materials/rough_conductor-inl.h"
 #include "integrators/path_kernels.h"
 
 HWY_BEFORE_NAMESPACE();
@@ -301,7 +303,7 @@ void Hits(const KernelScene& s, const PathSettings& settings, PathLanes& l, uint
   const VU kind_role[5] = {
       hn::Set(du, s.single_quad_light ? kRoleDiffuse : kRoleScalarShade),  // Diffuse
       hn::Set(du, kRoleSpecular),                                          // Conductor
-      hn::Set(du, kRoleScalarShade),                                       // RoughConductor
+      hn::Set(du, s.single_quad_light ? kRoleGlossy : kRoleScalarShade),   // RoughConductor
       hn::Set(du, kRoleSpecular),                                          // Dielectric
       hn::Set(du, kRoleScalarShade),                                       // Other
   };
@@ -350,6 +352,7 @@ void Hits(const KernelScene& s, const PathSettings& settings, PathLanes& l, uint
     Append(lists.scalar, lists.scalar_count, lanes, hn::Or(is(kRoleMiss), is(kRoleChain)));
     Append(lists.diffuse, lists.diffuse_count, lanes, is(kRoleDiffuse));
     Append(lists.specular, lists.specular_count, lanes, is(kRoleSpecular));
+    Append(lists.glossy, lists.glossy_count, lanes, is(kRoleGlossy));
     Append(lists.scalar_shade, lists.scalar_shade_count, lanes, is(kRoleScalarShade));
   }
 }
@@ -391,23 +394,25 @@ HWY_INLINE void ContinuePath(PathLanes& l, const At& at, MF live, MF m, const V3
   at.Put3(l.d, wi, m);
 }
 
-template <typename At>
-void ShadeDiffuseAt(const KernelScene& s, const PathSettings& settings, PathLanes& l, const At& at, MF live,
-                    ShadowSink& shadows) {
+// A diffuse or glossy vertex of a scene with a single quad light: next-event
+// estimation (prepare_direct with sample_area's quad) and a BSDF sample
+// (sample_direction), for the material lanes `mat`.
+template <typename Mat, typename At>
+void ShadeAt(const KernelScene& s, const PathSettings& settings, PathLanes& l, const At& at, MF live, const Mat& mat,
+             ShadowSink& shadows) {
   const DF d;
   const DU du;
   const DI di;
   const KernelScene::QuadLight& light = s.light;
-  const VF zero = hn::Zero(d), one = hn::Set(d, 1.0f), inv_pi = hn::Set(d, kInvPi);
+  const VF zero = hn::Zero(d), one = hn::Set(d, 1.0f);
   const V3 p = at.Get3(l.p), p_error = at.Get3(l.p_error), ng = at.Get3(l.ng);
   const V3 wo_world = Neg3(at.Get3(l.d));
   const VShading sp = ShadingPoint(wo_world, ng, at.Get3(l.ns));
-  const V3 albedo = Gather3(s.albedo, hn::BitCast(di, at.GetU(l.shape)));
   const VI depth = hn::BitCast(di, at.GetU(l.depth));
   const MF room = hn::And(live, AsMaskI(hn::Lt(depth, hn::Set(di, int32_t(settings.max_depth)))));
   LaneSampler sampler = at.Sampler(l);
 
-  // Light the vertex directly (prepare_direct with the quad light of sample_area).
+  // Light the vertex directly, unless the path is already as long as allowed.
   if (!hn::AllFalse(d, room)) {
     (void)sampler.Next1D();  // u_select: one light, nothing to choose
     VF ux, uy;
@@ -427,16 +432,15 @@ void ShadeDiffuseAt(const KernelScene& s, const PathSettings& settings, PathLane
     ok = hn::And(ok, hn::Gt(pdf, zero));
     // geometric_side_ok(hit, wo, wi, reflection)
     ok = hn::And(ok, hn::Gt(hn::Mul(Dot3(wo2, ng), Dot3(wi, ng)), zero));
-    const V3 wi_local = sp.frame.ToLocal(wi);
-    const MF same = hn::Gt(hn::Mul(sp.wo.z, wi_local.z), zero);
-    const VF cos_i = hn::Abs(wi_local.z);
-    const V3 f = Select3(same, Mul3(Mul3(albedo, inv_pi), cos_i), {zero, zero, zero});
+    V3 f;
+    VF bsdf_pdf;
+    mat.Eval(sp.wo, sp.frame.ToLocal(wi), &f, &bsdf_pdf);
     ok = hn::And(ok, hn::Not(IsBlack(f)));
     if (!hn::AllFalse(d, ok)) {
       const V3 target = OffsetRayOrigin(y, Splat3(light.error), ln, Neg3(wi));
       const V3 origin = OffsetRayOrigin(p, p_error, ng, Sub3(target, p));
       const V3 dir = Sub3(target, origin);
-      const VF weight = PowerHeuristic(pdf, hn::IfThenElseZero(same, CosineHemispherePdf(cos_i)));
+      const VF weight = PowerHeuristic(pdf, bsdf_pdf);
       const V3 radiance = Splat3({light.radiance.r, light.radiance.g, light.radiance.b});
       const V3 value = Mul3(Mul3(f, radiance), hn::Div(weight, pdf));
       at.Put3(l.nee, Mul3(at.Get3(l.beta), value), ok);
@@ -452,36 +456,45 @@ void ShadeDiffuseAt(const KernelScene& s, const PathSettings& settings, PathLane
     }
   }
 
-  // Sample the next direction from the BSDF (Diffuse::sample through sample_direction).
-  (void)sampler.Next1D();  // u_lobe: one lobe
+  // Sample the next direction from the BSDF.
+  const VF u_lobe = sampler.Next1D();
   VF ux, uy;
   sampler.Next2D(&ux, &uy);
   at.PutU(l.dim, sampler.dim(), live);
-  V3 wi = SampleCosineHemisphere(ux, uy);
-  wi.z = hn::IfThenElse(hn::Lt(sp.wo.z, zero), hn::Neg(wi.z), wi.z);
-  const VF pdf = CosineHemispherePdf(hn::Abs(wi.z));
+  V3 wi, weight;
+  VF pdf;
+  MF next = hn::And(room, mat.Sample(sp.wo, u_lobe, ux, uy, &wi, &weight, &pdf));
   const V3 wi_world = sp.frame.ToWorld(wi);
-  MF next = hn::And(room, hn::And(hn::Ne(sp.wo.z, zero), hn::Not(hn::Le(pdf, zero))));
   next = hn::And(next, hn::Gt(hn::Mul(Dot3(wo_world, ng), Dot3(wi_world, ng)), zero));
   // Reflection: eta_ratio 1, so the weight times 1.
-  ContinuePath(l, at, live, next, p, p_error, ng, sp, wi_world, Mul3(albedo, one), albedo, pdf, false);
+  ContinuePath(l, at, live, next, p, p_error, ng, sp, wi_world, Mul3(weight, one), weight, pdf, false);
 }
 
-void ShadeDiffuse(const KernelScene& s, const PathSettings& settings, PathLanes& l, const uint32_t* list,
-                  uint32_t count, uint32_t dense_n, ShadowSink& shadows) {
+template <typename At>
+void ShadeNonSpecularAt(const KernelScene& s, const PathSettings& settings, PathLanes& l, const At& at, MF live,
+                        LaneRole role, ShadowSink& shadows) {
+  const VI shape = hn::BitCast(DI(), at.GetU(l.shape));
+  const V3 reflectance = Gather3(s.albedo, shape);
+  if (role == kRoleDiffuse) ShadeAt(s, settings, l, at, live, DiffuseLanes{reflectance}, shadows);
+  else ShadeAt(s, settings, l, at, live, GgxLanes{reflectance, GatherF(s.alpha.data(), shape)}, shadows);
+}
+
+void ShadeNonSpecular(const KernelScene& s, const PathSettings& settings, PathLanes& l, uint32_t role,
+                      const uint32_t* list, uint32_t count, uint32_t dense_n, ShadowSink& shadows) {
   const DF d;
   const DU du;
   const size_t N = hn::Lanes(d);
   if (list) {
     const uint32_t scratch = uint32_t(l.role.size() - 1);
     for (uint32_t e = 0; e < count; e += uint32_t(N))
-      ShadeDiffuseAt(s, settings, l, ListedAt(list, e, scratch), hn::FirstN(d, count - e), shadows);
+      ShadeNonSpecularAt(s, settings, l, ListedAt(list, e, scratch), hn::FirstN(d, count - e), LaneRole(role),
+                         shadows);
     return;
   }
   for (uint32_t i = 0; i < dense_n; i += uint32_t(N)) {
     const Dense at{i};
-    const MF live = hn::And(hn::FirstN(d, dense_n - i), AsMask(hn::Eq(at.GetU(l.role), hn::Set(du, kRoleDiffuse))));
-    if (!hn::AllFalse(d, live)) ShadeDiffuseAt(s, settings, l, at, live, shadows);
+    const MF live = hn::And(hn::FirstN(d, dense_n - i), AsMask(hn::Eq(at.GetU(l.role), hn::Set(du, role))));
+    if (!hn::AllFalse(d, live)) ShadeNonSpecularAt(s, settings, l, at, live, LaneRole(role), shadows);
   }
 }
 
@@ -630,7 +643,7 @@ namespace snell {
 
 HWY_EXPORT(CameraRays);
 HWY_EXPORT(Hits);
-HWY_EXPORT(ShadeDiffuse);
+HWY_EXPORT(ShadeNonSpecular);
 HWY_EXPORT(ShadeSpecular);
 HWY_EXPORT(RayKeys);
 HWY_EXPORT(GatherRays);
@@ -644,9 +657,9 @@ void kernel_hits(const KernelScene& scene, const PathSettings& settings, PathLan
                  LaneLists& lists) {
   HWY_DYNAMIC_DISPATCH(Hits)(scene, settings, lanes, n, lists);
 }
-void kernel_shade_diffuse(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes,
-                          const uint32_t* list, uint32_t count, uint32_t dense_n, ShadowSink& shadows) {
-  HWY_DYNAMIC_DISPATCH(ShadeDiffuse)(scene, settings, lanes, list, count, dense_n, shadows);
+void kernel_shade_nonspecular(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes, LaneRole role,
+                              const uint32_t* list, uint32_t count, uint32_t dense_n, ShadowSink& shadows) {
+  HWY_DYNAMIC_DISPATCH(ShadeNonSpecular)(scene, settings, lanes, uint32_t(role), list, count, dense_n, shadows);
 }
 void kernel_shade_specular(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes,
                            const uint32_t* list, uint32_t count) {

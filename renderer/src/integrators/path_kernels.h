@@ -51,6 +51,8 @@ struct LaneLists {
   uint32_t diffuse_count = 0;
   uint32_t* specular = nullptr;
   uint32_t specular_count = 0;
+  uint32_t* glossy = nullptr;
+  uint32_t glossy_count = 0;
   uint32_t* scalar_shade = nullptr;
   uint32_t scalar_shade_count = 0;
 };
@@ -62,11 +64,12 @@ void kernel_camera_rays(const Camera& camera, PathLanes& lanes, uint32_t first, 
 // then each lane's role, and the lists.
 void kernel_hits(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes, uint32_t n,
                  LaneLists& lists);
-// Lanes at a diffuse vertex of a scene with a single quad light: next-event
-// estimation (shadow rays appended to `shadows`, their value in lanes.nee) and
-// a cosine-weighted BSDF sample. Dense over [0, dense_n) when list is null.
-void kernel_shade_diffuse(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes,
-                          const uint32_t* list, uint32_t count, uint32_t dense_n, ShadowSink& shadows);
+// Lanes at a diffuse (role kRoleDiffuse) or rough conductor (kRoleGlossy)
+// vertex of a scene with a single quad light: next-event estimation (shadow
+// rays appended to `shadows`, their value in lanes.nee) and a BSDF sample.
+// Dense over the lanes of [0, dense_n) with that role when list is null.
+void kernel_shade_nonspecular(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes, LaneRole role,
+                              const uint32_t* list, uint32_t count, uint32_t dense_n, ShadowSink& shadows);
 // Listed lanes at a smooth conductor or dielectric past the first bounce: one
 // branch, a dielectric's by Russian roulette on Fresnel.
 void kernel_shade_specular(const KernelScene& scene, const PathSettings& settings, PathLanes& lanes,

@@ -18,6 +18,7 @@ enum LaneRole : uint32_t {
   kRoleContinue,      // has its next ray already (a specular branch of the camera segment)
   kRoleDiffuse,       // to shade at a diffuse vertex (kernel)
   kRoleSpecular,      // to shade at a smooth conductor or dielectric (kernel)
+  kRoleGlossy,        // to shade at a rough conductor (kernel)
   kRoleScalarShade,   // to shade by the scalar code (a rough conductor, or lights the kernels do not cover)
 };
 

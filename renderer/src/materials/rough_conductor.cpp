@@ -1,6 +1,7 @@
 #include "materials/rough_conductor.h"
 
 #include "core/fresnel.h"
+#include "core/sampling.h"
 
 namespace snell {
 namespace {
@@ -35,10 +36,10 @@ Vec3 RoughConductor::sample_visible_normal(Vec3 wo, Vec2f u) const {
   const Vec3 t2 = cross(vh, t1);
   // Sample the projected half disk.
   const float r = std::sqrt(u.x);
-  const float phi = 2.0f * kPi * u.y;
-  const float p1 = r * std::cos(phi);
+  const Vec2f phi = cos_sin_2pi(u.y);  // the vector kernels repeat it bit for bit
+  const float p1 = r * phi.x;
   const float s = 0.5f * (1.0f + vh.z);
-  const float p2 = (1.0f - s) * safe_sqrt(1.0f - p1 * p1) + s * r * std::sin(phi);
+  const float p2 = (1.0f - s) * safe_sqrt(1.0f - p1 * p1) + s * r * phi.y;
   // Reproject onto the hemisphere and unstretch.
   const Vec3 nh = t1 * p1 + t2 * p2 + vh * safe_sqrt(1.0f - p1 * p1 - p2 * p2);
   // A normal on the horizon has D = 0, so sample() rejects it by its pdf.
