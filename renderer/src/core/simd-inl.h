@@ -311,6 +311,7 @@ class LaneSampler {
   LaneSampler(const Wide& key, const Wide& index, VU dim)
       : s_(Sampler::resume(key.v, index.v, hn::GetLane(dim))) {}
   VU dim() const { return hn::Set(DU(), s_.dimension()); }
+  void Skip(uint32_t dims) { s_.set_dimension(s_.dimension() + dims); }
   VF Next1D() { return hn::Set(DF(), s_.next_1d()); }
   void Next2D(VF* x, VF* y) {
     const Vec2f u = s_.next_2d();
@@ -364,6 +365,10 @@ class LaneSampler {
                 : Low32(Wide{Mix64(hn::ShiftRight<32>(index_.lo)), Mix64(hn::ShiftRight<32>(index_.hi))});
   }
   VU dim() const { return dim_; }
+  // Draws whose value the caller does not use (the light choice with one
+  // light, a single lobe's choice): only the dimension moves on, as it does
+  // in the scalar code that draws them.
+  void Skip(uint32_t dims) { dim_ = hn::Add(dim_, hn::Set(DU(), dims)); }
 
   HWY_INLINE VF Next1D() {
     const DU d;

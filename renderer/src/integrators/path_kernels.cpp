@@ -414,7 +414,7 @@ void ShadeAt(const KernelScene& s, const PathSettings& settings, PathLanes& l, c
 
   // Light the vertex directly, unless the path is already as long as allowed.
   if (!hn::AllFalse(d, room)) {
-    (void)sampler.Next1D();  // u_select: one light, nothing to choose
+    sampler.Skip(1);  // u_select: one light, nothing to choose
     VF ux, uy;
     sampler.Next2D(&ux, &uy);
     const V3 ln = Splat3(light.normal);
@@ -456,14 +456,14 @@ void ShadeAt(const KernelScene& s, const PathSettings& settings, PathLanes& l, c
     }
   }
 
-  // Sample the next direction from the BSDF.
-  const VF u_lobe = sampler.Next1D();
+  // Sample the next direction from the BSDF (one lobe: u_lobe is not used).
+  sampler.Skip(1);
   VF ux, uy;
   sampler.Next2D(&ux, &uy);
   at.PutU(l.dim, sampler.dim(), live);
   V3 wi, weight;
   VF pdf;
-  MF next = hn::And(room, mat.Sample(sp.wo, u_lobe, ux, uy, &wi, &weight, &pdf));
+  MF next = hn::And(room, mat.Sample(sp.wo, ux, uy, &wi, &weight, &pdf));
   const V3 wi_world = sp.frame.ToWorld(wi);
   next = hn::And(next, hn::Gt(hn::Mul(Dot3(wo_world, ng), Dot3(wi_world, ng)), zero));
   // Reflection: eta_ratio 1, so the weight times 1.
@@ -533,8 +533,7 @@ void ShadeSpecular(const KernelScene& s, const PathSettings& settings, PathLanes
     const MF room = AsMaskI(hn::Lt(depth, hn::Set(di, int32_t(settings.max_depth))));
     LaneSampler sampler = at.Sampler(l);
     const VF u_lobe = sampler.Next1D();
-    VF ux, uy;
-    sampler.Next2D(&ux, &uy);
+    sampler.Skip(2);  // a delta lobe takes no direction sample
     at.PutU(l.dim, sampler.dim(), live);
     const V3 wo = sp.wo;
     const V3 reflected{hn::Neg(wo.x), hn::Neg(wo.y), wo.z};

@@ -25,9 +25,9 @@ struct DiffuseLanes {
     *pdf = hn::IfThenElseZero(same, CosineHemispherePdf(cos_i));
   }
 
-  // sample(wo, u_lobe, u): where the mask holds, wi (local), the weight
+  // sample(wo, u_lobe, u) (one lobe: u_lobe unused): where the mask holds, wi (local), the weight
   // f |cos| / pdf and the pdf.
-  HWY_INLINE MF Sample(const V3& wo, VF /*u_lobe*/, VF ux, VF uy, V3* wi, V3* weight, VF* pdf) const {
+  HWY_INLINE MF Sample(const V3& wo, VF ux, VF uy, V3* wi, V3* weight, VF* pdf) const {
     const DF d;
     const VF zero = hn::Zero(d);
     *wi = SampleCosineHemisphere(ux, uy);

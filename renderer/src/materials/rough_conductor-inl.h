@@ -84,9 +84,9 @@ struct GgxLanes {
     return Normalize3({hn::Mul(alpha, nh.x), hn::Mul(alpha, nh.y), StdMax(zero, nh.z)});
   }
 
-  // sample(wo, u_lobe, u): where the mask holds, wi (local), the weight
+  // sample(wo, u_lobe, u) (one lobe: u_lobe unused): where the mask holds, wi (local), the weight
   // f |cos| / pdf (F G2 / G1) and the pdf.
-  HWY_INLINE MF Sample(const V3& wo_in, VF /*u_lobe*/, VF ux, VF uy, V3* wi_out, V3* weight, VF* pdf) const {
+  HWY_INLINE MF Sample(const V3& wo_in, VF ux, VF uy, V3* wi_out, V3* weight, VF* pdf) const {
     const DF d;
     const VF zero = hn::Zero(d), one = hn::Set(d, 1.0f), two = hn::Set(d, 2.0f);
     const MF flip = hn::Lt(wo_in.z, zero);
