@@ -240,12 +240,31 @@ HWY_INLINE VF PowerHeuristic(VF pdf_a, VF pdf_b) {
 // --- The sampler (sampler.h) --------------------------------------------------------
 
 HWY_INLINE VU ReverseBits(VU v) {
+#if HWY_TARGET == HWY_SCALAR
   const DU d;
   v = hn::Or(hn::And(hn::ShiftRight<1>(v), hn::Set(d, 0x55555555u)), hn::ShiftLeft<1>(hn::And(v, hn::Set(d, 0x55555555u))));
   v = hn::Or(hn::And(hn::ShiftRight<2>(v), hn::Set(d, 0x33333333u)), hn::ShiftLeft<2>(hn::And(v, hn::Set(d, 0x33333333u))));
   v = hn::Or(hn::And(hn::ShiftRight<4>(v), hn::Set(d, 0x0F0F0F0Fu)), hn::ShiftLeft<4>(hn::And(v, hn::Set(d, 0x0F0F0F0Fu))));
   v = hn::Or(hn::And(hn::ShiftRight<8>(v), hn::Set(d, 0x00FF00FFu)), hn::ShiftLeft<8>(hn::And(v, hn::Set(d, 0x00FF00FFu))));
   return hn::Or(hn::ShiftRight<16>(v), hn::ShiftLeft<16>(v));
+#else
+  // A byte's bits reversed by two nibble lookups, then the bytes of each lane
+  // reversed: seven operations instead of the five shift-and-mask rounds
+  // (the sampler reverses three or four words per draw).
+  const DU d;
+  const hn::Repartition<uint8_t, DU> d8;
+  alignas(16) static constexpr uint8_t kNibbleHigh[16] = {0x00, 0x80, 0x40, 0xC0, 0x20, 0xA0, 0x60, 0xE0,
+                                                          0x10, 0x90, 0x50, 0xD0, 0x30, 0xB0, 0x70, 0xF0};
+  alignas(16) static constexpr uint8_t kNibbleLow[16] = {0x0, 0x8, 0x4, 0xC, 0x2, 0xA, 0x6, 0xE,
+                                                         0x1, 0x9, 0x5, 0xD, 0x3, 0xB, 0x7, 0xF};
+  alignas(16) static constexpr uint8_t kBytes[16] = {3, 2, 1, 0, 7, 6, 5, 4, 11, 10, 9, 8, 15, 14, 13, 12};
+  const VU mask = hn::Set(d, 0x0F0F0F0Fu);
+  const auto low = hn::BitCast(d8, hn::And(v, mask));
+  const auto high = hn::BitCast(d8, hn::And(hn::ShiftRight<4>(v), mask));
+  const auto bytes = hn::Or(hn::TableLookupBytes(hn::LoadDup128(d8, kNibbleHigh), low),
+                            hn::TableLookupBytes(hn::LoadDup128(d8, kNibbleLow), high));
+  return hn::BitCast(d, hn::TableLookupBytes(bytes, hn::LoadDup128(d8, kBytes)));
+#endif
 }
 
 HWY_INLINE VU LaineKarras(VU x, VU seed) {

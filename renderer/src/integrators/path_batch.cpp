@@ -74,6 +74,7 @@ void PathBatch::run(const BatchWork& work, TileBuffer& out, const std::atomic<bo
   cursor_y_ = work.rect.y;
   cursor_i_ = work.first;
   cursor_done_ = work.rect.width <= 0 || work.rect.height <= 0 || work.count == 0;
+  pixel_key_valid_ = false;
   active_ = reserved_ = 0;
   Rings& r = *rings_;
   r.head = r.tail = r.slot_head = r.slot_tail = 0;
@@ -111,8 +112,15 @@ bool PathBatch::admit(const BatchWork& work) {
     const uint32_t lane = active_++;
     reserved_ += split;
     PathLanes& l = lanes_;
-    const uint64_t pixel = uint64_t(cursor_y_) * uint64_t(camera.width()) + uint64_t(cursor_x_);
-    l.set_sampler(lane, Sampler(seed_, Stream::Camera, pixel, cursor_i_));
+    // The sampler's key is the pixel's: hashed once per pixel, not per sample.
+    if (!pixel_key_valid_) {
+      const uint64_t pixel = uint64_t(cursor_y_) * uint64_t(camera.width()) + uint64_t(cursor_x_);
+      pixel_key_ = Sampler(seed_, Stream::Camera, pixel, 0).scramble_key();
+      pixel_key_valid_ = true;
+    }
+    l.key[lane] = pixel_key_;
+    l.index[lane] = cursor_i_;
+    l.dim[lane] = 0;
     l.record[lane] = rec_index;
     l.slot[lane] = 0;
     l.slots[lane] = split;
@@ -128,6 +136,7 @@ bool PathBatch::admit(const BatchWork& work) {
     // Next pixel sample: samples of a pixel in order, pixels row by row.
     if (++cursor_i_ == work.first + work.count) {
       cursor_i_ = work.first;
+      pixel_key_valid_ = false;
       if (++cursor_x_ == work.rect.x + work.rect.width) {
         cursor_x_ = work.rect.x;
         if (++cursor_y_ == work.rect.y + work.rect.height) cursor_done_ = true;

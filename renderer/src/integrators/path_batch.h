@@ -123,6 +123,8 @@ class PathBatch {
   int cursor_x_ = 0, cursor_y_ = 0;
   uint64_t cursor_i_ = 0;
   bool cursor_done_ = false;
+  uint64_t pixel_key_ = 0;  // the sampler key of the cursor's pixel
+  bool pixel_key_valid_ = false;
   Counters* counters_ = nullptr;
   uint64_t seed_ = 0;
 };

@@ -30,11 +30,11 @@ def write_ply(path: Path, positions: np.ndarray, indices: np.ndarray) -> None:
         f.write(faces.tobytes())
 
 
-def scene_dict(mi, scene: dict, folder: Path, spp: int, max_depth: int) -> dict:
+def scene_dict(mi, scene: dict, folder: Path, spp: int, max_depth: int, rr_depth: int) -> dict:
     cam = scene["camera"]
     out = {
         "type": "scene",
-        "integrator": {"type": "path", "max_depth": max_depth, "rr_depth": 5},
+        "integrator": {"type": "path", "max_depth": max_depth, "rr_depth": rr_depth},
         "sensor": {
             "type": "perspective", "fov": cam["fov_deg"], "fov_axis": "y",
             "to_world": mi.ScalarTransform4f().look_at(origin=cam["position"], target=cam["look_at"],
@@ -76,6 +76,7 @@ def main() -> int:
     ap.add_argument("--variant", default="llvm_ad_rgb")
     ap.add_argument("--spp", default="4,16,64")
     ap.add_argument("--max-depth", type=int, default=8)
+    ap.add_argument("--rr-depth", type=int, default=5, help="Mitsuba's default")
     ap.add_argument("--chunk", type=int, default=64, help="largest spp per mi.render call (memory)")
     a = ap.parse_args()
     import drjit as dr
@@ -96,7 +97,7 @@ def main() -> int:
         return acc / spp, time.perf_counter() - start, time.process_time() - cpu
 
     t0 = time.perf_counter()
-    scene = mi.load_dict(scene_dict(mi, scene_json, a.out, 4, a.max_depth))
+    scene = mi.load_dict(scene_dict(mi, scene_json, a.out, 4, a.max_depth, a.rr_depth))
     result["load_seconds"] = time.perf_counter() - t0
     _, result["first_render_seconds"], _ = render(4, 999)  # JIT compile (llvm) and warm-up
     result["threads"] = dr.thread_count() if hasattr(dr, "thread_count") else None

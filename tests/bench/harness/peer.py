@@ -6,7 +6,8 @@ Snell also renders 1 and 2 spp, so that its error curve reaches Mitsuba's
 error at Mitsuba's smallest budget without extrapolation. For every Mitsuba
 budget the figure is Mitsuba's time over the time Snell takes to reach
 Mitsuba's relMSE there (issue 9 asks for >= 1 at every budget), and camera
-paths/s at split=1 over Mitsuba's.
+paths/s at split=1 over Mitsuba's, path for path: at Mitsuba's rr_depth (5),
+and beside it at Snell's default (8).
 Time is CPU seconds of the render / 2 threads (Mitsuba: process_time() around
 mi.render; Snell: the process's CPU less its start-up, load and EXR write), the
 time on 2 dedicated cores; wall times are kept beside it. Mitsuba runs in
@@ -27,6 +28,10 @@ from .metrics import all_metrics, region_agreement
 from .refs import reference
 
 MAX_DEPTH = 8
+# Mitsuba's path integrator at its default rr_depth; Snell at its own (8). The
+# path-for-path row (split=1) also takes Mitsuba's, so both trace paths of the
+# same length policy: at rr_depth 8 a Snell path at split 1 is 28% more rays.
+MITSUBA_RR_DEPTH = 5
 THREADS = 2
 VARIANTS = ("llvm_ad_rgb", "scalar_rgb")
 
@@ -59,7 +64,8 @@ def run_mitsuba(env: Env, scene: Path, out: Path, spp: int, variant: str) -> dic
     if lib and "DRJIT_LIBLLVM_PATH" not in child:
         child["DRJIT_LIBLLVM_PATH"] = lib
     p = subprocess.run([sys.executable, "-m", "harness.mitsuba_run", str(scene), str(out), "--variant", variant,
-                        "--spp", str(spp), "--max-depth", str(MAX_DEPTH)], cwd=Path(__file__).parents[1],
+                        "--spp", str(spp), "--max-depth", str(MAX_DEPTH), "--rr-depth", str(MITSUBA_RR_DEPTH)],
+                       cwd=Path(__file__).parents[1],
                        env=child, capture_output=True, text=True, timeout=1800)
     if p.returncode != 0:
         raise RuntimeError(f"mitsuba {variant} exited {p.returncode}: {p.stderr.strip().splitlines()[:3]}")
@@ -114,7 +120,9 @@ def compare(env: Env) -> dict:
                 mr = m["renders"][0]
                 keep("mitsuba", mr["cpu_seconds"] / THREADS, mr["seconds"], m["image"], info=m)
             for label, params in (("snell", {"max_depth": MAX_DEPTH}),
-                                  ("snell split=1", {"max_depth": MAX_DEPTH, "split": 1})):
+                                  ("snell split=1", {"max_depth": MAX_DEPTH, "split": 1}),
+                                  ("snell split=1 rr_depth=5", {"max_depth": MAX_DEPTH, "split": 1,
+                                                                "rr_depth": MITSUBA_RR_DEPTH})):
                 exr = work / f"s{spp}-{rnd}.exr"
                 s = render(env, scene, "pt", spp, exr, threads=THREADS, seed=100 + spp + rnd, params=params)
                 keep(label, max(s["cpu_seconds"] - startup, 1e-3) / THREADS, s["seconds"], read_exr(exr)["rgb"])
@@ -135,11 +143,13 @@ def compare(env: Env) -> dict:
         t_s = time_to(curve("snell"), r["relmse"])
         t_s1 = time_to(curve("snell split=1"), r["relmse"])
         s1 = next(x for x in rows if x["renderer"] == "snell split=1" and x["spp"] == r["spp"])
+        path_for_path = next(x for x in rows if x["renderer"] == "snell split=1 rr_depth=5" and x["spp"] == r["spp"])
         per_budget.append({"spp": r["spp"], "target_relmse": r["relmse"], "mitsuba_seconds": r["seconds"],
                            "snell_seconds": t_s, "snell_split1_seconds": t_s1,
                            "time_ratio": r["seconds"] / t_s if t_s else None,
                            "time_ratio_split1": r["seconds"] / t_s1 if t_s1 else None,
-                           "paths_ratio_split1": s1["paths_per_second"] / r["paths_per_second"]})
+                           "paths_ratio_split1_default_rr": s1["paths_per_second"] / r["paths_per_second"],
+                           "paths_ratio_split1": path_for_path["paths_per_second"] / r["paths_per_second"]})
     target = min(e for _, e in curve("mitsuba"))
     t_m = time_to(curve("mitsuba"), target)
     t_s = time_to(curve("snell"), target)
@@ -158,5 +168,6 @@ def compare(env: Env) -> dict:
     env.say(f"  to relMSE {target:.3g}: mitsuba {t_m:.2f} s, snell {t_s:.2f} s -> snell {out['time_ratio']:.2f}x faster")
     for b in per_budget:
         env.say(f"  at mitsuba's {b['spp']} spp: time ratio {fmt_ratio(b['time_ratio'])}, split=1 paths/s ratio "
-                f"{b['paths_ratio_split1']:.2f}")
+                f"{b['paths_ratio_split1']:.2f} at Mitsuba's rr_depth ({b['paths_ratio_split1_default_rr']:.2f} at "
+                "Snell's)")
     return out

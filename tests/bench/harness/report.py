@@ -129,7 +129,7 @@ def targets(results: dict) -> list[list]:
                      + ", ".join(f"{fmt(b['time_ratio'])} at {b['spp']} spp" for b in peer["per_budget"])
                      + " (need >= 1)", "yes" if worst and worst >= 1 and None not in ratios else "no"])
         paths = [b["paths_ratio_split1"] for b in peer["per_budget"]]
-        rows.append(["camera paths/s at split=1 at least Mitsuba's (goal 1.5x)",
+        rows.append(["camera paths/s at split=1 at least Mitsuba's, path for path (Mitsuba's rr_depth; goal 1.5x)",
                      f"Snell / Mitsuba = {min(paths):.2f}–{max(paths):.2f} over its budgets (need >= 1)",
                      "yes" if min(paths) >= 1 else "no"])
     tp = (results.get("throughput") or {}).get("ceiling") or []
@@ -301,10 +301,11 @@ def summary(results: dict) -> str:
                     "Time to Mitsuba's relMSE at each of its budgets (Snell's time read off its log-log error curve), "
                     "and camera paths/s at split=1 over Mitsuba's:", "",
                     table(["Mitsuba spp", "relMSE", "Mitsuba s", "Snell s", "Mitsuba / Snell time", "Snell split=1 s",
-                           "Mitsuba / split=1 time", "split=1 paths/s over Mitsuba's"],
+                           "Mitsuba / split=1 time", "split=1 paths/s over Mitsuba's (rr_depth 5)",
+                           "same, Snell's rr_depth 8"],
                           [[b["spp"], b["target_relmse"], b["mitsuba_seconds"], b["snell_seconds"], b["time_ratio"],
-                            b["snell_split1_seconds"], b["time_ratio_split1"], b["paths_ratio_split1"]]
-                           for b in peer.get("per_budget", [])]), "",
+                            b["snell_split1_seconds"], b["time_ratio_split1"], b["paths_ratio_split1"],
+                            b.get("paths_ratio_split1_default_rr")] for b in peer.get("per_budget", [])]), "",
                     f"Time to Mitsuba's relMSE at its largest budget ({fmt(peer['target_relmse'])}): Mitsuba "
                     f"{fmt(peer['mitsuba_seconds'])} s, Snell {fmt(peer['snell_seconds'])} s (split=1: "
                     f"{fmt(peer['snell_split1_seconds'])} s): Snell is **{fmt(peer['time_ratio'])}x** faster "
