@@ -184,6 +184,18 @@ TEST(BatchedDeterminism, BatchSizeAndThreadsDoNotChangeTheImage) {
   }
 }
 
+// At split 1 the hit kernel itself turns camera segments into their first
+// bounce's continuation; the reference loop and other batch sizes agree.
+TEST(BatchedDeterminism, SplitOneMatchesTheReferenceBitForBit) {
+  for (const std::string name : {"cornell", "underwater"}) {
+    auto scene = build(example_scene(name, 40, 30));
+    const v1::Integrator config = pt_config({{"split", "1"}});
+    const TileBuffer batched = render_batched_loop(scene, config, 0, 6, 4, 1024);
+    expect_identical(batched, render_batched_loop(scene, config, 0, 6, 4, 16), name + ": split 1, 16 lanes");
+    expect_identical(batched, render_reference_loop(scene, config, 0, 6, 4), name + ": split 1, the reference");
+  }
+}
+
 // Sample ranges render the same as the whole: a worker may get spp 0..3 and
 // another 4..7 of the same tile.
 TEST(BatchedDeterminism, SampleRangesAddUpToTheWhole) {

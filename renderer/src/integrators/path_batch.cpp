@@ -226,10 +226,10 @@ void PathBatch::queue_for_shading(uint32_t lane) {
 // `slots` independent continuations, each with its own light sample; their
 // sample indices are the sample's slots, so the split rays of one pixel sample
 // are stratified together. They sum to the sample's value, so each carries
-// 1 / slots of the throughput.
+// 1 / slots of the throughput. The first stays in this lane and keeps adding
+// to its radiance (the hit kernel does the same when there is one slot).
 void PathBatch::expand_at_first_bounce(uint32_t lane) {
   PathLanes& l = lanes_;
-  deposit(lane);
   const uint32_t budget = l.slots[lane];
   const Sampler s = l.sampler(lane);
   const uint64_t first_index = s.index() * settings_.split + l.slot[lane];

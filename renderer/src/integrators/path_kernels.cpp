@@ -296,6 +296,43 @@ HWY_INLINE MF RussianRoulette(const PathSettings& settings, PathLanes& l, const 
   return killed;
 }
 
+// The lanes of m: camera segments at a diffuse or glossy hit, one slot each.
+// Returns their roles: ended at max_depth, or shading.
+HWY_INLINE VU FirstBounce(const KernelScene& s, const PathSettings& settings, PathLanes& l, const Dense& at,
+                          const HitRecord& h, const V3& wo, MF m, VU shade_role, VU role) {
+  const DF d;
+  const DU du;
+  const DI di;
+  const VI shape = hn::BitCast(di, h.shape);
+  const V3 le = Gather3(s.emission, shape);
+  const MF facing = hn::Or(AsMask(hn::Ne(GatherBytes(s.two_sided.data(), shape), hn::Zero(du))),
+                           hn::Gt(Dot3(wo, h.ng), hn::Zero(d)));
+  const V3 beta = at.Get3(l.beta);
+  at.Put3(l.acc, Add3(at.Get3(l.acc), Mul3(beta, le)), hn::And(hn::And(m, facing), hn::Not(IsBlack(le))));
+  const VI depth = hn::BitCast(di, at.GetU(l.depth));
+  const MF too_deep = hn::And(m, AsMaskI(hn::Not(hn::Lt(depth, hn::Set(di, int32_t(settings.max_depth))))));
+  const MF expand = hn::AndNot(too_deep, m);
+  // The continuation's sample index is the sample's slot: index * split + slot.
+#if HWY_TARGET == HWY_SCALAR
+  if (!hn::AllFalse(d, expand)) l.index[at.i] = l.index[at.i] * settings.split + l.slot[at.i];
+#else
+  if (!hn::AllFalse(d, expand)) {
+    const D64 d64;
+    const Wide index = LoadWide(l.index.data() + at.i);
+    const Wide slot = PromoteWide(at.GetU(l.slot));
+    const Wide keep = PromoteWide(hn::VecFromMask(du, UMask(expand)));
+    hn::BlendedStore(hn::Add(Mul64(index.lo, settings.split), slot.lo), hn::Ne(keep.lo, hn::Zero(d64)), d64,
+                     l.index.data() + at.i);
+    hn::BlendedStore(hn::Add(Mul64(index.hi, settings.split), slot.hi), hn::Ne(keep.hi, hn::Zero(d64)), d64,
+                     l.index.data() + at.i + hn::Lanes(d64));
+  }
+#endif
+  at.Put3(l.beta, Mul3(beta, hn::Set(d, 1.0f / 1.0f)), expand);  // 1 / budget of the throughput, budget 1
+  at.PutU(l.chain, hn::Zero(du), expand);
+  role = hn::IfThenElse(UMask(too_deep), hn::Set(du, kRoleEnded), role);
+  return hn::IfThenElse(UMask(expand), shade_role, role);
+}
+
 void Hits(const KernelScene& s, const PathSettings& settings, PathLanes& l, uint32_t n, LaneLists& lists) {
   const DF d;
   const DU du;
@@ -343,8 +380,17 @@ void Hits(const KernelScene& s, const PathSettings& settings, PathLanes& l, uint
       VU shade_role = kind_role[4];
       for (uint32_t k = 0; k < 4; ++k)
         shade_role = hn::IfThenElse(hn::Eq(kind, hn::Set(du, k)), kind_role[k], shade_role);
-      const VU bounce_role = hn::IfThenElse(UMask(ended), hn::Set(du, kRoleEnded), shade_role);
-      role = hn::IfThenElse(UMask(bounce), bounce_role, hn::IfThenElse(UMask(hit), hn::Set(du, kRoleChain), role));
+      VU hit_role = hn::IfThenElse(UMask(bounce), hn::IfThenElse(UMask(ended), hn::Set(du, kRoleEnded), shade_role),
+                                   hn::Set(du, kRoleChain));
+      // The camera segment's first diffuse or glossy hit with one first-bounce
+      // ray (split 1, or one slot of a dielectric's share): PathBatch's
+      // chain_hit and expand_at_first_bounce without new lanes. Emission seen
+      // directly counts in full; the lane becomes the slot's continuation.
+      const MF simple = hn::And(hn::And(chain, hit), hn::And(AsMask(hn::Eq(at.GetU(l.slots), hn::Set(du, 1u))),
+                                                             AsMask(hn::Or(hn::Eq(kind, hn::Set(du, uint32_t(MaterialKind::Diffuse))),
+                                                                           hn::Eq(kind, hn::Set(du, uint32_t(MaterialKind::RoughConductor)))))));
+      if (!hn::AllFalse(d, simple)) hit_role = FirstBounce(s, settings, l, at, h, Neg3(dir), simple, shade_role, hit_role);
+      role = hn::IfThenElse(UMask(hit), hit_role, role);
     }
     at.PutU(l.role, role, live);
     const VI lanes = at.Lanes();

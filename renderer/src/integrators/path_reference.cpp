@@ -55,14 +55,14 @@ void ReferencePathTracer::trace_camera_chain(Ray ray, State state, uint32_t budg
     const ShadingPoint sp = shading_point(hit, wo_world);
     if (!material.is_specular()) {
       // `budget` independent continuations, each with its own light sample,
-      // 1 / budget of the throughput each.
-      slots[slot] += radiance;
+      // 1 / budget of the throughput each; the first goes on adding to this
+      // segment's radiance, as the batched loop's lane does.
       const uint64_t first_index = sampler.index() * settings_.split + slot;
       State each = state;
       each.beta = state.beta * (1.0f / float(budget));
       for (uint32_t k = 0; k < budget; ++k) {
         Sampler sub = sampler.at_index(first_index + k);
-        slots[slot + k] += trace_from_bounce(hit, wo_world, each, sub, counters);
+        slots[slot + k] += trace_from_bounce(hit, wo_world, each, sub, counters, k == 0 ? radiance : Rgb{});
       }
       return;
     }
@@ -121,8 +121,7 @@ void ReferencePathTracer::trace_camera_chain(Ray ray, State state, uint32_t budg
 
 // Ordinary path tracing from a diffuse or glossy hit on.
 Rgb ReferencePathTracer::trace_from_bounce(SurfaceHit hit, Vec3 wo_world, State state, Sampler& sampler,
-                                           Counters& counters) const {
-  Rgb radiance;
+                                           Counters& counters, Rgb radiance) const {
   for (;;) {
     const Material& material = scene_.material_of(hit);
     const ShadingPoint sp = shading_point(hit, wo_world);

@@ -33,7 +33,9 @@ class ReferencePathTracer {
   };
   void trace_camera_chain(Ray ray, State state, uint32_t budget, uint32_t slot, Sampler& sampler, Rgb* slots,
                           Counters& counters) const;
-  Rgb trace_from_bounce(SurfaceHit hit, Vec3 wo, State state, Sampler& sampler, Counters& counters) const;
+  // Adds the path's radiance from a diffuse or glossy hit on to `radiance`.
+  Rgb trace_from_bounce(SurfaceHit hit, Vec3 wo, State state, Sampler& sampler, Counters& counters,
+                        Rgb radiance) const;
   float eta_factor(float eta_ratio) const { return settings_.eta_scaling ? eta_ratio * eta_ratio : 1.0f; }
 
   const Scene& scene_;
