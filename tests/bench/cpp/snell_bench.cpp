@@ -173,8 +173,10 @@ struct PacketReplay {
       streams.push_back(std::move(s));
     }
   }
-  // CPU seconds per thread for every stream of `kind`, streams spread over threads.
-  double run(const Bvh& bvh, RayKind kind, int threads, uint64_t* hits) {
+  // CPU seconds per thread for every stream of `kind`, streams spread over
+  // threads, with Embree's coherent or incoherent packet traversal (the
+  // renderer measures both and uses the faster: RayQueue's TraversalChoice).
+  double run(const Bvh& bvh, RayKind kind, int threads, bool coherent, uint64_t* hits) {
     std::atomic<uint64_t> total{0};
     tbb::task_arena arena(threads);
     const auto [wall, cpu] = timed([&] {
@@ -189,10 +191,10 @@ struct PacketReplay {
             Stream& s = *streams[i];
             if (s.kind != kind) continue;
             if (kind == RayKind::Closest) {
-              bvh.intersect_stream(s.view(), s.n, {prim.data(), type.data(), t.data()});
+              bvh.intersect_stream(s.view(), s.n, {prim.data(), type.data(), t.data()}, coherent);
               for (size_t k = 0; k < s.n; ++k) n += prim[k] != kNoHit;
             } else {
-              bvh.occluded_stream(s.view(), s.n, blocked.data());
+              bvh.occluded_stream(s.view(), s.n, blocked.data(), coherent);
               for (size_t k = 0; k < s.n; ++k) n += blocked[k];
             }
           }
@@ -283,10 +285,15 @@ int throughput(const std::string& path, int threads, uint64_t spp, int repeats,
     ceil_occ.push_back(replay_single(rays.occluded, threads, [&](const bench::RecordedRay& r) {
       return bvh.occluded(r.o, r.d, r.t_far) ? 1 : 0;
     }, &h2));
-    packet_int.push_back(packets.run(bvh, RayKind::Closest, threads, &h3));
-    packet_occ.push_back(packets.run(bvh, RayKind::Shadow, threads, &h4));
+    // The packet ceiling: the faster traversal for each kind of ray.
+    uint64_t h5 = 0, h6 = 0;
+    packet_int.push_back(std::min(packets.run(bvh, RayKind::Closest, threads, true, &h3),
+                                  packets.run(bvh, RayKind::Closest, threads, false, &h5)));
+    packet_occ.push_back(std::min(packets.run(bvh, RayKind::Shadow, threads, true, &h4),
+                                  packets.run(bvh, RayKind::Shadow, threads, false, &h6)));
     hits = h1 + h2;
-    if (h3 != h1 || h4 != h2) ++mismatches;  // the packet calls must find what single rays find
+    // The packet calls must find what single rays find.
+    if (h3 != h1 || h5 != h1 || h4 != h2 || h6 != h2) ++mismatches;
   }
   const double renderer_rate = double(render_rays) / median(render_cpu);
   const double single_rate = (n_int + n_occ) / (median(ceil_int) + median(ceil_occ));
