@@ -209,7 +209,6 @@ class Cluster:
     def __init__(self, log_dir: Path, coordinators: int = 1, workers: int = 0, threads: int = 1, **settings):
         self.log_dir = log_dir
         self.tokens_file, self.tokens = make_tokens(log_dir)
-        settings.setdefault("tokens_file", self.tokens_file)
         self.redis = RedisServer(log_dir)
         self.coordinators: list[Coordinator] = []
         self.workers: list[Worker] = []
@@ -231,6 +230,7 @@ class Cluster:
         return self.coordinator.url
 
     def add_coordinator(self, **settings) -> Coordinator:
+        settings.setdefault("tokens_file", self.tokens_file)
         self.coordinators.append(Coordinator(self.redis.url, self.log_dir, **settings))
         return self.coordinators[-1]
 

@@ -180,7 +180,7 @@ def test_open_ended_renders_have_no_pass_total(cluster):
 def test_events_images_and_history_follow_the_render(make_cluster):
     cluster = make_cluster()  # its own queue: nothing of the other tests in it
     job = post(cluster, body(spp=7)).json()
-    worker = QueueClient(cluster.coordinator.grpc_address, "py-events")
+    worker = QueueClient(cluster.coordinator.grpc_address, "py-events", token=cluster.tokens["worker"])
     task = worker.lease()
     assert worker.report(task, 0.5).accepted
     partial = exr_from_bytes(httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt.exr").content,
@@ -225,7 +225,7 @@ def read_events(cluster, job_id: str, last_event_id: str | None = None) -> list[
 
 
 def test_workers_params_examples_health_metrics(cluster):
-    QueueClient(cluster.coordinator.grpc_address, "py-listed").lease(wait_ms=50)
+    QueueClient(cluster.coordinator.grpc_address, "py-listed", token=cluster.tokens["worker"]).lease(wait_ms=50)
     workers = httpx.get(f"{cluster.url}/api/v1/workers").json()["workers"]
     assert {"worker_id", "host", "threads", "last_heartbeat_s_ago", "tiles_done", "samples_per_s", "state"} <= set(
         workers[0]) and "py-listed" in [w["worker_id"] for w in workers]

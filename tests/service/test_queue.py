@@ -23,11 +23,26 @@ def cluster(make_cluster):
     return make_cluster(lease_timeout_s=LEASE_TIMEOUT_S, heartbeat_ms=200, max_tries=3)
 
 
+def worker(cluster, name: str, coordinator=None) -> QueueClient:
+    """A stand-in worker with the cluster's worker token."""
+    return QueueClient((coordinator or cluster.coordinator).grpc_address, name, token=cluster.tokens["worker"])
+
+
 @pytest.fixture
 def client(cluster):
-    c = QueueClient(cluster.coordinator.grpc_address, "py-a")
+    c = worker(cluster, "py-a")
     yield c
     c.close()
+
+
+def task_of(task) -> str:
+    """The task a lease is of (a lease id is new on every delivery)."""
+    return keys.parse_lease_id(task.lease_id)[0].id
+
+
+def queued_streams(r, job_id: str) -> list:
+    """The job's pass streams still in Redis."""
+    return [k for k in r.scan_iter(match=keys.pass_stream(job_id, "*", "*")) if r.type(k) == b"stream"]
 
 
 def submit(cluster, body=None) -> dict:
@@ -40,10 +55,10 @@ def test_a_lease_not_heartbeated_is_reclaimed_with_the_next_attempt_and_the_late
     job = submit(cluster)
     first = client.lease()
     assert first.attempt == 1
-    other = QueueClient(cluster.coordinator.grpc_address, "py-b")
+    other = worker(cluster, "py-b")
     time.sleep(LEASE_TIMEOUT_S + 0.2)
     again = other.lease()
-    assert (again.lease_id, again.attempt) == (first.lease_id, 2)
+    assert (task_of(again), again.attempt) == (task_of(first), 2)
     assert not client.heartbeat(first).keep_going  # the old lease knows it lost
     late = client.report(first)
     assert not late.accepted and "stale" in late.reason
@@ -60,15 +75,15 @@ def test_a_lease_not_heartbeated_is_reclaimed_with_the_next_attempt_and_the_late
 def test_heartbeats_keep_a_lease_past_the_timeout(cluster, client):
     submit(cluster)
     held = client.lease()
-    other = QueueClient(cluster.coordinator.grpc_address, "py-b")
+    other = worker(cluster, "py-b")
     seen = []
     for _ in range(int(3 * LEASE_TIMEOUT_S / 0.2)):
         assert client.heartbeat(held).keep_going
         task = other.lease(wait_ms=100)
         if task:
-            seen.append(task.lease_id)
+            seen.append(task_of(task))
         time.sleep(0.1)
-    assert held.lease_id not in seen
+    assert task_of(held) not in seen
     assert client.report(held).accepted
     other.close()
 
@@ -94,7 +109,8 @@ def test_every_tiles_pass_k_is_leased_before_any_tiles_pass_k_plus_1(cluster, cl
     assert [(t.first, t.count) for t in tasks[::4]] == [(0, 1), (1, 2), (3, 4), (7, 8), (15, 16), (31, 32)]
     done = cluster.wait_job(job["id"], 30)["renders"][0]
     assert (done["passes_done"], done["samples"]) == (6, 63)
-    history = httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt/history").json()["points"]
+    history = httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt/history",
+                        headers=cluster.headers()).json()["points"]
     assert [p["samples"] for p in history] == [1, 3, 7, 15, 31, 63]
 
 
@@ -132,7 +148,7 @@ def test_a_transient_failure_requeues_the_task_and_costs_a_try(cluster, client):
     task = client.lease()
     client.fail(task, "", "out of memory", transient=True)
     again = client.lease(wait_ms=200)
-    assert (again.lease_id, again.attempt) == (task.lease_id, 2)
+    assert (task_of(again), again.attempt) == (task_of(task), 2)
 
 
 def test_fail_fails_only_its_job_with_the_field_made_relative_to_the_request(cluster, client):
@@ -144,8 +160,7 @@ def test_fail_fails_only_its_job_with_the_field_made_relative_to_the_request(clu
     assert failed["status"] == "failed"
     assert failed["error"] == {"field": "scene.shapes[0].mesh.indices[2]", "message": "vertex 9 does not exist"}
     r = cluster.redis.client()
-    assert r.hlen(keys.job_entries(bad["id"])) == 0
-    assert all(f[b"job"].decode() != bad["id"] for _, f in r.xrange(keys.TASKS))
+    assert queued_streams(r, bad["id"]) == [] and r.scard(keys.job_leases(bad["id"])) == 0
     assert {t.job_id for t in client.drain()} == {good["id"]}
     assert cluster.wait_job(good["id"], 30)["status"] == "done"
 
@@ -164,13 +179,13 @@ def test_cancel_drops_queued_tasks_and_stops_leases(cluster, client):
     held = client.lease()
     r = cluster.redis.client()
     leases_before = int(r.hget(keys.job(job["id"]), "leases"))
-    cancelled = httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}").json()
+    cancelled = httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}", headers=cluster.headers()).json()
     assert cancelled["status"] == "cancelled"
     assert not client.heartbeat(held).keep_going
     assert client.lease(wait_ms=300) is None
     assert not client.report(held).accepted
     assert int(r.hget(keys.job(job["id"]), "leases")) == leases_before
-    assert r.xlen(keys.TASKS) == 0 and r.hlen(keys.job_entries(job["id"])) == 0
+    assert queued_streams(r, job["id"]) == [] and r.scard(keys.job_leases(job["id"])) == 0
     m = cluster.metrics()
     assert m["snell_tasks_queued"] == 0 and m["snell_tasks_leased"] == 0 and m["snell_tasks_dropped_total"] == 8
 
@@ -178,7 +193,7 @@ def test_cancel_drops_queued_tasks_and_stops_leases(cluster, client):
 def test_any_coordinator_takes_any_call(cluster, client):
     second = cluster.add_coordinator(lease_timeout_s=LEASE_TIMEOUT_S, heartbeat_ms=200)
     job = submit(cluster)
-    there = QueueClient(second.grpc_address, "py-b")
+    there = worker(cluster, "py-a", second)  # the same worker, through the other coordinator
     task = client.lease()
     assert there.heartbeat(task).keep_going
     assert there.report(task).accepted
@@ -188,9 +203,9 @@ def test_any_coordinator_takes_any_call(cluster, client):
 
 
 def test_concurrent_reports_of_one_render_all_commit(cluster):
-    """Eight clients race on one render's hashes: optimistic transactions retry, none is lost."""
+    """Eight clients race on one render's hashes: every commit is one script, none is lost."""
     job = submit(cluster, job_body(spp=127))
-    clients = [QueueClient(cluster.coordinator.grpc_address, f"py-{i}") for i in range(8)]
+    clients = [worker(cluster, f"py-{i}") for i in range(8)]
     threads = [threading.Thread(target=c.drain, kwargs={"wait_ms": 500}) for c in clients]
     for t in threads:
         t.start()

@@ -1,5 +1,5 @@
-"""EXR bytes of merged sums, laid out like the CLI's files: R, G, B (the mean),
-variance.R/G/B (variance of the mean) and samples, 32-bit float. A tile's EXR
+"""EXR bytes of merged sums (queue/estimate.py: pixels()), laid out like the CLI's
+files: R, G, B (the mean), variance.R/G/B (variance of the mean) and samples, 32-bit float. A tile's EXR
 has its position in the data window inside the full image's display window."""
 import os
 import tempfile
@@ -7,19 +7,8 @@ import tempfile
 import numpy as np
 import OpenImageIO as oiio
 
-from .queue.estimate import mean_and_variance
 
 CHANNELS = ("R", "G", "B", "variance.R", "variance.G", "variance.B", "samples")
-
-
-def pixels(sum_: np.ndarray, sum_sq: np.ndarray, samples: np.ndarray, width: int, height: int) -> np.ndarray:
-    """(height, width, 7) float32 channels from flat sums of a rectangle."""
-    mean, var = mean_and_variance(sum_, sum_sq, samples)
-    out = np.empty((height, width, 7), np.float32)
-    out[..., 0:3] = mean.reshape(height, width, 3)
-    out[..., 3:6] = var.reshape(height, width, 3)
-    out[..., 6] = samples.reshape(height, width)
-    return out
 
 
 def encode(data: np.ndarray, x: int = 0, y: int = 0, full_width: int | None = None,

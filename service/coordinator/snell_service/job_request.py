@@ -8,7 +8,6 @@ import hashlib
 import json
 import math
 import re
-from dataclasses import dataclass, field
 from typing import Any
 
 from google.protobuf import json_format
@@ -19,6 +18,7 @@ from .errors import InputError
 from .presets import PRESETS
 from .proto import scene_pb2
 from .queue.schedule import FIXED, OPEN
+from .queue.spec import JobSpec, RenderSpec
 from .scene_json import FLOAT_WORDS, parse_message
 from .scene_rules import apply_defaults_and_validate, value_or_default
 from .schemas import JobCreate, RenderCreate
@@ -26,27 +26,6 @@ from .schemas import JobCreate, RenderCreate
 PARAMS = {"pt": scene_pb2.PathParams, "pm": scene_pb2.PhotonParams}
 UNIT = {"pt": "spp", "pm": "passes"}
 SHA256 = re.compile(r"^[0-9a-f]{64}$")
-
-
-@dataclass
-class RenderSpec:
-    name: str
-    integrator: str
-    config: scene_pb2.Integrator  # parameters with every default filled
-    budget_kind: str              # spp | passes | time_budget_s | target_rel_error
-    budget_value: float
-
-
-@dataclass
-class JobSpec:
-    scene: scene_pb2.Scene
-    width: int
-    height: int
-    tile_size: int
-    seed: int
-    renders: list[RenderSpec]
-    blobs: dict[str, bytes] = field(default_factory=dict)     # uploads to store, by sha256
-    blob_refs: list[tuple[str, str]] = field(default_factory=list)  # (field path, sha256) to exist
 
 
 def loads(text: str | bytes, path: str) -> Any:

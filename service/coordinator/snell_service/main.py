@@ -21,7 +21,7 @@ from .queue.store import ensure_group
 async def lifespan(app: FastAPI):
     """Start the gRPC server beside uvicorn and stop it first on shutdown."""
     await ensure_group(app.state.redis)
-    grpc_server = create_server(app.state.redis, app.state.settings)
+    grpc_server = create_server(app.state.settings)  # with Redis clients of its own (core/redis.py)
     await grpc_server.start()
     yield
     await grpc_server.stop(grace=1.0)

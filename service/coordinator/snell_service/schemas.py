@@ -3,6 +3,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from .queue.records import MAX_TILE_SIZE
 from .queue.status import JobStatus
 
 Integrator = Literal["pt", "pm"]
@@ -31,7 +32,7 @@ class JobCreate(BaseModel):
     renders: list[RenderCreate] = Field(min_length=1)
     # 64: at 32 and below the fixed per-task cost (lease, report, merge: 5-7 ms)
     # is over 5% of a task's render time (tests/bench/results/summary.md).
-    tile_size: int = Field(64, ge=8, le=256)
+    tile_size: int = Field(64, ge=8, le=MAX_TILE_SIZE)
     seed: int = Field(0, ge=0, le=2**64 - 1)
 
 

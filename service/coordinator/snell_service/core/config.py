@@ -45,6 +45,8 @@ class Settings(BaseSettings):
     max_tries: int = 5
     # Upper bound of Lease's blocking wait, whatever the worker asks.
     lease_wait_max_ms: int = 5000
+    # Most tasks one Lease hands out (a worker asks for max_tasks; this caps it).
+    lease_batch_max: int = 16
 
     # Input limits: anything above is a 4xx naming the field.
     max_width: int = 8192
@@ -62,8 +64,11 @@ class Settings(BaseSettings):
     # so a task is long enough that queue overhead stays small (see queue/schedule.py).
     task_paths: int = 1 << 17
 
-    # Final jobs' keys expire after this long (0: never).
+    # Final jobs' keys expire after this long (0: never); so do their scenes and blobs
+    # once no job that is not expired uses them.
     job_retention_s: int = 7 * 24 * 3600
+    # An uploaded blob that no job uses expires after this long.
+    blob_unreferenced_ttl_s: int = 24 * 3600
 
     web_dir: Path = REPO / "web"
     scenes_dir: Path = REPO / "renderer" / "scenes"

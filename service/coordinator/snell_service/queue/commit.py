@@ -1,182 +1,164 @@
-"""Report: commit a tile result, exactly once per task.
+"""Report: commit a tile result, exactly once per task, in one Lua script.
 
-A result counts only if its attempt is the task's current one and the task is
-not done yet; otherwise it is dropped and counted (results_stale_dropped), so a
-result from a reclaimed lease, or a retried Report, is never added twice. The
-merge, the task's removal, XACK, the progress counters, the next pass of the
-window and the tile event all happen in one optimistic WATCH/MULTI transaction,
-retried on conflict.
+The script (lua.COMMIT) fences the result: it counts only if the caller holds
+the lease (its secret and worker) at the task's current attempt and the job is
+not over; a result of a reclaimed lease, a retried Report and a result for a
+finished job are dropped and counted (results_stale_dropped). In the same
+atomic step it stores the sums, retires the task (XACK, XDEL, its record and
+lease), moves the progress counters, adds the tile event and moves passes_done
+over every complete pass.
+
+Where the sums are merged, measured (tests/bench/harness/queue_sim.py, and
+py-spy on a coordinator under load): Lua cannot add float64 arrays cheaply, and
+the coordinator's CPU went to Redis round trips (socket writes and reply
+parsing were about half of it under WATCH/MULTI, numpy well under 1%). So the
+merge is numpy on the coordinator, one read ahead of the script, and the script
+swaps the tile's accumulator only if the tile's state is the one the merge was
+computed from (else it answers 'conflict' and the merge is done again: two
+results of one tile in flight at once, rare). A tile's passes are merged in
+pass order, whatever order they arrive in: a pass that arrives before an
+earlier one is stored aside as a delta and folded in when the gap closes. So
+the merged sums of a tile are ((p0 + p1) + p2) + ..., the order the CLI adds
+its passes in, and do not depend on which worker committed what when.
 """
 import json
-import math
-import time
+from collections import OrderedDict
+from dataclasses import dataclass
 
 import numpy as np
 from redis.asyncio import Redis
-from redis.exceptions import WatchError
 
 from ..core.config import Settings
 from ..proto import queue_pb2
-from . import control, events, keys, workers
-from .estimate import Accumulator, error_sum
-from .records import Job, Render
-from .schedule import MIN_UNITS_FOR_TARGET, plan
-from .store import max_units
-from .tasks import apply_plan
+from . import keys, lua, progress
+from .estimate import Accumulator, error_sum, packed_size
+from .lease import Caller
+from .records import tile_rect
+
+MAX_CONFLICTS = 32
 
 
-class Stale(Exception):
-    """The result does not count: reclaimed lease, task done, job over."""
+class Denied(Exception):
+    """The caller does not hold this lease (forged, or another worker's): PERMISSION_DENIED."""
 
 
-async def report(r: Redis, s: Settings, res: queue_pb2.TileResult) -> tuple[bool, str]:
-    parts = res.lease_id.split("/")
-    if len(parts) != 4 or not (parts[2].isdigit() and parts[3].isdigit()):
-        return await _drop(r, f"unknown lease {res.lease_id!r}")
-    job_id, name, pass_index, tile = parts[0], parts[1], int(parts[2]), int(parts[3])
-    while True:
-        try:
-            await _commit_once(r, s, res, job_id, name, pass_index, tile)
-            return True, ""
-        except WatchError:
+class Malformed(Exception):
+    """The result does not fit its task: INVALID_ARGUMENT."""
+
+
+class Geometry(OrderedDict):
+    """Job id -> (width, height, tile_size): immutable once a job exists, so cached (LRU)."""
+    SIZE = 4096
+
+    async def get_for(self, r: Redis, job_id: str) -> tuple[int, int, int] | None:
+        if job_id in self:
+            self.move_to_end(job_id)
+            return self[job_id]
+        w, h, t = await r.hmget(keys.job(job_id), "width", "height", "tile_size")
+        if w is None:
+            return None
+        self[job_id] = (int(w), int(h), int(t))
+        if len(self) > self.SIZE:
+            self.popitem(last=False)
+        return self[job_id]
+
+
+GEOMETRY = Geometry()
+
+
+@dataclass
+class Merge:
+    """What the commit script is given for one result."""
+    state: str          # the tile's state this was computed from
+    acc: bytes          # the new accumulator ('' when the result is kept as a delta)
+    new_state: str
+    delta_field: str    # where the delta goes ('' when merged)
+    delta: bytes
+    folded: list[str]   # delta fields merged now
+    error: str          # the tile's new error share: '-' unchanged, '' unknown, else a float
+    samples: int        # samples per pixel of the merged tile now
+
+
+async def report(r: Redis, s: Settings, caller: Caller, res: queue_pb2.TileResult) -> tuple[bool, str]:
+    try:
+        ref, secret = keys.parse_lease_id(res.lease_id)
+    except ValueError:
+        raise Denied("not a lease id") from None
+    geometry = await GEOMETRY.get_for(r, ref.job_id)
+    if geometry is None:
+        return False, "job gone"
+    rect = tile_rect(*geometry, ref.tile)
+    result = check_result(res, ref, rect)
+    proof = keys.secret_hash(secret)
+    for _ in range(MAX_CONFLICTS):
+        m = await merge(r, ref, result, rect[2] * rect[3])
+        event = {"render": ref.render, "index": ref.tile, "x": rect[0], "y": rect[1], "width": rect[2],
+                 "height": rect[3], "pass": keys.parse_acc_state(m.new_state)[0] - 1, "samples": m.samples}
+        status, detail = await lua.commit(
+            r, s, caller.key, ref.id, res.attempt, proof, m.state, m.acc, m.new_state, m.delta_field, m.delta,
+            len(m.folded), *m.folded, m.error, m.samples, rect[2] * rect[3] * res.count, repr(res.stats.seconds),
+            res.stats.photon_maps_built, res.worker_id, json.dumps(event))
+        status = status.decode()
+        if status == "conflict":
             continue
-        except Stale as e:
-            return await _drop(r, str(e))
+        if status == "ok":
+            if int(detail) >= 0:
+                await progress.advance(r, s, ref.job_id, ref.render)
+            return True, ""
+        if status == "denied":
+            raise Denied(f"lease {ref.id} is not held by this worker")
+        return False, why_dropped(status, detail, res.attempt)
+    raise RuntimeError(f"tile {ref.id} kept changing under {MAX_CONFLICTS} merges")
 
 
-async def _drop(r: Redis, reason: str) -> tuple[bool, str]:
-    await r.hincrby(keys.METRICS, "results_stale_dropped", 1)
-    return False, reason
+def why_dropped(status: str, detail, attempt: int) -> str:
+    if status == "stale":
+        return f"stale attempt {attempt}: attempt {int(detail)} is current"
+    if status == "done":
+        return "done: the task was already committed"
+    return detail.decode() if isinstance(detail, bytes) else str(detail)
 
 
-async def _commit_once(r: Redis, s: Settings, res, job_id: str, name: str, pass_index: int, tile: int) -> None:
-    task_key, acc_key = keys.task(res.lease_id), keys.accumulator(job_id, name, tile)
-    render_key, job_key = keys.render(job_id, name), keys.job(job_id)
-    async with r.pipeline(transaction=True) as pipe:
-        await pipe.watch(task_key, acc_key, render_key, job_key)
-        task, job_f, render_f = await pipe.hgetall(task_key), await pipe.hgetall(job_key), await pipe.hgetall(render_key)
-        _check_current(task, res, job_f)
-        job, render = Job.from_redis(job_f), Render.from_redis(render_f)
-        x, y, w, h = job.tile_rect(tile)
-        acc = Accumulator.from_redis(await pipe.hgetall(acc_key), w * h)
-        acc.add(*_arrays(res, w * h))
-        new_err = error_sum(acc)
-        _update_error(render, await pipe.hget(keys.tile_errors(job_id, name), str(tile)), new_err)
-        completed = _count_tile(render, pass_index)
-        if completed:
-            await _exact_error(pipe, render, tile, new_err)
-        now = time.time()
-
-        pipe.multi()
-        pipe.hset(acc_key, mapping=acc.to_redis())
-        pipe.hset(keys.tile_errors(job_id, name), str(tile), "" if new_err is None else repr(new_err))
-        _retire_task(pipe, job_id, res.lease_id, task)
-        _write_progress(pipe, render, pass_index, completed)
-        _count_metrics(pipe, res, w * h, now)
-        events.add(pipe, job_id, "tile", {  # before the status and end events this commit may cause
-            "render": name, "index": tile, "x": x, "y": y, "width": w, "height": h, "pass": pass_index,
-            "samples": int(acc.samples.max()), "elapsed_s": render.elapsed(now), "rel_error": render.rel_error})
-        if completed:
-            _pass_done(pipe, s, job, job_f, render, now)
-        await pipe.execute()
+def check_result(res: queue_pb2.TileResult, ref: keys.TaskRef, rect: tuple[int, int, int, int]) -> Accumulator:
+    """The result's sums as arrays (views of its bytes), if they fit the task's tile."""
+    t = res.tile
+    if (t.x, t.y, t.width, t.height) != rect:
+        raise Malformed(f"tile: ({t.x}, {t.y}, {t.width}x{t.height}) is not the task's tile {rect}")
+    if getattr(res, "pass") != ref.pass_index:
+        raise Malformed(f"pass: {getattr(res, 'pass')} is not the task's pass {ref.pass_index}")
+    pixels = rect[2] * rect[3]
+    for name, per_pixel in (("sum", 24), ("sum_sq", 24), ("samples", 4)):
+        if len(getattr(res, name)) != per_pixel * pixels:
+            raise Malformed(f"{name}: {len(getattr(res, name))} bytes for a tile of {pixels} pixels "
+                            f"({per_pixel} per pixel)")
+    acc = Accumulator.from_parts(res.sum, res.sum_sq, res.samples)
+    if not (np.isfinite(acc.sum).all() and np.isfinite(acc.sum_sq).all()):
+        raise Malformed("sum: NaN or infinite values (a worker must count and zero them where it splats)")
+    return acc
 
 
-def _check_current(task: dict, res, job_f: dict) -> None:
-    if not task:
-        raise Stale("task already done")
-    if int(task[b"attempt"]) != res.attempt:
-        raise Stale(f"stale attempt {res.attempt}: attempt {int(task[b'attempt'])} is current")
-    if not job_f or Job.from_redis(job_f).final:
-        raise Stale("job is over")
-
-
-def _arrays(res, pixels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    if len(res.sum) != 3 * pixels or len(res.sum_sq) != 3 * pixels or len(res.samples) != pixels:
-        raise Stale(f"malformed result: {len(res.sum)} sums, {len(res.samples)} counts for {pixels} pixels")
-    return (np.asarray(res.sum, np.float64), np.asarray(res.sum_sq, np.float64),
-            np.asarray(res.samples, np.uint64))
-
-
-def _update_error(render: Render, old: bytes | None, new: float | None) -> None:
-    """Keep the render's running error sum: replace this tile's old share by its new one."""
-    if old not in (None, b""):
-        render.err_sum -= float(old)
-    else:
-        render.err_unknown -= 1
-    if new is None:
-        render.err_unknown += 1
-    else:
-        render.err_sum += new
-
-
-async def _exact_error(pipe, render: Render, tile: int, new: float | None) -> None:
-    """At a pass's end, sum the tiles' shares afresh, so the running sum cannot drift."""
-    shares = {k.decode(): v.decode() for k, v in (await pipe.hgetall(keys.tile_errors(render.job_id, render.name))).items()}
-    shares[str(tile)] = "" if new is None else repr(new)
-    known = [float(v) for v in shares.values() if v]
-    render.err_sum = math.fsum(known)
-    render.err_unknown = render.tiles - len(known)
-
-
-def _count_tile(render: Render, pass_index: int) -> list[int]:
-    """Count the tile in its pass; returns the passes that became complete, in order."""
-    render.done_in_pass[pass_index] = render.done_in_pass.get(pass_index, 0) + 1
-    completed = []
-    while render.done_in_pass.get(render.passes_done, 0) >= render.tiles:
-        completed.append(render.passes_done)
-        render.passes_done += 1
-    return completed
-
-
-def _retire_task(pipe, job_id: str, task_id: str, task: dict) -> None:
-    """The task is done: acknowledge and delete its entry and forget its record, so a
-    duplicate report or a late reclaim finds nothing to count."""
-    entry = task[b"entry"].decode()
-    pipe.xack(keys.TASKS, keys.GROUP, entry)
-    pipe.xdel(keys.TASKS, entry)
-    pipe.hdel(keys.job_entries(job_id), entry)
-    pipe.delete(keys.task(task_id))
-
-
-def _write_progress(pipe, render: Render, pass_index: int, completed: list[int]) -> None:
-    key = keys.render(render.job_id, render.name)
-    pipe.hset(key, mapping={"err_sum": repr(render.err_sum), "err_unknown": render.err_unknown,
-                            "passes_done": render.passes_done})
-    if completed:
-        pipe.hdel(key, *[f"done:{k}" for k in completed])
-    if pass_index not in completed:
-        pipe.hset(key, f"done:{pass_index}", render.done_in_pass[pass_index])
-
-
-def _pass_done(pipe, s: Settings, job: Job, job_f: dict, render: Render, now: float) -> None:
-    """A pass completed: a history point, the next passes the budget wants, or the end."""
-    samples = render.schedule.units_after(render.passes_done)
-    pipe.rpush(keys.history(job.id, render.name),
-               json.dumps({"elapsed_s": render.elapsed(now), "rel_error": render.rel_error, "samples": samples}))
-    p = plan(render.budget_kind, render.budget_value, render.schedule, render.progress(now), s.pass_window,
-             max_units(render, s), MIN_UNITS_FOR_TARGET[render.integrator])
-    apply_plan(pipe, job, render, p)
-    events.add(pipe, job.id, "status")
-    if p.finished:
-        _render_done(pipe, s, job, job_f, render, now)
-
-
-def _render_done(pipe, s: Settings, job: Job, job_f: dict, render: Render, now: float) -> None:
-    """The render is done; the last render done makes the job done. Every commit
-    watches the job hash and this writes it, so two renders ending at once cannot
-    both miss being last."""
-    pipe.hset(keys.render(job.id, render.name), mapping={
-        "status": "done", "finished_at": repr(now), "achieved_time_s": repr(render.elapsed(now)),
-        "achieved_rel_error": "" if render.rel_error is None else repr(render.rel_error)})
-    renders_done = int(job_f.get(b"renders_done", b"0")) + 1
-    pipe.hset(keys.job(job.id), "renders_done", renders_done)
-    if renders_done == len(job.renders):
-        control.mark_job_done(pipe, s, job)
-
-
-def _count_metrics(pipe, res, pixels: int, now: float) -> None:
-    pipe.hincrby(keys.METRICS, "tasks_done", 1)
-    bucket = keys.tiles_rate(int(now // 10))
-    pipe.incr(bucket)
-    pipe.expire(bucket, 120)
-    workers.record_tile(pipe, res.worker_id, pixels * res.count, res.stats.seconds)
+async def merge(r: Redis, ref: keys.TaskRef, result: Accumulator, pixels: int) -> Merge:
+    """Merge the result into the tile's accumulator if its pass is the next one (with any
+    later passes kept aside that it makes contiguous), else keep it aside."""
+    ak = keys.accumulators(ref.job_id, ref.render)
+    acc_bytes, raw_state = await r.hmget(ak, keys.acc_field(ref.tile), keys.acc_state_field(ref.tile))
+    state = raw_state.decode() if raw_state else ""
+    next_pass, pending = keys.parse_acc_state(state)
+    if ref.pass_index != next_pass:
+        kept = sorted(set(pending) | {ref.pass_index})
+        return Merge(state, b"", keys.acc_state(next_pass, kept), keys.delta_field(ref.tile, ref.pass_index),
+                     result.to_bytes(), [], "-", 0)
+    chain = []
+    while next_pass + 1 + len(chain) in pending:
+        chain.append(next_pass + 1 + len(chain))
+    if acc_bytes is not None and len(acc_bytes) != packed_size(pixels):
+        raise RuntimeError(f"accumulator of tile {ref.id} has {len(acc_bytes)} bytes")
+    acc = Accumulator.from_bytes(acc_bytes, pixels).plus(result)
+    folded = [keys.delta_field(ref.tile, p) for p in chain]
+    if folded:
+        for delta in await r.hmget(ak, *folded):
+            acc = acc.plus(Accumulator.from_bytes(delta, pixels))
+    new_next = next_pass + 1 + len(chain)
+    err = error_sum(acc)
+    return Merge(state, acc.to_bytes(), keys.acc_state(new_next, [p for p in pending if p > new_next]), "", b"",
+                 folded, "" if err is None else repr(err), int(acc.samples.max()))

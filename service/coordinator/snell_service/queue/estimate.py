@@ -1,9 +1,9 @@
 """Tile accumulators and the relative-error estimate from the variance channels.
 
 A tile's accumulator is three arrays: sum and sum_sq (3 float64 per pixel) and
-samples (1 uint64 per pixel), merged from results by plain addition, so the
-merge order never changes a sample count and changes a colour only by double
-rounding. The estimate follows the usual relMSE with eps = 1e-2:
+samples (1 uint32 per pixel), merged from results by plain addition, in pass
+order whatever order the results arrive in (queue/commit.py), so the merged
+sums of a tile do not depend on which worker committed what when. The estimate follows the usual relMSE with eps = 1e-2:
     relMSE_est = mean over pixels of var_of_mean / (mean^2 + 1e-2)
 on the per-pixel channel average, where var_of_mean = (sum_sq/n - mean^2)/(n - 1)
 (computed as max(0, (sum_sq - sum * mean)/(n - 1))/n, like the renderer).
@@ -21,27 +21,40 @@ EPS = 1e-2
 class Accumulator:
     sum: np.ndarray      # float64, 3 per pixel
     sum_sq: np.ndarray   # float64, 3 per pixel
-    samples: np.ndarray  # uint64, 1 per pixel
+    samples: np.ndarray  # uint32, 1 per pixel
 
     @classmethod
     def zeros(cls, pixels: int) -> "Accumulator":
-        return cls(np.zeros(3 * pixels), np.zeros(3 * pixels), np.zeros(pixels, np.uint64))
+        return cls(np.zeros(3 * pixels), np.zeros(3 * pixels), np.zeros(pixels, np.uint32))
 
     @classmethod
-    def from_redis(cls, fields: dict, pixels: int) -> "Accumulator":
-        if not fields:
+    def from_parts(cls, sum_: bytes, sum_sq: bytes, samples: bytes) -> "Accumulator":
+        """Views of little-endian bytes as they travel in a TileResult (no copy)."""
+        return cls(np.frombuffer(sum_, "<f8"), np.frombuffer(sum_sq, "<f8"), np.frombuffer(samples, "<u4"))
+
+    @classmethod
+    def from_bytes(cls, data: bytes | None, pixels: int) -> "Accumulator":
+        """The packed form stored in Redis (to_bytes()); zeros when there is none yet."""
+        if not data:
             return cls.zeros(pixels)
-        return cls(np.frombuffer(fields[b"sum"], np.float64).copy(),
-                   np.frombuffer(fields[b"sum_sq"], np.float64).copy(),
-                   np.frombuffer(fields[b"samples"], np.uint64).copy())
+        n = 24 * pixels
+        if len(data) != packed_size(pixels):
+            raise ValueError(f"accumulator of {len(data)} bytes for {pixels} pixels")
+        return cls.from_parts(data[:n], data[n:2 * n], data[2 * n:])
 
-    def to_redis(self) -> dict:
-        return {"sum": self.sum.tobytes(), "sum_sq": self.sum_sq.tobytes(), "samples": self.samples.tobytes()}
+    def to_bytes(self) -> bytes:
+        """sum, sum_sq (float64 x 3 per pixel) and samples (uint32 per pixel), little-endian, concatenated."""
+        return b"".join((self.sum.astype("<f8", copy=False).tobytes(), self.sum_sq.astype("<f8", copy=False).tobytes(),
+                         self.samples.astype("<u4", copy=False).tobytes()))
 
-    def add(self, sum_: np.ndarray, sum_sq: np.ndarray, samples: np.ndarray) -> None:
-        self.sum += sum_
-        self.sum_sq += sum_sq
-        self.samples += samples
+    def plus(self, other: "Accumulator") -> "Accumulator":
+        """A new accumulator: this one's sums with another's added (merging is sample-weighted:
+        sums and counts add)."""
+        return Accumulator(self.sum + other.sum, self.sum_sq + other.sum_sq, self.samples + other.samples)
+
+
+def packed_size(pixels: int) -> int:
+    return 52 * pixels
 
 
 def mean_and_variance(sum_: np.ndarray, sum_sq: np.ndarray, samples: np.ndarray):
@@ -69,3 +82,14 @@ def rel_mse(image: np.ndarray, reference: np.ndarray) -> float:
     a = image.reshape(-1, 3).mean(axis=1).astype(np.float64)
     b = reference.reshape(-1, 3).mean(axis=1).astype(np.float64)
     return float(np.mean((a - b) ** 2 / (b * b + EPS)))
+
+
+def pixels(acc: Accumulator, width: int, height: int) -> np.ndarray:
+    """(height, width, 7) float32 channels of a rectangle's sums: R, G, B (the mean),
+    variance.R/G/B (variance of the mean) and samples, the CLI's EXR layout."""
+    mean, var = mean_and_variance(acc.sum, acc.sum_sq, acc.samples)
+    out = np.empty((height, width, 7), np.float32)
+    out[..., 0:3] = mean.reshape(height, width, 3)
+    out[..., 3:6] = var.reshape(height, width, 3)
+    out[..., 6] = acc.samples.reshape(height, width)
+    return out

@@ -1,28 +1,25 @@
-"""The current merged pixels of a render, or of one tile, read from the accumulators."""
+"""The current merged pixels of a render, or of one tile, read from the accumulators
+(a tile shows the passes merged so far, in pass order)."""
 import numpy as np
 from redis.asyncio import Redis
 
-from .. import exr
 from . import keys
-from .estimate import Accumulator
+from .estimate import Accumulator, pixels
 from .records import Job
 
 
 async def tile_pixels(r: Redis, job: Job, name: str, tile: int) -> np.ndarray:
     x, y, w, h = job.tile_rect(tile)
-    acc = Accumulator.from_redis(await r.hgetall(keys.accumulator(job.id, name, tile)), w * h)
-    return exr.pixels(acc.sum, acc.sum_sq, acc.samples, w, h)
+    data = await r.hget(keys.accumulators(job.id, name), keys.acc_field(tile))
+    return pixels(Accumulator.from_bytes(data, w * h), w, h)
 
 
 async def render_pixels(r: Redis, job: Job, name: str) -> np.ndarray:
-    """The whole image: every tile's accumulator, fetched in one pipeline."""
-    async with r.pipeline(transaction=False) as pipe:
-        for tile in range(job.tiles):
-            pipe.hgetall(keys.accumulator(job.id, name, tile))
-        accs = await pipe.execute()
+    """The whole image: every tile's accumulator, fetched in one HMGET."""
+    fields = [keys.acc_field(t) for t in range(job.tiles)]
+    accs = await r.hmget(keys.accumulators(job.id, name), fields) if fields else []
     image = np.zeros((job.height, job.width, 7), np.float32)
-    for tile, fields in enumerate(accs):
+    for tile, data in enumerate(accs):
         x, y, w, h = job.tile_rect(tile)
-        acc = Accumulator.from_redis(fields, w * h)
-        image[y:y + h, x:x + w] = exr.pixels(acc.sum, acc.sum_sq, acc.samples, w, h)
+        image[y:y + h, x:x + w] = pixels(Accumulator.from_bytes(data, w * h), w, h)
     return image

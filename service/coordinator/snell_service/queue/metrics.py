@@ -17,6 +17,7 @@ COUNTERS = {  # name in the METRICS hash -> help text
     "tasks_failed_transient": "tasks a worker failed for a reason other than its input",
     "tasks_dropped": "queued or leased tasks dropped because their job was cancelled or failed",
     "results_stale_dropped": "results dropped: stale attempt, duplicate, or job over",
+    "requests_denied": "queue calls refused: a lease the caller does not hold, or a scene or blob of no task it holds",
 }
 STATUSES = tuple(s.value for s in JobStatus)
 RATE_WINDOW_S = 60
@@ -28,17 +29,16 @@ async def snapshot(r: Redis, lease_timeout_s: float) -> dict:
     async with r.pipeline(transaction=False) as pipe:
         pipe.hgetall(keys.METRICS)
         pipe.hgetall(keys.JOB_STATUS_COUNTS)
-        pipe.xlen(keys.TASKS)
-        pipe.xpending(keys.TASKS, keys.GROUP)
+        pipe.hget(keys.GAUGES, "queued")
+        pipe.zcard(keys.LEASES)
         pipe.mget(buckets)
-        counters, statuses, length, pending, rates = await pipe.execute(raise_on_error=False)
-    leased = pending["pending"] if isinstance(pending, dict) else 0
+        counters, statuses, queued, leased, rates = await pipe.execute(raise_on_error=False)
     states = [w["state"] for w in await workers.list_workers(r, lease_timeout_s)]
     return {
         "counters": {k.decode(): int(v) for k, v in (counters or {}).items()},
         "jobs": {s: int((statuses or {}).get(s.encode(), 0)) for s in STATUSES},
-        "queued": max(0, (length if isinstance(length, int) else 0) - leased),
-        "leased": leased,
+        "queued": max(0, int(queued or 0)),
+        "leased": leased if isinstance(leased, int) else 0,
         "tiles_per_s": sum(int(v) for v in rates if v) / RATE_WINDOW_S if isinstance(rates, list) else 0.0,
         "workers": {s: states.count(s) for s in ("rendering", "idle", "lost")},
     }

@@ -3,6 +3,7 @@ import json
 import math
 from dataclasses import dataclass, field
 
+from . import keys
 from .schedule import FIXED, Progress, Schedule
 from .status import FINAL, JobStatus  # noqa: F401  (FINAL re-exported)
 
@@ -22,10 +23,21 @@ def maybe(fields: dict, name: str) -> float | None:
     return float(v) if v not in (None, b"") else None
 
 
+MAX_TILE_SIZE = 256  # pixels per tile side: bounds a result's size (grpc_server.MAX_REPORT)
+
+
+def tile_rect(width: int, height: int, tile_size: int, index: int) -> tuple[int, int, int, int]:
+    """(x, y, width, height) of tile index = ty * tiles_x + tx; edge tiles are clipped."""
+    tiles_x = -(-width // tile_size)
+    tx, ty = index % tiles_x, index // tiles_x
+    x, y = tx * tile_size, ty * tile_size
+    return x, y, min(tile_size, width - x), min(tile_size, height - y)
+
+
 @dataclass
 class Job:
     id: str
-    status: str
+    status: JobStatus
     created_at: float
     width: int
     height: int
@@ -37,6 +49,7 @@ class Job:
     error_message: str = ""
     leases: int = 0
     owner: str = ""  # the principal that submitted the job (core/auth.py)
+    blobs: list[str] = field(default_factory=list)  # sha256 of every blob the scene uses
 
     @property
     def tiles_x(self) -> int:
@@ -55,23 +68,23 @@ class Job:
         return self.status in FINAL
 
     def tile_rect(self, index: int) -> tuple[int, int, int, int]:
-        """(x, y, width, height) of tile index = ty * tiles_x + tx; edge tiles are clipped."""
-        tx, ty = index % self.tiles_x, index // self.tiles_x
-        x, y = tx * self.tile_size, ty * self.tile_size
-        return x, y, min(self.tile_size, self.width - x), min(self.tile_size, self.height - y)
+        return tile_rect(self.width, self.height, self.tile_size, index)
 
     def to_redis(self) -> dict:
-        return {"id": self.id, "status": self.status, "created_at": repr(self.created_at), "width": self.width,
-                "height": self.height, "tile_size": self.tile_size, "seed": self.seed, "scene_id": self.scene_id,
-                "renders": json.dumps(self.renders), "error_field": self.error_field,
-                "error_message": self.error_message, "leases": self.leases, "owner": self.owner}
+        """Every field as text (the Lua scripts store them as given)."""
+        return {"id": self.id, "status": JobStatus(self.status).value,
+                "created_at": repr(self.created_at), "width": str(self.width), "height": str(self.height),
+                "tile_size": str(self.tile_size), "tiles": str(self.tiles), "seed": str(self.seed),
+                "scene_id": self.scene_id, "renders": json.dumps(self.renders), "error_field": self.error_field,
+                "error_message": self.error_message, "leases": str(self.leases), "owner": self.owner}
 
     @classmethod
     def from_redis(cls, f: dict) -> "Job":
-        return cls(text(f, "id"), text(f, "status"), number(f, "created_at"), int(number(f, "width")),
-                   int(number(f, "height")), int(number(f, "tile_size")), int(number(f, "seed")),
+        return cls(text(f, "id"), JobStatus(text(f, "status", "queued")), number(f, "created_at"), int(number(f, "width")),
+                   int(number(f, "height")), int(number(f, "tile_size")), int(text(f, "seed", "0")),
                    text(f, "scene_id"), json.loads(text(f, "renders", "[]")), text(f, "error_field"),
-                   text(f, "error_message"), int(number(f, "leases")), text(f, "owner"))
+                   text(f, "error_message"), int(number(f, "leases")), text(f, "owner"),
+                   json.loads(text(f, "blobs", "[]")))
 
 
 @dataclass
@@ -85,7 +98,7 @@ class Render:
     budget_value: float
     cap: int               # largest pass, in sample units
     tiles: int
-    status: str = "queued"
+    status: JobStatus = JobStatus.QUEUED
     enqueued: int = 0
     passes_done: int = 0
     done_in_pass: dict[int, int] = field(default_factory=dict)  # tiles committed per pass in flight
@@ -97,6 +110,8 @@ class Render:
     achieved_time_s: float | None = None  # set when the render is done
     achieved_rel_error: float | None = None
     total_units: int | None = None  # a time budget's final sample count, once the plan decides it
+    planned: int = 0       # the passes_done the last plan was made for
+    photon_maps_built: int = 0  # summed over workers, from the results' RenderStats
 
     @property
     def schedule(self) -> Schedule:
@@ -121,22 +136,28 @@ class Render:
         return Progress(self.passes_done, self.enqueued, self.elapsed(now), self.rel_error)
 
     def to_redis(self) -> dict:
-        return {"job_id": self.job_id, "name": self.name, "index": self.index, "integrator": self.integrator,
-                "config": self.config, "budget_kind": self.budget_kind, "budget_value": repr(self.budget_value),
-                "cap": self.cap, "tiles": self.tiles, "status": self.status, "enqueued": self.enqueued,
-                "passes_done": self.passes_done, "err_sum": repr(self.err_sum), "err_unknown": self.err_unknown,
-                "pixels": self.pixels}
+        """Every field but `config` (bytes) as text (the Lua scripts store them as given)."""
+        return {"job_id": self.job_id, "name": self.name, "index": str(self.index), "integrator": self.integrator,
+                "budget_kind": self.budget_kind, "budget_value": repr(self.budget_value), "cap": str(self.cap),
+                "tiles": str(self.tiles), "status": JobStatus(self.status).value, "enqueued": str(self.enqueued),
+                "passes_done": str(self.passes_done), "err_sum": repr(self.err_sum),
+                "err_unknown": str(self.err_unknown), "pixels": str(self.pixels)}
 
     @classmethod
     def from_redis(cls, f: dict) -> "Render":
-        done = {int(k[5:]): int(v) for k, v in f.items() if k.startswith(b"done:")}
+        done = {}
+        for k, v in f.items():
+            m = keys.DONE_FIELD.match(k.decode())
+            if m:
+                done[int(m[1])] = int(v)
         return cls(text(f, "job_id"), text(f, "name"), int(number(f, "index")), text(f, "integrator"),
                    f.get(b"config", b""), text(f, "budget_kind"), number(f, "budget_value"),
-                   int(number(f, "cap", 1)), int(number(f, "tiles")), text(f, "status", "queued"),
+                   int(number(f, "cap", 1)), int(number(f, "tiles")), JobStatus(text(f, "status", "queued")),
                    int(number(f, "enqueued")), int(number(f, "passes_done")), done, maybe(f, "started_at"),
                    maybe(f, "finished_at"), number(f, "err_sum"), int(number(f, "err_unknown")),
                    int(number(f, "pixels")), maybe(f, "achieved_time_s"), maybe(f, "achieved_rel_error"),
-                   _int_or_none(maybe(f, "total_units")))
+                   _int_or_none(maybe(f, "total_units")), int(number(f, "planned")),
+                   int(number(f, "photon_maps_built")))
 
 
 def _int_or_none(v: float | None) -> int | None:

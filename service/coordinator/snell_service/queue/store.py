@@ -1,27 +1,32 @@
-"""Creating jobs and reading them back; scenes and mesh blobs by content hash."""
+"""Creating jobs and reading them back; scenes and mesh blobs by content hash.
+
+Scenes and blobs are shared by every job that uses them (they are named by
+their sha256): each counts the jobs that use it (keys.scene_refs, blob_refs),
+is kept without expiry while any does, and gets the job retention as its
+lifetime when the last of them ends, so it lives as long as the longest-lived
+job that references it. An uploaded blob that no job takes expires after
+`blob_unreferenced_ttl_s`.
+"""
 import hashlib
+import json
 import secrets
 import time
 
 from redis.asyncio import Redis
-from redis.exceptions import ResponseError
 
 from ..core.config import Settings
-from ..job_request import JobSpec
-from . import events, keys
+from ..errors import InputError
+from . import keys, lua, workers
 from .records import Job, Render
-from .status import JobStatus
 from .schedule import MIN_UNITS_FOR_TARGET, Progress, pass_cap, plan
-from .tasks import apply_plan
+from .spec import JobSpec
+from .status import JobStatus
 
 
 async def ensure_group(r: Redis) -> None:
-    """The consumer group every worker reads through; created once, on any coordinator."""
-    try:
-        await r.xgroup_create(keys.TASKS, keys.GROUP, id="0", mkstream=True)
-    except ResponseError as e:
-        if "BUSYGROUP" not in str(e):
-            raise
+    """Nothing to create up front: every pass stream is created with its consumer
+    group when the pass is queued. Kept so that start-up checks Redis answers."""
+    await r.ping()
 
 
 def new_job(spec: JobSpec, scene_id: str, owner: str) -> Job:
@@ -35,31 +40,51 @@ def new_render(job: Job, index: int, spec, settings: Settings) -> Render:
                   job.tiles, err_unknown=job.tiles, pixels=job.width * job.height)
 
 
+def builds_photon_maps(render: Render) -> bool:
+    """Whether the render's passes each need a photon map (pass affinity applies)."""
+    return render.integrator == "pm"
+
+
+def window(render: Render, settings: Settings, live_workers: int) -> int:
+    """Passes of a render in flight. A photon-mapping pass is best rendered by one
+    worker, which builds its map once: with N workers, N + 1 passes in flight give
+    each worker a pass of its own and one spare, so a worker done with its pass
+    finds a fresh one instead of stealing tiles (and building the map again)."""
+    if builds_photon_maps(render):
+        return max(settings.pass_window, live_workers + 1)
+    return settings.pass_window
+
+
 async def create_job(r: Redis, settings: Settings, spec: JobSpec, owner: str = "") -> Job:
-    """Store the scene, blobs and records, and queue each render's first passes, in one MULTI."""
+    """Store the scene, blobs and records, and queue each render's first passes, in one
+    MULTI. Raises InputError for a blob that is not stored or a photon map that no
+    registered worker can hold."""
     scene_bytes = spec.scene.SerializeToString(deterministic=True)
     job = new_job(spec, hashlib.sha256(scene_bytes).hexdigest(), owner)
     renders = [new_render(job, i, s, settings) for i, s in enumerate(spec.renders)]
+    live = await workers.check_photon_maps_fit(r, settings, spec)  # InputError if no worker can hold a map
+    refs = [sha for _path, sha in spec.blob_refs] + list(spec.blobs)
+    blobs = sorted(set(refs))
+    render_args = []
+    for render in renders:
+        first = plan(render.budget_kind, render.budget_value, render.schedule, Progress(0, 0, 0.0, None),
+                     window(render, settings, live), max_units(render, settings), MIN_UNITS_FOR_TARGET[render.integrator])
+        render.enqueued = first.enqueue_until
+        render_args += [render.name, json.dumps(render.to_redis()), render.config, first.enqueue_until,
+                        "1" if builds_photon_maps(render) else "0"]
+    cutoff = repr(job.created_at - settings.job_retention_s) if settings.job_retention_s else ""
     async with r.pipeline(transaction=True) as pipe:
-        pipe.set(keys.scene(job.scene_id), scene_bytes)
+        pipe.set(keys.scene(job.scene_id), scene_bytes, keepttl=True)
         for sha, content in spec.blobs.items():
-            pipe.set(keys.blob(sha), content)
-        pipe.hset(keys.job(job.id), mapping=job.to_redis())
-        pipe.zadd(keys.JOBS, {job.id: job.created_at})
-        pipe.zadd(keys.jobs_of(owner), {job.id: job.created_at})
-        pipe.sadd(keys.active_jobs_of(owner), job.id)
-        if settings.job_retention_s:  # their keys have expired: forget them in the listings too
-            pipe.zremrangebyscore(keys.JOBS, 0, job.created_at - settings.job_retention_s)
-            pipe.zremrangebyscore(keys.jobs_of(owner), 0, job.created_at - settings.job_retention_s)
-        pipe.hincrby(keys.JOB_STATUS_COUNTS, "queued", 1)
-        for render in renders:
-            pipe.hset(keys.render(job.id, render.name), mapping=render.to_redis())
-            first = plan(render.budget_kind, render.budget_value, render.schedule, Progress(0, 0, 0.0, None),
-                         settings.pass_window, max_units(render, settings),
-                         MIN_UNITS_FOR_TARGET[render.integrator])
-            apply_plan(pipe, job, render, first)
-        events.add(pipe, job.id, "status")
-        await pipe.execute()
+            pipe.set(keys.blob(sha), content, keepttl=True)
+        lua.create_job.queue(pipe, settings, job.id, json.dumps(job.to_redis()), owner, repr(job.created_at), cutoff,
+                             len(blobs), *blobs, len(renders), *render_args)
+        missing = (await pipe.execute())[-1]
+    if missing:
+        sha = blobs[missing - 1]
+        path = next((p for p, s in spec.blob_refs if s == sha), "scene")
+        raise InputError(path, f"no blob {sha} is stored; upload it first (POST /api/v1/blobs)")
+    job.blobs = blobs
     return job
 
 
@@ -79,6 +104,21 @@ async def load_renders(r: Redis, job: Job) -> list[Render]:
         return [Render.from_redis(f) for f in await pipe.execute()]
 
 
+async def load_jobs(r: Redis, job_ids: list[str]) -> list[tuple[Job, list[Render]]]:
+    """Jobs and their renders in two round trips whatever their number (for listings);
+    ids of jobs that are gone are skipped."""
+    async with r.pipeline(transaction=False) as pipe:
+        for job_id in job_ids:
+            pipe.hgetall(keys.job(job_id))
+        jobs = [Job.from_redis(f) for f in await pipe.execute() if f]
+    async with r.pipeline(transaction=False) as pipe:
+        for job in jobs:
+            for name in job.renders:
+                pipe.hgetall(keys.render(job.id, name))
+        rows = iter(await pipe.execute())
+    return [(job, [Render.from_redis(next(rows)) for _ in job.renders]) for job in jobs]
+
+
 async def recent_job_ids(r: Redis, limit: int = 200, owner: str | None = None) -> list[str]:
     """Newest first: every job, or one principal's (owner)."""
     key = keys.JOBS if owner is None else keys.jobs_of(owner)
@@ -86,14 +126,19 @@ async def recent_job_ids(r: Redis, limit: int = 200, owner: str | None = None) -
 
 
 async def missing_blob(r: Redis, refs: list[tuple[str, str]]) -> tuple[str, str] | None:
-    """The first (field path, sha256) whose blob is not stored, if any."""
-    for path, sha in refs:
-        if not await r.exists(keys.blob(sha)):
-            return path, sha
-    return None
+    """The first (field path, sha256) whose blob is not stored, if any (create_job checks
+    again, atomically)."""
+    if not refs:
+        return None
+    async with r.pipeline(transaction=False) as pipe:
+        for _path, sha in refs:
+            pipe.exists(keys.blob(sha))
+        found = await pipe.execute()
+    return next(((path, sha) for (path, sha), n in zip(refs, found) if not n), None)
 
 
-async def store_blob(r: Redis, content: bytes) -> str:
+async def store_blob(r: Redis, content: bytes, settings: Settings | None = None) -> str:
+    """Store uploaded content by its sha256; it expires unless a job takes it (see above)."""
     sha = hashlib.sha256(content).hexdigest()
-    await r.set(keys.blob(sha), content)
+    await lua.store_blob(r, settings or Settings(), sha, content)
     return sha

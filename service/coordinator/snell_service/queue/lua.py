@@ -1,0 +1,635 @@
+"""The queue's Lua scripts: each RPC's Redis work is one script, so it is one
+round trip and atomic (no WATCH, nothing to retry on contention).
+
+Every script starts with the same prelude: the key, field and id formats of
+keys.py (generated from its templates, so no key is spelled here), the common
+arguments (ARGV[1..4], see common_args()) and the routines several scripts
+share: the clock, events, queueing a pass, dropping a pass, recording a worker,
+and ending a job. Scripts read keys they compute from their arguments: fine on
+one Redis (the service's design), not on Redis Cluster.
+
+Redis runs scripts with effects replication, so TIME may be read before writes,
+and the lease deadlines of every coordinator come from one clock, Redis's.
+"""
+from redis.asyncio import Redis
+from redis.exceptions import NoScriptError
+
+from ..core.config import Settings
+from . import keys
+from .events import MAXLEN as EVENTS_MAXLEN
+
+FORGET_WORKER_S = 3600  # a worker record not refreshed for an hour expires
+KEEP_SECRETS = 4        # a task record keeps the secrets and holders of its last attempts
+
+LIBRARY = r"""
+local RETENTION = tonumber(ARGV[1])
+local LEASE_MS = tonumber(ARGV[2])
+local MAX_TRIES = tonumber(ARGV[3])
+local UNREFERENCED_TTL = tonumber(ARGV[4])
+local FINAL = {done = true, failed = true, cancelled = true}
+
+local function num(v, default)
+  if v == false or v == nil or v == '' then return default end
+  return tonumber(v)
+end
+
+-- Redis's clock: seconds (float), its text, and milliseconds (integer).
+local function clock()
+  local t = redis.call('TIME')
+  local s = tonumber(t[1]) + tonumber(t[2]) / 1e6
+  return s, string.format('%.6f', s), tonumber(t[1]) * 1000 + math.floor(tonumber(t[2]) / 1000)
+end
+
+local function add_event(job, kind, data)
+  redis.call('XADD', K_events(job), 'MAXLEN', '~', EVENTS_MAXLEN, '*', 'type', kind, 'data', data or '{}')
+end
+
+local function ring()
+  redis.call('XADD', K_DOORBELL, 'MAXLEN', '~', 100, '*', 'n', 1)
+end
+
+-- Queue every tile of one pass: a stream of its own (entry 0-<tile+1>) with the group,
+-- listed as open in queue order (SEQ) so leases see passes first in, first out.
+local function enqueue_pass(job, name, pass, tiles, maps)
+  local sk = K_pass_stream(job, name, pass)
+  redis.call('DEL', sk)
+  for t = 0, tiles - 1 do redis.call('XADD', sk, K_entry_id(t + 1), 't', '') end
+  redis.call('XGROUP', 'CREATE', sk, GROUP, '0')
+  local open = K_OPEN
+  if maps then open = K_OPEN_MAPS end
+  redis.call('ZADD', open, redis.call('INCR', K_SEQ), K_pass_ref(job, name, pass))
+  redis.call('HINCRBY', K_job(job), 'queued', tiles)
+  redis.call('HINCRBY', K_GAUGES, 'queued', tiles)
+  redis.call('HINCRBY', K_METRICS, 'tasks_enqueued', tiles)
+  ring()
+end
+
+-- The pass is complete or its job is over: nothing of it is leasable any more.
+local function drop_pass(job, name, pass)
+  local ref = K_pass_ref(job, name, pass)
+  redis.call('ZREM', K_OPEN, ref)
+  redis.call('ZREM', K_OPEN_MAPS, ref)
+  redis.call('UNLINK', K_pass_stream(job, name, pass), K_pass_builders(job, name, pass))
+end
+
+-- A worker called: its record, refreshed (ARGV from `at`: id, principal, host, threads,
+-- version, memory budget, rss).
+local function seen(at, nows, now)
+  local id = ARGV[at]
+  local wk = K_worker(id)
+  redis.call('HSET', wk, 'worker_id', id, 'principal', ARGV[at + 1], 'host', ARGV[at + 2],
+             'threads', ARGV[at + 3], 'version', ARGV[at + 4], 'memory_budget_bytes', ARGV[at + 5],
+             'rss_bytes', ARGV[at + 6], 'last_seen', nows)
+  redis.call('EXPIRE', wk, FORGET_WORKER_S)
+  redis.call('ZADD', K_WORKERS, now, id)
+  return wk
+end
+
+-- One job fewer uses a scene or blob; the last one to end starts its expiry.
+local function release(refs_key, key)
+  if redis.call('DECR', refs_key) <= 0 then
+    redis.call('DEL', refs_key)
+    if RETENTION > 0 then redis.call('EXPIRE', key, RETENTION) end
+  end
+end
+
+-- The task is no longer leased (done, or its job over).
+local function forget_task(job, tid)
+  redis.call('ZREM', K_LEASES, tid)
+  redis.call('DEL', K_task(tid))
+  redis.call('SREM', K_job_leases(job), tid)
+end
+
+-- Final status for a job: O(renders x passes in flight + leases in flight), whatever
+-- its size. Queued tasks go with their pass streams; leased ones with their records.
+local function end_job(job, status, field, message)
+  local jk = K_job(job)
+  local f = redis.call('HMGET', jk, 'status', 'owner', 'renders', 'queued', 'scene_id', 'blobs')
+  if not f[1] or FINAL[f[1]] then return 0 end
+  local _, nows = clock()
+  redis.call('HSET', jk, 'status', status, 'error_field', field, 'error_message', message, 'finished_at', nows,
+             'queued', 0)
+  redis.call('HINCRBY', K_JOB_STATUS_COUNTS, f[1], -1)
+  redis.call('HINCRBY', K_JOB_STATUS_COUNTS, status, 1)
+  redis.call('SREM', K_active_jobs_of(f[2]), job)
+  local renders = cjson.decode(f[3])
+  for _, name in ipairs(renders) do
+    local rk = K_render(job, name)
+    local r = redis.call('HMGET', rk, 'passes_done', 'enqueued', 'status')
+    for p = num(r[1], 0), num(r[2], 0) - 1 do drop_pass(job, name, p) end
+    if not FINAL[r[3]] then redis.call('HSET', rk, 'status', status, 'finished_at', nows) end
+    redis.call('ZREM', K_REPLAN, K_render_ref(job, name))
+  end
+  local queued = num(f[4], 0)
+  local dropped = queued
+  for _, tid in ipairs(redis.call('SMEMBERS', K_job_leases(job))) do
+    forget_task(job, tid)
+    dropped = dropped + 1
+  end
+  if queued > 0 then redis.call('HINCRBY', K_GAUGES, 'queued', -queued) end
+  if dropped > 0 then redis.call('HINCRBY', K_METRICS, 'tasks_dropped', dropped) end
+  add_event(job, 'end')
+  release(K_scene_refs(f[5]), K_scene(f[5]))
+  for _, sha in ipairs(cjson.decode(f[6] or '[]')) do release(K_blob_refs(sha), K_blob(sha)) end
+  if RETENTION > 0 then
+    redis.call('EXPIRE', jk, RETENTION)
+    redis.call('EXPIRE', K_events(job), RETENTION)
+    for _, name in ipairs(renders) do
+      for _, k in ipairs({K_render(job, name), K_history(job, name), K_tile_errors(job, name),
+                          K_accumulators(job, name)}) do
+        redis.call('EXPIRE', k, RETENTION)
+      end
+    end
+  end
+  return 1
+end
+
+-- Whether the caller holds task `tid` at `attempt` with the secret hashed `h`:
+-- 'ok', or why not ('done': no such task; 'denied': not this caller's or a wrong
+-- secret; 'stale': an earlier attempt of this caller). Also returns the current attempt.
+local function check_holder(tid, attempt, h, caller)
+  local tk = K_task(tid)
+  local t = redis.call('HMGET', tk, 'attempt', K_secret_field(attempt), K_holder_field(attempt))
+  if not t[1] then return 'done', 0 end
+  if t[2] ~= h or t[3] ~= caller then return 'denied', tonumber(t[1]) end
+  if tonumber(t[1]) ~= attempt then return 'stale', tonumber(t[1]) end
+  return 'ok', attempt
+end
+
+-- Why a job's leases may not go on ('' if they may).
+local function job_problem(job)
+  local f = redis.call('HMGET', K_job(job), 'status', 'error_message')
+  if not f[1] then return 'job gone' end
+  if f[1] == 'cancelled' then return 'cancelled by the user' end
+  if f[1] == 'failed' then return 'failed: ' .. (f[2] or '') end
+  if f[1] == 'done' then return 'done: the job is complete' end
+  return ''
+end
+"""
+
+# Lease up to n tasks for one worker: expired or handed-back leases first (attempt + 1),
+# then new tasks, preferring passes whose photon map the worker holds, then the
+# oldest pass nobody builds (and every pt pass, in queue order), and only then
+# stealing from a pass another worker builds. One batch holds tasks of one job,
+# so a bad job cannot hold a good job's tiles hostage in a worker's queue.
+# ARGV[5] caller, [6..12] worker, [13] n, [14] number of held maps m, then m pass
+# refs, then n secret hashes. Returns {tasks, doorbell id}; a task is {task id,
+# attempt, slot, width, height, tile_size, seed, scene_id, config, cap, budget
+# kind, budget value, total units}.
+LEASE = r"""
+local caller = ARGV[5]
+local wid = ARGV[6]
+local n = tonumber(ARGV[13])
+local nmaps = tonumber(ARGV[14])
+local held = {}
+for i = 1, nmaps do held[ARGV[14 + i]] = true end
+local hashes = 14 + nmaps
+local now, nows, now_ms = clock()
+local wk = seen(6, nows, now)
+local out = {}
+local batch_job = nil
+
+local function start(job, name)
+  local rk = K_render(job, name)
+  if redis.call('HSETNX', rk, 'started_at', nows) == 1 then redis.call('HSET', rk, 'status', 'running') end
+  local jk = K_job(job)
+  if redis.call('HGET', jk, 'status') == 'queued' then
+    redis.call('HSET', jk, 'status', 'running')
+    redis.call('HINCRBY', K_JOB_STATUS_COUNTS, 'queued', -1)
+    redis.call('HINCRBY', K_JOB_STATUS_COUNTS, 'running', 1)
+    add_event(job, 'status')
+  end
+end
+
+local function grant(job, name, pass, tile, attempt, tries)
+  local slot = #out + 1
+  local tid = K_task_id(job, name, pass, tile)
+  local tk = K_task(tid)
+  redis.call('HSET', tk, 'attempt', attempt, 'tries', tries, 'released', 0,
+             K_secret_field(attempt), ARGV[hashes + slot], K_holder_field(attempt), caller)
+  if attempt > KEEP_SECRETS then
+    redis.call('HDEL', tk, K_secret_field(attempt - KEEP_SECRETS), K_holder_field(attempt - KEEP_SECRETS))
+  end
+  redis.call('ZADD', K_LEASES, now_ms + LEASE_MS, tid)
+  redis.call('SADD', K_job_leases(job), tid)
+  redis.call('HINCRBY', K_job(job), 'leases', 1)
+  local j = redis.call('HMGET', K_job(job), 'width', 'height', 'tile_size', 'seed', 'scene_id')
+  local r = redis.call('HMGET', K_render(job, name), 'config', 'cap', 'budget_kind', 'budget_value', 'total_units')
+  out[slot] = {tid, attempt, slot, j[1], j[2], j[3], j[4], j[5], r[1], r[2], r[3], r[4], r[5] or ''}
+  batch_job = job
+end
+
+-- 1. Leases whose deadline passed (the worker stopped heartbeating) or handed back (deadline 0).
+for _, tid in ipairs(redis.call('ZRANGEBYSCORE', K_LEASES, '-inf', now_ms, 'LIMIT', 0, 4 * n)) do
+  if #out >= n then break end
+  local job, name, pass, tile = parse_task_id(tid)
+  local t = redis.call('HMGET', K_task(tid), 'attempt', 'tries', 'released', 'last_field', 'last_message')
+  if not t[1] or job_problem(job) ~= '' then
+    forget_task(job, tid)
+  elseif batch_job == nil or batch_job == job then
+    local released = t[3] == '1'
+    local tries = tonumber(t[2])
+    if not released then tries = tries + 1 end
+    if tries >= MAX_TRIES then
+      local index = redis.call('HGET', K_render(job, name), 'index') or '0'
+      local why = 'tile ' .. tile .. ' of render \'' .. name .. '\' pass ' .. pass .. ' was lost ' .. tries ..
+                  ' times (max_tries ' .. MAX_TRIES .. ')'
+      if t[5] and t[5] ~= '' then why = why .. '; last failure: ' .. t[5] end
+      local field = t[4]
+      if not field or field == '' then field = 'renders[' .. index .. ']' end
+      end_job(job, 'failed', field, why)
+    else
+      redis.call('XCLAIM', K_pass_stream(job, name, pass), GROUP, wid, 0, K_entry_id(tile + 1), 'JUSTID')
+      if released then redis.call('HINCRBY', K_METRICS, 'tasks_handed_back', 1)
+      else redis.call('HINCRBY', K_METRICS, 'tasks_reclaimed', 1) end
+      redis.call('HINCRBY', K_METRICS, 'tasks_leased', 1)
+      grant(job, name, pass, tile, tonumber(t[1]) + 1, tries)
+    end
+  end
+end
+
+-- 2. New tasks of one pass, up to `want`; false when the pass has none left.
+local function take(ref, want, maps)
+  local job, name, pass = parse_pass_ref(ref)
+  if job_problem(job) ~= '' then
+    drop_pass(job, name, pass)
+    return
+  end
+  local ok, reply = pcall(redis.call, 'XREADGROUP', 'GROUP', GROUP, wid, 'COUNT', want, 'STREAMS',
+                          K_pass_stream(job, name, pass), '>')
+  local got = 0
+  if ok and reply then
+    start(job, name)
+    for _, e in ipairs(reply[1][2]) do
+      grant(job, name, pass, parse_entry_id(e[1]) - 1, 1, 0)
+      got = got + 1
+    end
+  end
+  if got < want then
+    redis.call('ZREM', K_OPEN, ref)
+    redis.call('ZREM', K_OPEN_MAPS, ref)
+  end
+  if got > 0 then
+    redis.call('HINCRBY', K_job(job), 'queued', -got)
+    redis.call('HINCRBY', K_GAUGES, 'queued', -got)
+    redis.call('HINCRBY', K_METRICS, 'tasks_leased', got)
+    if maps then redis.call('SADD', K_pass_builders(job, name, pass), wid) end
+  end
+end
+
+if #out < n then
+  local candidates = {}
+  local pt = redis.call('ZRANGE', K_OPEN, 0, 7, 'WITHSCORES')
+  for i = 1, #pt, 2 do candidates[#candidates + 1] = {1, tonumber(pt[i + 1]), pt[i], false} end
+  local pm = redis.call('ZRANGE', K_OPEN_MAPS, 0, 63, 'WITHSCORES')
+  for i = 1, #pm, 2 do
+    local ref = pm[i]
+    local job, name, pass = parse_pass_ref(ref)
+    local bk = K_pass_builders(job, name, pass)
+    local rank = 2
+    if held[ref] or redis.call('SISMEMBER', bk, wid) == 1 then rank = 0
+    elseif redis.call('SCARD', bk) == 0 then rank = 1 end
+    candidates[#candidates + 1] = {rank, tonumber(pm[i + 1]), ref, true}
+  end
+  table.sort(candidates, function(a, b)
+    if a[1] ~= b[1] then return a[1] < b[1] end
+    return a[2] < b[2]
+  end)
+  for _, c in ipairs(candidates) do
+    if #out >= n then break end
+    if batch_job == nil or parse_pass_ref(c[3]) == batch_job then take(c[3], n - #out, c[4]) end
+  end
+end
+
+if #out > 0 then redis.call('HINCRBY', wk, 'leases', #out) end
+local bell = redis.call('XREVRANGE', K_DOORBELL, '+', '-', 'COUNT', 1)
+local last = '0-0'
+if bell[1] then last = bell[1][1] end
+return {out, last}
+"""
+
+# Heartbeat: ARGV[5] caller, [6..12] worker, [13] m, then m x (task id, attempt,
+# secret hash). Returns m x {keep (0/1), reason}; a kept lease's deadline moves on.
+HEARTBEAT = r"""
+local caller = ARGV[5]
+local m = tonumber(ARGV[13])
+local now, nows, now_ms = clock()
+local wk = seen(6, nows, now)
+local out = {}
+local kept = 0
+for i = 0, m - 1 do
+  local tid, attempt, h = ARGV[14 + 3 * i], tonumber(ARGV[15 + 3 * i]), ARGV[16 + 3 * i]
+  local job = parse_task_id(tid)
+  local reason = ''
+  if not job then reason = 'lease lost: not a lease id' else reason = job_problem(job) end
+  if reason == '' then
+    local state, current = check_holder(tid, attempt, h, caller)
+    if state == 'done' then reason = 'done: the task was committed'
+    elseif state == 'denied' then reason = 'lease lost: not held by this worker'
+    elseif state == 'stale' then reason = 'lease lost: attempt ' .. current .. ' is current'
+    elseif tonumber(redis.call('ZSCORE', K_LEASES, tid) or '0') == 0 then reason = 'lease lost: handed back'
+    else redis.call('ZADD', K_LEASES, 'XX', now_ms + LEASE_MS, tid) end
+  end
+  if reason == '' then
+    kept = kept + 1
+    out[#out + 1] = {1, ''}
+  else
+    out[#out + 1] = {0, reason}
+  end
+end
+redis.call('HSET', wk, 'leases', kept)
+return out
+"""
+
+# Commit one result. ARGV[5] caller, [6] task id, [7] attempt, [8] secret hash,
+# [9] the tile's accumulator state the merge was computed from, [10] new
+# accumulator ('' when the result is stored as a delta), [11] new state,
+# [12] delta field ('' when merged), [13] delta bytes, [14] number of merged delta
+# fields k, then k fields; then [15+k] tile error ('-' unchanged, '' unknown, else
+# a float), [16+k] samples per pixel now (for the tile event), [17+k] pixel
+# samples, [18+k] render seconds, [19+k] photon maps built, [20+k] tile event
+# JSON (without elapsed_s and rel_error). Returns {status, detail}: 'ok' with the
+# new passes_done (or -1), 'conflict' (the tile changed since it was read:
+# merge again), or why it does not count.
+COMMIT = r"""
+local caller, tid, attempt, h = ARGV[5], ARGV[6], tonumber(ARGV[7]), ARGV[8]
+local job, name, pass, tile = parse_task_id(tid)
+local state, current = check_holder(tid, attempt, h, caller)
+if state ~= 'ok' then
+  if state ~= 'denied' then redis.call('HINCRBY', K_METRICS, 'results_stale_dropped', 1) end
+  return {state, current}
+end
+local problem = job_problem(job)
+if problem ~= '' then
+  redis.call('HINCRBY', K_METRICS, 'results_stale_dropped', 1)
+  return {'over', problem}
+end
+local ak = K_accumulators(job, name)
+if (redis.call('HGET', ak, K_acc_state_field(tile)) or '') ~= ARGV[9] then return {'conflict', 0} end
+local k = tonumber(ARGV[14])
+local at = 15 + k
+local rk = K_render(job, name)
+local now, nows, now_ms = clock()
+
+-- the sums: merged in pass order, or kept as a delta until the passes before it are in
+if ARGV[10] ~= '' then
+  redis.call('HSET', ak, K_acc_field(tile), ARGV[10], K_acc_state_field(tile), ARGV[11])
+  for i = 1, k do redis.call('HDEL', ak, ARGV[14 + i]) end
+else
+  redis.call('HSET', ak, ARGV[12], ARGV[13], K_acc_state_field(tile), ARGV[11])
+end
+
+-- the render's error estimate: replace the tile's share
+local err = ARGV[at]
+if err ~= '-' then
+  local ek = K_tile_errors(job, name)
+  local old = redis.call('HGET', ek, tile)
+  if old and old ~= '' then
+    if string.sub(old, 1, 1) == '-' then redis.call('HINCRBYFLOAT', rk, 'err_sum', string.sub(old, 2))
+    else redis.call('HINCRBYFLOAT', rk, 'err_sum', '-' .. old) end
+  else
+    redis.call('HINCRBY', rk, 'err_unknown', -1)
+  end
+  if err == '' then redis.call('HINCRBY', rk, 'err_unknown', 1)
+  else redis.call('HINCRBYFLOAT', rk, 'err_sum', err) end
+  redis.call('HSET', ek, tile, err)
+end
+
+-- the task is done: its entry acknowledged and deleted, its record forgotten
+local sk = K_pass_stream(job, name, pass)
+redis.call('XACK', sk, GROUP, K_entry_id(tile + 1))
+redis.call('XDEL', sk, K_entry_id(tile + 1))
+forget_task(job, tid)
+
+-- counters
+local done = redis.call('HINCRBY', rk, K_done_field(pass), 1)
+redis.call('HINCRBY', K_METRICS, 'tasks_done', 1)
+local bucket = K_tiles_rate(math.floor(now / 10))
+redis.call('INCR', bucket)
+redis.call('EXPIRE', bucket, 120)
+local wk = K_worker(ARGV[at + 5])
+if redis.call('EXISTS', wk) == 1 then
+  redis.call('HINCRBY', wk, 'tiles_done', 1)
+  redis.call('HINCRBY', wk, 'pixel_samples', ARGV[at + 2])
+  redis.call('HINCRBYFLOAT', wk, 'render_seconds', ARGV[at + 3])
+  if tonumber(redis.call('HGET', wk, 'leases') or '0') > 0 then redis.call('HINCRBY', wk, 'leases', -1) end
+end
+if tonumber(ARGV[at + 4]) > 0 then redis.call('HINCRBY', rk, 'photon_maps_built', ARGV[at + 4]) end
+
+local r = redis.call('HMGET', rk, 'tiles', 'passes_done', 'started_at', 'err_sum', 'err_unknown', 'pixels')
+-- the tile event, when the tile's merged sums changed
+if ARGV[10] ~= '' then
+  local ev = cjson.decode(ARGV[at + 6])
+  ev['elapsed_s'] = now - num(r[3], now)
+  if num(r[5], 1) == 0 and num(r[6], 0) > 0 then ev['rel_error'] = math.sqrt(math.max(num(r[4], 0), 0) / num(r[6], 1))
+  else ev['rel_error'] = cjson.null end
+  add_event(job, 'tile', cjson.encode(ev))
+end
+
+-- pass completion: passes_done moves over every complete pass, and a plan is due
+local tiles, passes_done = tonumber(r[1]), tonumber(r[2])
+if done < tiles then return {'ok', -1} end
+drop_pass(job, name, pass)
+if pass ~= passes_done then return {'ok', -1} end
+while tonumber(redis.call('HGET', rk, K_done_field(passes_done)) or '0') >= tiles do
+  redis.call('HDEL', rk, K_done_field(passes_done))
+  passes_done = passes_done + 1
+end
+redis.call('HSET', rk, 'passes_done', passes_done)
+redis.call('ZADD', K_REPLAN, now_ms, K_render_ref(job, name))
+return {'ok', passes_done}
+"""
+
+# Hand a lease back (Release, or a transient Fail that costs a try): ARGV[5] caller,
+# [6] task id, [7] attempt, [8] secret hash, [9] '1' for a free release, [10] field,
+# [11] message. Returns the holder check ('ok', 'denied', 'stale', 'done') or 'over'.
+HAND_BACK = r"""
+local caller, tid, attempt, h = ARGV[5], ARGV[6], tonumber(ARGV[7]), ARGV[8]
+local job = parse_task_id(tid)
+local state = check_holder(tid, attempt, h, caller)
+if state ~= 'ok' then return state end
+if job_problem(job) ~= '' then return 'over' end
+redis.call('HSET', K_task(tid), 'released', ARGV[9], 'last_field', ARGV[10], 'last_message', ARGV[11])
+redis.call('ZADD', K_LEASES, 0, tid)
+if ARGV[9] == '1' then redis.call('HINCRBY', K_METRICS, 'tasks_released', 1)
+else redis.call('HINCRBY', K_METRICS, 'tasks_failed_transient', 1) end
+ring()
+return 'ok'
+"""
+
+# The renderer rejected a task's input: fail its job. ARGV[5] caller, [6] task id,
+# [7] attempt, [8] secret hash, [9] field, [10] message.
+FAIL = r"""
+local caller, tid, attempt, h = ARGV[5], ARGV[6], tonumber(ARGV[7]), ARGV[8]
+local job = parse_task_id(tid)
+local state = check_holder(tid, attempt, h, caller)
+if state ~= 'ok' then return state end
+end_job(job, 'failed', ARGV[9], ARGV[10])
+return 'ok'
+"""
+
+# Does the caller hold this lease now? ARGV[5] caller, [6] task id, [7] secret hash.
+# Returns {'ok', scene id, blobs JSON} or {why not}.
+HOLDS = r"""
+local caller, tid, h = ARGV[5], ARGV[6], ARGV[7]
+local job = parse_task_id(tid)
+local current = redis.call('HGET', K_task(tid), 'attempt')
+if not current then return {'done'} end
+local state = check_holder(tid, tonumber(current), h, caller)
+if state ~= 'ok' then return {state} end
+if job_problem(job) ~= '' then return {'over'} end
+local f = redis.call('HMGET', K_job(job), 'scene_id', 'blobs')
+return {'ok', f[1], f[2] or '[]'}
+"""
+
+# Fail or cancel a job: ARGV[5] job, [6] status, [7] field, [8] message. Returns 1, or
+# 0 when the job is unknown or already final.
+END_JOB = r"""
+return end_job(ARGV[5], ARGV[6], ARGV[7], ARGV[8])
+"""
+
+# Create a job. ARGV[5] job id, [6] job record JSON, [7] owner, [8] created_at,
+# [9] forget listings before this time ('' never), [10] number of blobs b, then b
+# shas, then the number of renders and per render: name, record JSON, config
+# bytes, passes to queue, '1' if its passes build photon maps. The scene is SET by
+# the caller in the same MULTI. Returns 0, or i (1-based) when blob i is missing.
+CREATE_JOB = r"""
+local job, owner = ARGV[5], ARGV[7]
+local b = tonumber(ARGV[10])
+local rec = cjson.decode(ARGV[6])
+-- what this MULTI stored but no job uses after all must not stay forever
+local function unreferenced(refs_key, key)
+  if tonumber(redis.call('GET', refs_key) or '0') == 0 and redis.call('TTL', key) == -1 then
+    redis.call('EXPIRE', key, UNREFERENCED_TTL)
+  end
+end
+for i = 1, b do
+  if redis.call('EXISTS', K_blob(ARGV[10 + i])) == 0 then
+    unreferenced(K_scene_refs(rec['scene_id']), K_scene(rec['scene_id']))
+    for j = 1, b do unreferenced(K_blob_refs(ARGV[10 + j]), K_blob(ARGV[10 + j])) end
+    return i
+  end
+end
+local jk = K_job(job)
+for field, value in pairs(rec) do redis.call('HSET', jk, field, value) end
+redis.call('INCR', K_scene_refs(rec['scene_id']))
+redis.call('PERSIST', K_scene(rec['scene_id']))
+local blobs = {}
+for i = 1, b do
+  local sha = ARGV[10 + i]
+  redis.call('INCR', K_blob_refs(sha))
+  redis.call('PERSIST', K_blob(sha))
+  blobs[#blobs + 1] = sha
+end
+redis.call('HSET', jk, 'blobs', cjson.encode(blobs), 'queued', 0, 'renders_done', 0)
+redis.call('ZADD', K_JOBS, ARGV[8], job)
+redis.call('ZADD', K_jobs_of(owner), ARGV[8], job)
+redis.call('SADD', K_active_jobs_of(owner), job)
+if ARGV[9] ~= '' then
+  redis.call('ZREMRANGEBYSCORE', K_JOBS, 0, ARGV[9])
+  redis.call('ZREMRANGEBYSCORE', K_jobs_of(owner), 0, ARGV[9])
+end
+redis.call('HINCRBY', K_JOB_STATUS_COUNTS, 'queued', 1)
+local at = 12 + b
+local tiles = tonumber(rec['tiles'])
+for _ = 1, tonumber(ARGV[11 + b]) do
+  local name = ARGV[at]
+  local rk = K_render(job, name)
+  for field, value in pairs(cjson.decode(ARGV[at + 1])) do redis.call('HSET', rk, field, value) end
+  redis.call('HSET', rk, 'config', ARGV[at + 2], 'planned', 0, 'enqueued', ARGV[at + 3])
+  for p = 0, tonumber(ARGV[at + 3]) - 1 do enqueue_pass(job, name, p, tiles, ARGV[at + 4] == '1') end
+  at = at + 5
+end
+add_event(job, 'status')
+return 0
+"""
+
+# Apply a render's plan once its passes_done moved: ARGV[5] job, [6] render,
+# [7] the passes_done it was made for, [8] queue passes up to this, [9] the time
+# budget's final sample count ('' none), [10] '1' if the render is done, [11] its
+# error estimate ('' unknown), [12] samples per pixel after passes_done, [13] '1'
+# if its passes build photon maps. Returns 1, or 0 when passes_done moved on (or
+# the plan was applied already): plan again.
+APPLY_PLAN = r"""
+local job, name, expected = ARGV[5], ARGV[6], tonumber(ARGV[7])
+local rk = K_render(job, name)
+local f = redis.call('HMGET', rk, 'passes_done', 'planned', 'enqueued', 'started_at', 'total_units')
+if num(f[1], 0) ~= expected or num(f[2], -1) == expected then return 0 end
+local ref = K_render_ref(job, name)
+if job_problem(job) ~= '' then
+  redis.call('ZREM', K_REPLAN, ref)
+  return 1
+end
+local now, nows = clock()
+local elapsed = now - num(f[4], now)
+local rel = cjson.null
+if ARGV[11] ~= '' then rel = tonumber(ARGV[11]) end
+redis.call('RPUSH', K_history(job, name),
+           cjson.encode({elapsed_s = elapsed, rel_error = rel, samples = tonumber(ARGV[12])}))
+if ARGV[9] ~= '' and not f[5] then redis.call('HSET', rk, 'total_units', ARGV[9]) end
+local tiles = tonumber(redis.call('HGET', K_job(job), 'tiles'))
+local enqueued = num(f[3], 0)
+for p = enqueued, tonumber(ARGV[8]) - 1 do enqueue_pass(job, name, p, tiles, ARGV[13] == '1') end
+if tonumber(ARGV[8]) > enqueued then redis.call('HSET', rk, 'enqueued', ARGV[8]) end
+redis.call('HSET', rk, 'planned', expected)
+redis.call('ZREM', K_REPLAN, ref)
+add_event(job, 'status')
+if ARGV[10] == '1' then
+  redis.call('HSET', rk, 'status', 'done', 'finished_at', nows, 'achieved_time_s', string.format('%.6f', elapsed),
+             'achieved_rel_error', ARGV[11])
+  local renders = cjson.decode(redis.call('HGET', K_job(job), 'renders'))
+  if redis.call('HINCRBY', K_job(job), 'renders_done', 1) == #renders then end_job(job, 'done', '', '') end
+end
+return 1
+"""
+
+# Store an uploaded blob: a new one expires after UNREFERENCED_TTL unless a job
+# takes it; one that exists keeps its lifetime (only extended). ARGV[5] sha, [6] content.
+STORE_BLOB = r"""
+local k = K_blob(ARGV[5])
+if redis.call('EXISTS', k) == 1 then
+  if redis.call('TTL', k) >= 0 then redis.call('EXPIRE', k, UNREFERENCED_TTL, 'GT') end
+  return 0
+end
+redis.call('SET', k, ARGV[6], 'EX', UNREFERENCED_TTL)
+return 1
+"""
+
+
+def common_args(s: Settings) -> list:
+    return [s.job_retention_s, int(s.lease_timeout_s * 1000), s.max_tries, s.blob_unreferenced_ttl_s]
+
+
+class Script:
+    """One Lua script with the prelude, run by EVALSHA (loaded again after NOSCRIPT,
+    e.g. when Redis restarted)."""
+
+    def __init__(self, body: str):
+        constants = (f"local EVENTS_MAXLEN = {EVENTS_MAXLEN}\nlocal FORGET_WORKER_S = {FORGET_WORKER_S}\n"
+                     f"local KEEP_SECRETS = {KEEP_SECRETS}\n")
+        self.source = keys.lua_prelude() + constants + LIBRARY + body
+        import hashlib
+        self.sha = hashlib.sha1(self.source.encode()).hexdigest()
+
+    async def __call__(self, r: Redis, s: Settings, *args):
+        argv = common_args(s) + list(args)
+        try:
+            return await r.evalsha(self.sha, 0, *argv)
+        except NoScriptError:
+            return await r.eval(self.source, 0, *argv)
+
+    def queue(self, pipe, s: Settings, *args) -> None:
+        """Queue it on a pipeline (EVAL: a MULTI cannot recover from NOSCRIPT)."""
+        pipe.eval(self.source, 0, *common_args(s), *args)
+
+
+lease = Script(LEASE)
+heartbeat = Script(HEARTBEAT)
+commit = Script(COMMIT)
+hand_back = Script(HAND_BACK)
+fail = Script(FAIL)
+holds = Script(HOLDS)
+end_job = Script(END_JOB)
+create_job = Script(CREATE_JOB)
+apply_plan = Script(APPLY_PLAN)
+store_blob = Script(STORE_BLOB)
