@@ -64,6 +64,9 @@ class RenderPublic(BaseModel):
     elapsed_s: float
     rel_error: float | None
     achieved: Achieved | None
+    photon_maps_built: int = Field(description="photon maps built for this render, summed over workers (pm)")
+    photon_maps_per_pass: float | None = Field(
+        description="photon_maps_built over the passes done (pm; 1 when each map was built once)")
 
 
 class JobPublic(BaseModel):
@@ -103,6 +106,8 @@ class WorkerPublic(BaseModel):
     tiles_done: int
     samples_per_s: float
     state: Literal["rendering", "idle", "lost"]
+    memory_budget_bytes: int = Field(description="what the worker's caches may hold (0: not reported)")
+    rss_bytes: int = Field(description="the worker's resident set size at its last call")
 
 
 class WorkersPublic(BaseModel):

@@ -26,4 +26,6 @@ def render_public(r: Render, now: float) -> dict:
             "budget": {r.budget_kind: budget_value}, "status": r.status, "passes_total": total,
             "passes_done": r.passes_done, "tiles_per_pass": r.tiles, "tiles_done_current_pass": current,
             "samples": r.schedule.units_after(r.passes_done), "elapsed_s": r.elapsed(now),
-            "rel_error": r.rel_error, "achieved": achieved}
+            "rel_error": r.rel_error, "achieved": achieved, "photon_maps_built": r.photon_maps_built,
+            "photon_maps_per_pass": r.photon_maps_built / r.passes_done
+            if r.integrator == "pm" and r.passes_done else None}

@@ -11,12 +11,15 @@ one Redis (the service's design), not on Redis Cluster.
 Redis runs scripts with effects replication, so TIME may be read before writes,
 and the lease deadlines of every coordinator come from one clock, Redis's.
 """
+import hashlib
+
 from redis.asyncio import Redis
 from redis.exceptions import NoScriptError
 
 from ..core.config import Settings
 from . import keys
 from .events import MAXLEN as EVENTS_MAXLEN
+from .status import FINAL, JobStatus
 
 FORGET_WORKER_S = 3600  # a worker record not refreshed for an hour expires
 KEEP_SECRETS = 4        # a task record keeps the secrets and holders of its last attempts
@@ -26,7 +29,6 @@ local RETENTION = tonumber(ARGV[1])
 local LEASE_MS = tonumber(ARGV[2])
 local MAX_TRIES = tonumber(ARGV[3])
 local UNREFERENCED_TTL = tonumber(ARGV[4])
-local FINAL = {done = true, failed = true, cancelled = true}
 
 local function num(v, default)
   if v == false or v == nil or v == '' then return default end
@@ -58,8 +60,8 @@ local function enqueue_pass(job, name, pass, tiles, maps)
   local open = K_OPEN
   if maps then open = K_OPEN_MAPS end
   redis.call('ZADD', open, redis.call('INCR', K_SEQ), K_pass_ref(job, name, pass))
-  redis.call('HINCRBY', K_job(job), 'queued', tiles)
-  redis.call('HINCRBY', K_GAUGES, 'queued', tiles)
+  redis.call('HINCRBY', K_job(job), 'tasks_queued', tiles)
+  redis.call('HINCRBY', K_GAUGES, 'tasks_queued', tiles)
   redis.call('HINCRBY', K_METRICS, 'tasks_enqueued', tiles)
   ring()
 end
@@ -104,11 +106,11 @@ end
 -- its size. Queued tasks go with their pass streams; leased ones with their records.
 local function end_job(job, status, field, message)
   local jk = K_job(job)
-  local f = redis.call('HMGET', jk, 'status', 'owner', 'renders', 'queued', 'scene_id', 'blobs')
+  local f = redis.call('HMGET', jk, 'status', 'owner', 'renders', 'tasks_queued', 'scene_id', 'blobs')
   if not f[1] or FINAL[f[1]] then return 0 end
   local _, nows = clock()
   redis.call('HSET', jk, 'status', status, 'error_field', field, 'error_message', message, 'finished_at', nows,
-             'queued', 0)
+             'tasks_queued', 0)
   redis.call('HINCRBY', K_JOB_STATUS_COUNTS, f[1], -1)
   redis.call('HINCRBY', K_JOB_STATUS_COUNTS, status, 1)
   redis.call('SREM', K_active_jobs_of(f[2]), job)
@@ -126,7 +128,7 @@ local function end_job(job, status, field, message)
     forget_task(job, tid)
     dropped = dropped + 1
   end
-  if queued > 0 then redis.call('HINCRBY', K_GAUGES, 'queued', -queued) end
+  if queued > 0 then redis.call('HINCRBY', K_GAUGES, 'tasks_queued', -queued) end
   if dropped > 0 then redis.call('HINCRBY', K_METRICS, 'tasks_dropped', dropped) end
   add_event(job, 'end')
   release(K_scene_refs(f[5]), K_scene(f[5]))
@@ -160,9 +162,9 @@ end
 local function job_problem(job)
   local f = redis.call('HMGET', K_job(job), 'status', 'error_message')
   if not f[1] then return 'job gone' end
-  if f[1] == 'cancelled' then return 'cancelled by the user' end
-  if f[1] == 'failed' then return 'failed: ' .. (f[2] or '') end
-  if f[1] == 'done' then return 'done: the job is complete' end
+  if f[1] == S.CANCELLED then return 'cancelled by the user' end
+  if f[1] == S.FAILED then return 'failed: ' .. (f[2] or '') end
+  if f[1] == S.DONE then return 'done: the job is complete' end
   return ''
 end
 """
@@ -191,12 +193,12 @@ local batch_job = nil
 
 local function start(job, name)
   local rk = K_render(job, name)
-  if redis.call('HSETNX', rk, 'started_at', nows) == 1 then redis.call('HSET', rk, 'status', 'running') end
+  if redis.call('HSETNX', rk, 'started_at', nows) == 1 then redis.call('HSET', rk, 'status', S.RUNNING) end
   local jk = K_job(job)
-  if redis.call('HGET', jk, 'status') == 'queued' then
-    redis.call('HSET', jk, 'status', 'running')
-    redis.call('HINCRBY', K_JOB_STATUS_COUNTS, 'queued', -1)
-    redis.call('HINCRBY', K_JOB_STATUS_COUNTS, 'running', 1)
+  if redis.call('HGET', jk, 'status') == S.QUEUED then
+    redis.call('HSET', jk, 'status', S.RUNNING)
+    redis.call('HINCRBY', K_JOB_STATUS_COUNTS, S.QUEUED, -1)
+    redis.call('HINCRBY', K_JOB_STATUS_COUNTS, S.RUNNING, 1)
     add_event(job, 'status')
   end
 end
@@ -237,7 +239,7 @@ for _, tid in ipairs(redis.call('ZRANGEBYSCORE', K_LEASES, '-inf', now_ms, 'LIMI
       if t[5] and t[5] ~= '' then why = why .. '; last failure: ' .. t[5] end
       local field = t[4]
       if not field or field == '' then field = 'renders[' .. index .. ']' end
-      end_job(job, 'failed', field, why)
+      end_job(job, S.FAILED, field, why)
     else
       redis.call('XCLAIM', K_pass_stream(job, name, pass), GROUP, wid, 0, K_entry_id(tile + 1), 'JUSTID')
       if released then redis.call('HINCRBY', K_METRICS, 'tasks_handed_back', 1)
@@ -270,8 +272,8 @@ local function take(ref, want, maps)
     redis.call('ZREM', K_OPEN_MAPS, ref)
   end
   if got > 0 then
-    redis.call('HINCRBY', K_job(job), 'queued', -got)
-    redis.call('HINCRBY', K_GAUGES, 'queued', -got)
+    redis.call('HINCRBY', K_job(job), 'tasks_queued', -got)
+    redis.call('HINCRBY', K_GAUGES, 'tasks_queued', -got)
     redis.call('HINCRBY', K_METRICS, 'tasks_leased', got)
     if maps then redis.call('SADD', K_pass_builders(job, name, pass), wid) end
   end
@@ -464,19 +466,22 @@ local caller, tid, attempt, h = ARGV[5], ARGV[6], tonumber(ARGV[7]), ARGV[8]
 local job = parse_task_id(tid)
 local state = check_holder(tid, attempt, h, caller)
 if state ~= 'ok' then return state end
-end_job(job, 'failed', ARGV[9], ARGV[10])
+end_job(job, S.FAILED, ARGV[9], ARGV[10])
 return 'ok'
 """
 
-# Does the caller hold this lease now? ARGV[5] caller, [6] task id, [7] secret hash.
-# Returns {'ok', scene id, blobs JSON} or {why not}.
+# Does the caller hold this lease now? GetScene and GetBlob name no worker, so the
+# holder is matched by its principal (token, and certificate under mTLS) and the
+# lease secret. ARGV[5] principal, [6] task id, [7] secret hash. Returns
+# {'ok', scene id, blobs JSON} or {why not}.
 HOLDS = r"""
-local caller, tid, h = ARGV[5], ARGV[6], ARGV[7]
+local principal, tid, h = ARGV[5], ARGV[6], ARGV[7]
 local job = parse_task_id(tid)
-local current = redis.call('HGET', K_task(tid), 'attempt')
+local tk = K_task(tid)
+local current = redis.call('HGET', tk, 'attempt')
 if not current then return {'done'} end
-local state = check_holder(tid, tonumber(current), h, caller)
-if state ~= 'ok' then return {state} end
+local t = redis.call('HMGET', tk, K_secret_field(current), K_holder_field(current))
+if t[1] ~= h or string.sub(t[2] or '', 1, #principal + 1) ~= principal .. '|' then return {'denied'} end
 if job_problem(job) ~= '' then return {'over'} end
 local f = redis.call('HMGET', K_job(job), 'scene_id', 'blobs')
 return {'ok', f[1], f[2] or '[]'}
@@ -521,7 +526,7 @@ for i = 1, b do
   redis.call('PERSIST', K_blob(sha))
   blobs[#blobs + 1] = sha
 end
-redis.call('HSET', jk, 'blobs', cjson.encode(blobs), 'queued', 0, 'renders_done', 0)
+redis.call('HSET', jk, 'blobs', cjson.encode(blobs), 'tasks_queued', 0, 'renders_done', 0)
 redis.call('ZADD', K_JOBS, ARGV[8], job)
 redis.call('ZADD', K_jobs_of(owner), ARGV[8], job)
 redis.call('SADD', K_active_jobs_of(owner), job)
@@ -529,7 +534,7 @@ if ARGV[9] ~= '' then
   redis.call('ZREMRANGEBYSCORE', K_JOBS, 0, ARGV[9])
   redis.call('ZREMRANGEBYSCORE', K_jobs_of(owner), 0, ARGV[9])
 end
-redis.call('HINCRBY', K_JOB_STATUS_COUNTS, 'queued', 1)
+redis.call('HINCRBY', K_JOB_STATUS_COUNTS, S.QUEUED, 1)
 local at = 12 + b
 local tiles = tonumber(rec['tiles'])
 for _ = 1, tonumber(ARGV[11 + b]) do
@@ -575,10 +580,10 @@ redis.call('HSET', rk, 'planned', expected)
 redis.call('ZREM', K_REPLAN, ref)
 add_event(job, 'status')
 if ARGV[10] == '1' then
-  redis.call('HSET', rk, 'status', 'done', 'finished_at', nows, 'achieved_time_s', string.format('%.6f', elapsed),
+  redis.call('HSET', rk, 'status', S.DONE, 'finished_at', nows, 'achieved_time_s', string.format('%.6f', elapsed),
              'achieved_rel_error', ARGV[11])
   local renders = cjson.decode(redis.call('HGET', K_job(job), 'renders'))
-  if redis.call('HINCRBY', K_job(job), 'renders_done', 1) == #renders then end_job(job, 'done', '', '') end
+  if redis.call('HINCRBY', K_job(job), 'renders_done', 1) == #renders then end_job(job, S.DONE, '', '') end
 end
 return 1
 """
@@ -596,6 +601,13 @@ return 1
 """
 
 
+def status_constants() -> str:
+    """JobStatus in Lua: S.QUEUED ... and the FINAL set, so no script spells a status."""
+    names = ", ".join(f"{st.name} = '{st.value}'" for st in JobStatus)
+    final = ", ".join(f"['{st.value}'] = true" for st in FINAL)
+    return f"local S = {{{names}}}\nlocal FINAL = {{{final}}}\n"
+
+
 def common_args(s: Settings) -> list:
     return [s.job_retention_s, int(s.lease_timeout_s * 1000), s.max_tries, s.blob_unreferenced_ttl_s]
 
@@ -606,9 +618,8 @@ class Script:
 
     def __init__(self, body: str):
         constants = (f"local EVENTS_MAXLEN = {EVENTS_MAXLEN}\nlocal FORGET_WORKER_S = {FORGET_WORKER_S}\n"
-                     f"local KEEP_SECRETS = {KEEP_SECRETS}\n")
+                     f"local KEEP_SECRETS = {KEEP_SECRETS}\n" + status_constants())
         self.source = keys.lua_prelude() + constants + LIBRARY + body
-        import hashlib
         self.sha = hashlib.sha1(self.source.encode()).hexdigest()
 
     async def __call__(self, r: Redis, s: Settings, *args):

@@ -29,7 +29,7 @@ async def snapshot(r: Redis, lease_timeout_s: float) -> dict:
     async with r.pipeline(transaction=False) as pipe:
         pipe.hgetall(keys.METRICS)
         pipe.hgetall(keys.JOB_STATUS_COUNTS)
-        pipe.hget(keys.GAUGES, "queued")
+        pipe.hget(keys.GAUGES, "tasks_queued")
         pipe.zcard(keys.LEASES)
         pipe.mget(buckets)
         counters, statuses, queued, leased, rates = await pipe.execute(raise_on_error=False)
