@@ -4,11 +4,15 @@ tests need no renderer and check only leasing, reclaiming and committing."""
 import threading
 import time
 
+import grpc
 import httpx
+import numpy as np
 import pytest
+import queue_pb2
+from cluster import Process, wait_until
 from queue_client import QueueClient
 
-from snell_service.queue import keys
+from snell_service.queue import keys, workers
 
 LEASE_TIMEOUT_S = 1.0
 SCENE = {"camera": {"width": 64, "height": 64}, "shapes": [{"sphere": {"radius": 1}}]}
@@ -215,3 +219,231 @@ def test_concurrent_reports_of_one_render_all_commit(cluster):
     assert set(cluster.exr(job["id"], "pt")["samples"].ravel()) == {127.0}
     for c in clients:
         c.close()
+
+
+# --- batched leases, pass affinity, merging order -------------------------------------------------------
+
+def pm_body(passes: int, size: int = 64, tile: int = 32, photons: int = 1000) -> dict:
+    return {"scene": {**SCENE, "camera": {"width": size, "height": size}},
+            "renders": [{"name": "pm", "integrator": "pm", "passes": passes,
+                         "params": {"photons_per_pass": photons}}], "tile_size": tile}
+
+
+def test_a_batched_lease_hands_out_up_to_max_tasks_and_heartbeats_keep_them_all(make_cluster):
+    cluster = make_cluster(lease_timeout_s=LEASE_TIMEOUT_S, heartbeat_ms=200, lease_batch_max=3)
+    job = submit(cluster, job_body(spp=7))  # 4 tiles, passes of 1, 2 and 4 spp, 2 passes queued
+    a, b = worker(cluster, "batch-a"), worker(cluster, "batch-b")
+    batch = a.lease_many(max_tasks=10)
+    assert len(batch) == 3 and len({task_of(t) for t in batch}) == 3  # capped by lease_batch_max
+    assert [getattr(t, "pass") for t in batch] == [0, 0, 0] and {t.attempt for t in batch} == {1}
+    for _ in range(int(2.5 * LEASE_TIMEOUT_S / 0.2)):  # heartbeats of the whole batch keep it past the timeout
+        assert all(s.keep_going for s in a.heartbeat_all(batch))
+        for t in b.lease_many(2, wait_ms=100):
+            assert task_of(t) not in {task_of(x) for x in batch}
+            assert b.report(t).accepted
+        time.sleep(0.1)
+    assert all(a.report(t).accepted for t in batch)
+    a.drain(max_tasks=3)
+    b.drain(max_tasks=3)
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    assert set(cluster.exr(job["id"], "pt")["samples"].ravel()) == {7.0}
+    a.close()
+    b.close()
+
+
+def test_heartbeat_answers_each_lease_in_order_with_its_reason(cluster, client):
+    job = submit(cluster)
+    held, done, lost = client.lease_many(3)
+    assert client.report(done).accepted
+    time.sleep(LEASE_TIMEOUT_S + 0.2)
+    other = worker(cluster, "py-b")
+    stolen = other.lease_many(3)
+    assert {task_of(t) for t in stolen} >= {task_of(lost)}  # held and lost expired too: both reclaimed
+    forged_task = queue_pb2.TileTask()
+    forged_task.CopyFrom(held)
+    forged_task.lease_id = keys.lease_id(task_of(held), "f" * 32)
+    states = client.heartbeat_all([lost, done, forged_task])
+    assert [s.keep_going for s in states] == [False, False, False]
+    assert states[0].reason.startswith("lease lost: attempt 2") and states[1].reason.startswith("done")
+    assert states[2].reason.startswith("lease lost")
+    assert [s.lease_id for s in states] == [lost.lease_id, done.lease_id, forged_task.lease_id]
+    httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}", headers=cluster.headers())
+    assert [s.reason.split(" ")[0] for s in other.heartbeat_all(stolen)] == ["cancelled"] * len(stolen)
+    other.close()
+
+
+def test_photon_mapping_passes_go_to_the_worker_that_holds_their_map(make_cluster):
+    """Pass affinity with two workers: each takes a pass of its own and keeps to it;
+    a worker with nothing of its own takes a pass nobody builds, and only then
+    steals. The window fits the workers (2 + 1 passes), and the photon maps the
+    results say were built are counted per render."""
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, lease_batch_max=2)
+    a, b = worker(cluster, "pm-a"), worker(cluster, "pm-b")
+    a.lease_many(1, wait_ms=10), b.lease_many(1, wait_ms=10)  # both registered: 2 live workers
+    job = submit(cluster, pm_body(passes=6))  # 4 tiles per pass
+    r = cluster.redis.client()
+    assert int(r.hget(keys.render(job["id"], "pm"), "enqueued")) == 3
+    first_a = a.lease_many(2)
+    first_b = b.lease_many(2)
+    assert {getattr(t, "pass") for t in first_a} == {0} and {getattr(t, "pass") for t in first_b} == {1}
+
+    def report(c, tasks, built):
+        for i, t in enumerate(tasks):
+            res = c.result(t)
+            res.stats.photon_maps_built = 1 if (i == 0 and built) else 0
+            assert c.report(t, result=res).accepted
+
+    report(a, first_a, True)
+    report(b, first_b, True)
+    maps = lambda tasks: [(t.job_id, t.render_name, getattr(t, "pass")) for t in tasks]  # noqa: E731
+    second_a = a.lease_many(2, photon_maps=maps(first_a))
+    second_b = b.lease_many(2, photon_maps=maps(first_b))
+    assert {getattr(t, "pass") for t in second_a} == {0} and {getattr(t, "pass") for t in second_b} == {1}
+    report(a, second_a, False)  # pass 0 complete: pass 3 queued
+    report(b, second_b, False)  # pass 1 complete: pass 4 queued
+    third_a = a.lease_many(2, photon_maps=maps(first_a))  # pass 0 has nothing left: the oldest pass nobody builds
+    assert {getattr(t, "pass") for t in third_a} == {2}
+    third_b = b.lease_many(2)
+    assert {getattr(t, "pass") for t in third_b} == {3}
+    report(a, third_a, True)
+    report(b, third_b, True)
+    steal = b.lease_many(2, photon_maps=maps(third_b))  # b's pass 3 first
+    assert {getattr(t, "pass") for t in steal} == {3}
+    report(b, steal, False)
+    fresh = b.lease_many(2, photon_maps=maps(third_b))  # pass 3 has nothing left: pass 4, which nobody builds
+    assert {getattr(t, "pass") for t in fresh} == {4}
+    report(b, fresh, True)
+    more = b.lease_many(2)
+    assert {getattr(t, "pass") for t in more} == {4}  # its own pass again
+    report(b, more, False)
+    stolen = b.lease_many(2)  # only a's pass 2 is left (pass 5 waits for pass 2): b steals rather than wait
+    assert {getattr(t, "pass") for t in stolen} == {2}
+    report(b, stolen, True)
+    a.drain(max_tasks=2)
+    b.drain(max_tasks=2)
+    done = cluster.wait_job(job["id"], 30)
+    assert done["status"] == "done"
+    render = done["renders"][0]
+    assert render["photon_maps_built"] == 6  # a: passes 0 and 2; b: 1, 3, 4 and 2 again (the drain says none)
+    assert render["photon_maps_per_pass"] == pytest.approx(1.0)
+    a.close()
+    b.close()
+
+
+def test_a_tiles_passes_merge_in_pass_order_whatever_order_they_arrive_in(make_cluster):
+    """Double addition is not associative: ((0.1 + 0.2) + 0.3) != (0.3 + 0.2) + 0.1.
+    Passes of one tile committed in reverse are merged as if in order, so the
+    merged sums equal the in-order ones bit for bit."""
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, pass_window=3)
+    one_tile = {"scene": {**SCENE, "camera": {"width": 16, "height": 16}},
+                "renders": [{"name": "pt", "integrator": "pt", "spp": 7}], "tile_size": 16}
+    w = worker(cluster, "order")
+    sums = {}
+    for order in ("forward", "reverse"):
+        job = submit(cluster, one_tile)
+        tasks = w.lease_many(3)
+        assert [getattr(t, "pass") for t in tasks] == [0, 1, 2]
+        for t in (tasks if order == "forward" else tasks[::-1]):
+            res = w.result(t)
+            value = (0.1, 0.2, 0.3)[getattr(t, "pass")]
+            res.sum = np.full(3 * 256, value, "<f8").tobytes()
+            assert w.report(t, result=res).accepted
+        assert cluster.wait_job(job["id"], 30)["status"] == "done"
+        acc = cluster.redis.client().hget(keys.accumulators(job["id"], "pt"), keys.acc_field(0))
+        sums[order] = np.frombuffer(acc[:24 * 256], "<f8")
+    assert sums["forward"][0] == (0.1 + 0.2) + 0.3 != (0.3 + 0.2) + 0.1
+    assert np.array_equal(sums["forward"], sums["reverse"])
+    w.close()
+
+
+# --- cancel, expiry, budgets, outages --------------------------------------------------------------------
+
+def redis_commands(r) -> int:
+    return sum(v["calls"] for k, v in r.info("commandstats").items())
+
+
+def test_cancel_of_a_huge_job_is_a_bounded_amount_of_work(make_cluster):
+    """A 4096^2 job of 8 renders has 65536 tasks queued. Cancel is one script whose
+    work does not grow with them (measured here in Redis commands, not in time: the
+    bench times it), and a heartbeat says 'cancelled' at once."""
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200)
+    big = {"scene": {**SCENE, "camera": {"width": 4096, "height": 4096}}, "tile_size": 64,
+           "renders": [{"name": f"r{i}", "integrator": "pt", "spp": 1000} for i in range(8)]}
+    job = submit(cluster, big)
+    w = worker(cluster, "huge")
+    held = w.lease_many(4)
+    r = cluster.redis.client()
+    assert cluster.metrics()["snell_tasks_queued"] == 8 * 2 * 4096 - 4
+    before = redis_commands(r)
+    cancelled = httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}", headers=cluster.headers(), timeout=30)
+    assert cancelled.json()["status"] == "cancelled"
+    assert redis_commands(r) - before < 300  # 65536 tasks: it is not per task
+    assert all(s.reason.startswith("cancelled") and not s.keep_going for s in w.heartbeat_all(held))
+    assert not w.report(held[0]).accepted
+    assert queued_streams(r, job["id"]) == [] and w.lease_many(4, wait_ms=100) == []
+    m = cluster.metrics()
+    assert m["snell_tasks_queued"] == 0 and m["snell_tasks_leased"] == 0
+    assert m["snell_tasks_dropped_total"] == 8 * 2 * 4096
+    w.close()
+
+
+def test_scenes_and_blobs_live_as_long_as_the_longest_lived_job_that_uses_them(make_cluster):
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, job_retention_s=600, blob_unreferenced_ttl_s=60)
+    r = cluster.redis.client()
+    obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+    sha = httpx.post(f"{cluster.url}/api/v1/blobs", content=obj, headers=cluster.headers()).json()["sha256"]
+    assert 0 < r.ttl(keys.blob(sha)) <= 60  # uploaded, used by no job: it expires
+    mesh = {**job_body(spp=3), "scene": {**SCENE, "shapes": [{"mesh": {"blob": sha}}]}}
+    first, second = submit(cluster, mesh), submit(cluster, mesh)
+    scene_id = r.hget(keys.job(first["id"]), "scene_id").decode()
+    assert r.ttl(keys.blob(sha)) == -1 and r.ttl(keys.scene(scene_id)) == -1  # in use: kept
+    httpx.delete(f"{cluster.url}/api/v1/jobs/{first['id']}", headers=cluster.headers())
+    assert r.ttl(keys.blob(sha)) == -1 and r.ttl(keys.scene(scene_id)) == -1  # the second still uses them
+    assert 0 < r.ttl(keys.job(first["id"])) <= 600
+    httpx.delete(f"{cluster.url}/api/v1/jobs/{second['id']}", headers=cluster.headers())
+    assert 590 < r.ttl(keys.blob(sha)) <= 600 and 590 < r.ttl(keys.scene(scene_id)) <= 600
+    httpx.post(f"{cluster.url}/api/v1/blobs", content=obj, headers=cluster.headers())
+    assert r.ttl(keys.blob(sha)) > 590  # uploading it again never shortens its life
+    missing = {**mesh, "scene": {**SCENE, "shapes": [{"mesh": {"blob": "e" * 64}}]}}
+    refused = cluster.submit(missing)
+    assert refused.status_code == 422 and refused.json()["detail"]["field"] == "scene.shapes[0].mesh.blob"
+
+
+def test_a_photon_map_no_registered_worker_can_hold_is_refused_at_submit(make_cluster):
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200)
+    small = QueueClient(cluster.coordinator.grpc_address, "small", token=cluster.tokens["worker"],
+                        memory_budget_bytes=64 << 20)
+    large = QueueClient(cluster.coordinator.grpc_address, "large", token=cluster.tokens["worker"],
+                        memory_budget_bytes=8 << 30)
+    small.lease(wait_ms=10), large.lease(wait_ms=10)
+    listed = {w["worker_id"]: w for w in httpx.get(f"{cluster.url}/api/v1/workers",
+                                                      headers=cluster.headers("admin")).json()["workers"]}
+    assert listed["small"]["memory_budget_bytes"] == 64 << 20 and listed["small"]["rss_bytes"] == 1 << 20
+    too_big = workers.PHOTON_MAP_BYTES_PER_PHOTON and (64 << 20) // workers.PHOTON_MAP_BYTES_PER_PHOTON + 1
+    body = pm_body(passes=2, photons=too_big)
+    body["renders"].insert(0, {"name": "pt", "integrator": "pt", "spp": 1})
+    refused = cluster.submit(body)
+    assert refused.status_code == 422, refused.text
+    assert refused.json()["detail"]["field"] == "renders[1].params.photons_per_pass"
+    assert cluster.submit(pm_body(passes=2, photons=too_big - 1)).status_code == 201
+    small.close()
+    large.close()
+
+
+def test_a_redis_outage_is_unavailable_and_the_coordinator_comes_back(make_cluster):
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200)
+    w = worker(cluster, "outage")
+    submit(cluster)
+    task = w.lease()
+    cluster.redis.proc.stop()
+    for call in (lambda: w.lease(wait_ms=100), lambda: w.heartbeat(task), lambda: w.report(task),
+                 lambda: w.release(task), lambda: w.get_scene(task), lambda: w.fail(task, "", "x")):
+        with pytest.raises(grpc.RpcError) as e:
+            call()
+        assert e.value.code() == grpc.StatusCode.UNAVAILABLE, e.value.details()
+    cluster.redis.proc = Process(cluster.redis.proc.name + "-again", cluster.redis.proc.argv, cluster.log_dir)
+    wait_until(cluster.redis._pings, 30, "redis to come back")
+    job = submit(cluster)  # this Redis kept nothing (no persistence here): a new job goes through
+    assert len(w.drain()) == 12  # 4 tiles, passes of 1, 2 and 4 spp
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    w.close()

@@ -17,7 +17,7 @@ Sha256 = Annotated[str, Path(pattern=r"^[0-9a-f]{64}$")]
 async def upload_blob(*, request: Request, r: RedisDep, settings: SettingsDep) -> Any:
     """Store mesh content (raw body, or a multipart file part); answers its sha256."""
     content = await read_blob(request, settings.max_upload_bytes)
-    return {"sha256": await store.store_blob(r, content), "size": len(content)}
+    return {"sha256": await store.store_blob(r, content, settings), "size": len(content)}
 
 
 async def _blob_size(r, sha256: str) -> int:

@@ -32,7 +32,8 @@ async def read_example(*, r: RedisDep, settings: SettingsDep,
     for shape in scene.get("shapes", []):
         mesh = shape.get("mesh") or {}
         if mesh.get("file") and not mesh.get("blob"):
-            mesh["blob"] = await store.store_blob(r, _example_file(settings.scenes_dir, mesh["file"]).read_bytes())
+            content = _example_file(settings.scenes_dir, mesh["file"]).read_bytes()
+            mesh["blob"] = await store.store_blob(r, content, settings)
     return scene
 
 
