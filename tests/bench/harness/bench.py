@@ -6,7 +6,8 @@ Parts (issue 6; `refs` alone only builds the cached references, `report` only
 rewrites summary.md from results/parts/): trade (references, PT and PM sweeps, equal-time table),
 throughput (renderer vs raw Embree ceiling, PM rates, peak RSS with triangle
 count), peer (Mitsuba 3 vs Snell on the Cornell box), service (worker scaling
-and overhead). Every figure is a ratio to a baseline measured in the same run.
+and overhead), queue (simulated workers against one and two coordinators).
+Every figure is a ratio to a baseline measured in the same run.
 --smoke renders tiny images at tiny budgets (the `make test` smoke run)."""
 import argparse
 import json
@@ -22,7 +23,7 @@ from .common import EXAMPLES, REPO, Env, machine, scene_variant
 from .refs import reference
 from .sweep import sweep_scene, write_csv
 
-PARTS = ("trade", "throughput", "peer", "service", "viewer")
+PARTS = ("trade", "throughput", "peer", "service", "queue", "viewer")
 
 
 def part_trade(env: Env, results: dict) -> None:
@@ -81,6 +82,14 @@ def part_service(env: Env, results: dict) -> None:
         write_csv(env.out / "service_scaling.csv", out["rows"], list(out["rows"][0].keys()))
 
 
+def part_queue(env: Env, results: dict) -> None:
+    from . import queue_sim
+    env.say("queue: simulated workers against one and two coordinators")
+    out = queue_sim.scaling(env)
+    results["queue"] = out
+    write_csv(env.out / "queue_scaling.csv", out["rows"], list(out["rows"][0].keys()))
+
+
 def part_viewer(env: Env, results: dict) -> None:
     from . import viewer
     env.say("viewer: two 1024x1024 renders updating")
@@ -132,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
         env.say(f"== {part}")
         try:
             {"refs": part_refs, "trade": part_trade, "throughput": part_throughput, "peer": part_peer,
-             "service": part_service, "viewer": part_viewer}[part](env, results)
+             "service": part_service, "queue": part_queue, "viewer": part_viewer}[part](env, results)
         except Exception as e:  # one part failing must not lose the others' results
             import traceback
             traceback.print_exc()

@@ -296,6 +296,9 @@ def summary(results: dict) -> str:
                         r["first_tile_visible_s"]] for r in svc["rows"]]), ""]
     elif svc:
         out += ["## 4. Worker scaling", "", f"Skipped: {svc.get('skipped')}", ""]
+    if results.get("queue"):
+        from .queue_sim import report_section
+        out += report_section(results["queue"])
     view = results.get("viewer")
     if view and view.get("rows"):
         r = view["rows"][0]

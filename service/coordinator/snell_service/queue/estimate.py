@@ -69,9 +69,17 @@ def mean_and_variance(sum_: np.ndarray, sum_sq: np.ndarray, samples: np.ndarray)
 
 def error_sum(acc: Accumulator) -> float | None:
     """The tile's sum over pixels of var_of_mean / (mean^2 + eps); None if a pixel has < 2 samples."""
-    if acc.samples.size == 0 or int(acc.samples.min()) < 2:
+    if acc.samples.size == 0:
         return None
-    mean, var = mean_and_variance(acc.sum, acc.sum_sq, acc.samples)
+    lo, hi = int(acc.samples.min()), int(acc.samples.max())
+    if lo < 2:
+        return None
+    if lo == hi:  # every pixel of a tile has the same count: the same operations on a scalar n, cheaper
+        n = float(lo)
+        mean = acc.sum / n
+        var = np.maximum(0.0, (acc.sum_sq - acc.sum * mean) / (n - 1)) / n
+    else:
+        mean, var = mean_and_variance(acc.sum, acc.sum_sq, acc.samples)
     m = mean.reshape(-1, 3).mean(axis=1)
     v = var.reshape(-1, 3).mean(axis=1)
     return float(np.sum(v / (m * m + EPS)))

@@ -1,0 +1,302 @@
+"""Part `queue`: how far the queue scales, by simulation.
+
+N simulated workers (asyncio gRPC clients in two processes, each process on
+its own coordinator when there are two) lease, heartbeat and report real-sized
+synthetic results (the sums of every pixel of the tile, as bytes) with no
+rendering, against one and then two coordinators on one redis-server, all on
+127.0.0.1. Each run saturates the queue: the clients call as fast as the
+coordinators answer. Measured per run, over a fixed window after a warm-up:
+tasks committed per second, Lease latency p50/p99 (client side), and the CPU
+seconds per task of the coordinators (/proc/<pid>/stat, every thread) and of
+Redis (INFO cpu), which are what the capacity estimates divide by.
+
+Run alone: python -m harness.bench --parts queue. The same module is the
+simulator's process (python -m harness.queue_sim --address ...)."""
+import argparse
+import asyncio
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from .common import REPO, Env, render, scene_variant
+
+SIZES = (8, 32, 128)
+TILES = (16, 32, 64)
+IMAGE = 2048
+BATCH = 4         # tasks a simulated worker leases at once (the real worker's default)
+HEARTBEAT_MS = 2000
+WARMUP_S, WINDOW_S = 1.0, 5.0
+SMOKE = {"sizes": (8,), "tiles": (32,), "image": 256, "warmup": 0.5, "window": 1.5}
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def _cluster_module():
+    sys.path.insert(0, str(REPO / "tests"))
+    import cluster  # tests/cluster.py: real processes on loopback, stopped by PID
+    return cluster
+
+
+def process_cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime of every thread
+
+
+def redis_cpu_s(r) -> float:
+    info = r.info("cpu")
+    return float(info["used_cpu_user"]) + float(info["used_cpu_sys"])
+
+
+def percentile(values: list[float], q: float) -> float | None:
+    if not values:
+        return None
+    values = sorted(values)
+    return values[min(len(values) - 1, int(q * len(values)))]
+
+
+def snapshot(c, r) -> dict:
+    m = r.hgetall(b"snell:metrics")
+    return {"t": time.perf_counter(), "tasks": int(m.get(b"tasks_done", 0)), "redis_cpu": redis_cpu_s(r),
+            "coord_cpu": sum(process_cpu_s(x.proc.pid) for x in c.coordinators)}
+
+
+def run_one(c, r, env: Env, n: int, tile: int, image: int, warmup: float, window: float) -> dict:
+    job = {"scene": {"camera": {"width": image, "height": image}, "shapes": [{"sphere": {"radius": 1}}]},
+           "renders": [{"name": "pt", "integrator": "pt", "spp": 1 << 20}], "tile_size": tile}
+    resp = c.submit(job)
+    resp.raise_for_status()
+    job_id = resp.json()["id"]
+    out = env.work / "queue-sim"
+    out.mkdir(parents=True, exist_ok=True)
+    procs = []
+    for i in range(2):
+        coordinator = c.coordinators[i % len(c.coordinators)]
+        path = out / f"sim-{n}-{tile}-{len(c.coordinators)}-{i}.json"
+        for stale in (path, path.with_suffix(".ready"), path.with_suffix(".stop")):
+            stale.unlink(missing_ok=True)
+        argv = [sys.executable, "-m", "harness.queue_sim", "--address", coordinator.grpc_address,
+                "--token", c.tokens["worker"], "--clients", str(n // 2 + (n % 2 if i == 0 else 0)),
+                "--name", f"sim{i}", "--out", str(path)]
+        procs.append((subprocess.Popen(argv, cwd=REPO / "tests" / "bench", env=_cluster_module().child_env()),
+                      path))
+    deadline = time.monotonic() + 120
+    while not all(path.with_suffix(".ready").exists() for _, path in procs):  # every simulator is calling
+        if time.monotonic() > deadline:
+            raise TimeoutError("the simulators did not start")
+        time.sleep(0.05)
+    time.sleep(warmup)
+    a = snapshot(c, r)
+    for _, path in procs:
+        path.with_suffix(".measure").write_text("")
+    time.sleep(window)
+    b = snapshot(c, r)
+    sims = []
+    for p, path in procs:
+        path.with_suffix(".stop").write_text("")
+    for p, path in procs:
+        p.wait(60)
+        sims.append(json.loads(path.read_text()))
+    import httpx
+    httpx.delete(f"{c.url}/api/v1/jobs/{job_id}", headers=c.headers(), timeout=30)
+    tasks = b["tasks"] - a["tasks"]
+    leases = [x for s in sims for x in s["lease_ms"]]
+    return {"coordinators": len(c.coordinators), "workers": n, "tile_size": tile, "tasks": tasks,
+            "tasks_per_s": tasks / (b["t"] - a["t"]),
+            "lease_p50_ms": percentile(leases, 0.5), "lease_p99_ms": percentile(leases, 0.99),
+            "coordinator_cpu_ms_per_task": 1000 * (b["coord_cpu"] - a["coord_cpu"]) / max(tasks, 1),
+            "redis_cpu_ms_per_task": 1000 * (b["redis_cpu"] - a["redis_cpu"]) / max(tasks, 1),
+            "sim_errors": sum(s["errors"] for s in sims)}
+
+
+def scaling(env: Env) -> dict:
+    cluster = _cluster_module()
+    cfg = SMOKE if env.smoke else {"sizes": SIZES, "tiles": TILES, "image": IMAGE, "warmup": WARMUP_S,
+                                   "window": WINDOW_S}
+    logs = env.work / "queue-sim" / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for coordinators in (1, 2):
+        with cluster.Cluster(logs, coordinators=coordinators, log_level="warning", lease_timeout_s=10.0,
+                             heartbeat_ms=HEARTBEAT_MS) as c:
+            r = c.redis.client()
+            for tile in cfg["tiles"]:
+                for n in cfg["sizes"]:
+                    row = run_one(c, r, env, n, tile, cfg["image"], cfg["warmup"], cfg["window"])
+                    rows.append(row)
+                    env.say(f"  {coordinators} coordinator(s), {n} workers, tile {tile}: "
+                            f"{row['tasks_per_s']:.0f} tasks/s, lease p50 {row['lease_p50_ms']:.1f} ms "
+                            f"p99 {row['lease_p99_ms']:.1f} ms, coordinator {row['coordinator_cpu_ms_per_task']:.3f} "
+                            f"ms/task, redis {row['redis_cpu_ms_per_task']:.3f} ms/task")
+    rate = thread_rate(env)
+    return {"rows": rows, "capacity": capacity(rows), "batch": BATCH, "image": cfg["image"],
+            "thread_paths_per_s": rate, "feed": feed(capacity(rows), rate)}
+
+
+# The job the service bench runs (Cornell 256^2, 64 spp): what a worker's tasks cost in it.
+FEED_JOB = {"size": 256, "spp": 64}
+
+
+def thread_rate(env: Env) -> float:
+    """Camera paths per second of one render thread on this machine (Cornell, the CLI)."""
+    scene = scene_variant("cornell", env.work, 128, 128)
+    stats = render(env, scene, "pt", 4 if env.smoke else 16, env.work / "queue-rate.exr", threads=1)
+    return 128 * 128 * (4 if env.smoke else 16) / stats["seconds"]
+
+
+def feed(cap: dict, paths_per_s: float) -> dict:
+    """Worker threads one coordinator core (and one Redis core) keeps busy, per tile size:
+    its tasks/s capacity times how long one thread takes over an average task of FEED_JOB
+    (tasks = tiles x passes; passes double up to the cap, service/queue/schedule.py), and
+    over a full-size task of task_paths paths (the steady state of long renders)."""
+    sys.path.insert(0, str(REPO / "service" / "coordinator"))
+    from snell_service.core.config import Settings
+    from snell_service.queue.schedule import Schedule, pass_cap
+    task_paths = Settings().task_paths
+    out = {}
+    for tile, c in cap.items():
+        size, spp = FEED_JOB["size"], FEED_JOB["spp"]
+        sched = Schedule(pass_cap("pt", tile * tile, task_paths), spp)
+        tasks = (-(-size // tile)) ** 2 * sched.passes()
+        avg_task_s = size * size * spp / tasks / paths_per_s
+        full_task_s = sched.cap * tile * tile / paths_per_s
+        out[tile] = {"avg_task_thread_s": avg_task_s, "full_task_thread_s": full_task_s,
+                     "threads_per_coordinator_core": c["coordinator_tasks_per_core_s"] * avg_task_s,
+                     "threads_per_redis_core": c["redis_tasks_per_core_s"] * avg_task_s,
+                     "threads_per_coordinator_core_full_tasks": c["coordinator_tasks_per_core_s"] * full_task_s}
+    return out
+
+
+def report_section(q: dict) -> list[str]:
+    from .report import table
+    rows = q["rows"]
+    out = ["## 6. Queue scaling, simulated", "",
+           f"Simulated workers (asyncio gRPC clients in two processes, leasing {q['batch']} tasks at a time, "
+           "heartbeating every 2 s and reporting real-sized synthetic results, no rendering) against one and two "
+           f"coordinators on one Redis, {q['image']}^2 pt job, on this machine's 2 shared cores (simulators, "
+           "coordinators and Redis compete for them, so tasks/s is what 2 cores gave; CPU per task is the figure "
+           "that carries over).", "",
+           table(["coordinators", "workers", "tile", "tasks/s", "lease p50 ms", "lease p99 ms",
+                  "coordinator CPU ms/task", "Redis CPU ms/task"],
+                 [[r["coordinators"], r["workers"], r["tile_size"], r["tasks_per_s"], r["lease_p50_ms"],
+                   r["lease_p99_ms"], r["coordinator_cpu_ms_per_task"], r["redis_cpu_ms_per_task"]] for r in rows]), "",
+           f"What one core of each can feed, from the CPU per task above and one render thread's rate here "
+           f"({q['thread_paths_per_s'] / 1e6:.3f} M camera paths/s, Cornell): average task of the Cornell 256^2 "
+           "64 spp job, and a full-size task (the cap, long renders):", "",
+           table(["tile", "coordinator tasks/s per core", "Redis tasks/s per core", "two coordinators / one",
+                  "thread-s per avg task", "threads fed per coordinator core", "threads fed per Redis core",
+                  "threads fed per coordinator core, full tasks"],
+                 [[t, c["coordinator_tasks_per_core_s"], c["redis_tasks_per_core_s"], c["two_over_one"],
+                   q["feed"][t]["avg_task_thread_s"], q["feed"][t]["threads_per_coordinator_core"],
+                   q["feed"][t]["threads_per_redis_core"], q["feed"][t]["threads_per_coordinator_core_full_tasks"]]
+                  for t, c in q["capacity"].items()]), ""]
+    return out
+
+
+def capacity(rows: list[dict]) -> dict:
+    """Tasks per second one coordinator core and one Redis core can sustain, per tile
+    size, from the CPU they spent per task at the largest N with one coordinator."""
+    out = {}
+    for tile in sorted({r["tile_size"] for r in rows}):
+        one = [r for r in rows if r["tile_size"] == tile and r["coordinators"] == 1]
+        two = [r for r in rows if r["tile_size"] == tile and r["coordinators"] == 2]
+        best1, best2 = max(one, key=lambda r: r["tasks_per_s"]), max(two, key=lambda r: r["tasks_per_s"], default=None)
+        out[tile] = {"coordinator_tasks_per_core_s": 1000 / max(best1["coordinator_cpu_ms_per_task"], 1e-9),
+                     "redis_tasks_per_core_s": 1000 / max(best1["redis_cpu_ms_per_task"], 1e-9),
+                     "two_over_one": best2["tasks_per_s"] / best1["tasks_per_s"] if best2 else None}
+    return out
+
+
+# --- the simulator process ---------------------------------------------------------------------------------
+
+async def simulate(args) -> dict:
+    import grpc
+    import numpy as np
+    import queue_pb2
+    import queue_pb2_grpc
+    import scene_pb2
+    metadata = [("authorization", f"Bearer {args.token}")]
+    lease_ms, errors, payloads, state = [], [0], {}, {"stop": False, "measure": False, "started": 0}
+    files = {name: args.out.with_suffix("." + name) for name in ("ready", "measure", "stop")}
+
+    async def watch() -> None:  # the driver says when to measure and when to stop, by files
+        limit = time.monotonic() + 300
+        while not state["stop"]:
+            await asyncio.sleep(0.05)
+            if state["started"] == args.clients:
+                files["ready"].write_text("")
+            state["measure"] = files["measure"].exists()
+            state["stop"] = files["stop"].exists() or time.monotonic() > limit
+
+    def result_for(task):
+        pixels, n = task.tile.width * task.tile.height, task.count
+        if (pixels, n) not in payloads:
+            payloads[(pixels, n)] = (np.full(3 * pixels, 0.5 * n, "<f8").tobytes(),
+                                     np.full(3 * pixels, 0.25 * n, "<f8").tobytes(), np.full(pixels, n, "<u4").tobytes())
+        s, q, k = payloads[(pixels, n)]
+        return queue_pb2.TileResult(lease_id=task.lease_id, job_id=task.job_id, render_name=task.render_name,
+                                    tile=task.tile, first=task.first, count=n, attempt=task.attempt, sum=s, sum_sq=q,
+                                    samples=k, stats=scene_pb2.RenderStats(seconds=0.0), **{"pass": getattr(task, "pass")})
+
+    async def worker(channel, i: int) -> None:
+        stub = queue_pb2_grpc.TileQueueStub(channel)
+        me = queue_pb2.WorkerInfo(worker_id=f"{args.name}-{i}", host="sim", threads=1, version="sim")
+        held: list = []
+
+        async def heartbeats():
+            while not state["stop"]:
+                await asyncio.sleep(HEARTBEAT_MS / 1000)
+                if held:
+                    refs = [queue_pb2.LeaseRef(lease_id=t.lease_id, attempt=t.attempt) for t in held]
+                    try:
+                        await stub.Heartbeat(queue_pb2.HeartbeatRequest(worker=me, leases=refs), metadata=metadata,
+                                             timeout=10)
+                    except grpc.RpcError:
+                        errors[0] += 1
+        beat = asyncio.create_task(heartbeats())
+        first = True
+        while not state["stop"]:
+            try:
+                t0, measuring = time.perf_counter(), state["measure"]
+                reply = await stub.Lease(queue_pb2.LeaseRequest(worker=me, wait_ms=1000, max_tasks=BATCH),
+                                         metadata=metadata, timeout=10)
+                if measuring:
+                    lease_ms.append(1000 * (time.perf_counter() - t0))
+                if first:
+                    state["started"] += 1
+                    first = False
+                held[:] = list(reply.tasks)
+                while held:
+                    task = held[0]
+                    res = result_for(task)
+                    res.worker_id = me.worker_id
+                    await stub.Report(res, metadata=metadata, timeout=10)
+                    held.pop(0)
+            except grpc.RpcError:
+                errors[0] += 1
+                await asyncio.sleep(0.05)
+        beat.cancel()
+
+    opts = [("grpc.max_send_message_length", 16 << 20)]
+    async with grpc.aio.insecure_channel(args.address, options=opts) as channel:
+        watcher = asyncio.create_task(watch())
+        await asyncio.gather(*(worker(channel, i) for i in range(args.clients)))
+        await watcher
+    return {"lease_ms": lease_ms, "errors": errors[0]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--address", required=True)
+    ap.add_argument("--token", required=True)
+    ap.add_argument("--clients", type=int, required=True)
+    ap.add_argument("--name", required=True)
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args()
+    sys.path.insert(0, str(_cluster_module().GEN_PYTHON))
+    args.out.write_text(json.dumps(asyncio.run(simulate(args))))
+
+
+if __name__ == "__main__":
+    main()
