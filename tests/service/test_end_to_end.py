@@ -61,7 +61,7 @@ def test_cornell_with_two_workers_equals_the_cli(make_cluster, references, capsy
     assert done["status"] == "done", done["error"]
     pt = compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 40, seed=7))
     pm = compare(cluster.exr(job["id"], "pm"), references("cornell", "pm", 4, seed=7, params=PM_PARAMS))
-    workers = httpx.get(f"{cluster.url}/api/v1/workers").json()["workers"]
+    workers = httpx.get(f"{cluster.url}/api/v1/workers", headers=cluster.headers("admin")).json()["workers"]
     assert all(w["tiles_done"] > 0 for w in workers) and len(workers) == 2
     with capsys.disabled():
         print(f"\n  cornell {SIZE}x{SIZE}, 2 workers: pt 40 spp {pt}, pm 4 passes {pm}")
@@ -80,15 +80,27 @@ def test_a_worker_killed_mid_job_loses_no_tile_and_counts_none_twice(make_cluste
     assert cluster.metrics()["snell_tasks_reclaimed_total"] >= len(held) >= 1
 
 
+def held_leases(r, worker_name: str) -> list[keys.TaskRef]:
+    """The tasks a worker holds a lease on now (every lease is in keys.LEASES; its
+    record names the holder of the current attempt)."""
+    held = []
+    for task_id in r.zrange(keys.LEASES, 0, -1):
+        attempt = r.hget(keys.task(task_id.decode()), "attempt")
+        holder = attempt and r.hget(keys.task(task_id.decode()), keys.holder_field(int(attempt)))
+        if holder and holder.decode().endswith("|" + worker_name):
+            held.append(keys.parse_task_id(task_id.decode()))
+    return held
+
+
 def freeze_holding_a_lease(cluster, worker, timeout: float = 60) -> list:
-    """SIGSTOP the worker at a moment it holds a lease (a pending entry), so that
-    killing it then certainly loses a tile in flight; returns its pending entries."""
+    """SIGSTOP the worker at a moment it holds a lease, so that killing it then
+    certainly loses a tile in flight; returns the tasks it holds."""
     r = cluster.redis.client()
 
     def frozen_with_lease():
         worker.proc.popen.send_signal(signal.SIGSTOP)
         time.sleep(0.15)  # let an RPC already sent finish on the coordinator
-        held = r.xpending_range(keys.TASKS, keys.GROUP, "-", "+", 10, worker.name)
+        held = held_leases(r, worker.name)
         if not held:
             worker.proc.popen.send_signal(signal.SIGCONT)
             time.sleep(0.05)
@@ -118,7 +130,8 @@ def test_two_coordinators_on_one_redis_serve_one_job(make_cluster, references):
     done = cluster.wait_job(job["id"], 120, url=b.url)
     assert done["status"] == "done", done["error"]
     compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 24, seed=3))
-    tiles = {w["worker_id"]: w["tiles_done"] for w in httpx.get(f"{b.url}/api/v1/workers").json()["workers"]}
+    tiles = {w["worker_id"]: w["tiles_done"]
+             for w in httpx.get(f"{b.url}/api/v1/workers", headers=cluster.headers("admin")).json()["workers"]}
     assert all(tiles[w.name] > 0 for w in cluster.workers), tiles
 
 
@@ -147,16 +160,17 @@ def test_cancel_stops_the_work(make_cluster):
     worker = cluster.add_worker()
     job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 100000}], tile_size=64))
     wait_until(lambda: leased_pass(cluster, worker) >= 6, 60, "a long pass (64 spp) to start")
-    assert httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}").json()["status"] == "cancelled"
+    assert httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}", headers=cluster.headers()).json()["status"] \
+        == "cancelled"
     # stopped mid-tile at its next heartbeat (300 ms), not at the end of the pass (~2 s)
-    wait_until(lambda: "job cancelled" in worker.proc.log_text(), 1.5, "the worker to stop the tile")
+    wait_until(lambda: "cancelled by the user" in worker.proc.log_text(), 1.5, "the worker to stop the tile")
     r = cluster.redis.client()
     leases = int(r.hget(keys.job(job["id"]), "leases"))
     other = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 4}], size=32))
     assert cluster.wait_job(other["id"], 60)["status"] == "done"  # the worker moved on
     assert int(r.hget(keys.job(job["id"]), "leases")) == leases  # no tile of the cancelled job leased since
-    assert r.hlen(keys.job_entries(job["id"])) == 0
-    assert all(f[b"job"].decode() != job["id"] for _, f in r.xrange(keys.TASKS))
+    assert r.scard(keys.job_leases(job["id"])) == 0
+    assert not [k for k in r.scan_iter(match=keys.pass_stream(job["id"], "*", "*")) if r.type(k) == b"stream"]
     m = cluster.metrics()
     assert m["snell_tasks_leased"] == 0 and m["snell_tasks_queued"] == 0 and m['snell_jobs{status="cancelled"}'] == 1
 
@@ -209,10 +223,5 @@ def test_sigterm_between_tiles_exits_at_once(make_cluster):
 
 
 def leased_pass(cluster, worker) -> int:
-    """The pass of the task the worker holds now (-1 if none)."""
-    r = cluster.redis.client()
-    for entry in r.xpending_range(keys.TASKS, keys.GROUP, "-", "+", 10, worker.name):
-        fields = r.xrange(keys.TASKS, entry["message_id"], entry["message_id"])
-        if fields:
-            return int(fields[0][1][b"pass"])
-    return -1
+    """The latest pass of the tasks the worker holds now (-1 if none)."""
+    return max((t.pass_index for t in held_leases(cluster.redis.client(), worker.name)), default=-1)

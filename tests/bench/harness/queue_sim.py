@@ -131,7 +131,7 @@ def scaling(env: Env) -> dict:
                             f"ms/task, redis {row['redis_cpu_ms_per_task']:.3f} ms/task")
     rate = thread_rate(env)
     return {"rows": rows, "capacity": capacity(rows), "batch": BATCH, "image": cfg["image"],
-            "thread_paths_per_s": rate, "feed": feed(capacity(rows), rate)}
+            "thread_paths_per_s": rate, "feed": feed(capacity(rows), rate), "map_share": map_share(env)}
 
 
 # The job the service bench runs (Cornell 256^2, 64 spp): what a worker's tasks cost in it.
@@ -191,6 +191,22 @@ def report_section(q: dict) -> list[str]:
                    q["feed"][t]["avg_task_thread_s"], q["feed"][t]["threads_per_coordinator_core"],
                    q["feed"][t]["threads_per_redis_core"], q["feed"][t]["threads_per_coordinator_core_full_tasks"]]
                   for t, c in q["capacity"].items()]), ""]
+    share = q.get("map_share")
+    if share:
+        out += ["Shipping a built photon map instead of building it again: its build time (`snell info --integrator "
+                "pm`, 100000 photons) against moving its bytes twice (the builder's upload and another worker's "
+                f"download), on loopback through GetBlob ({share['transfer_s'] * 1000:.0f} ms for the largest map) "
+                "and on a 1 Gbit/s link (bytes / 125 MB/s):", "",
+                table(["scene", "map MB", "build s, 1 thread", "build s, 2 threads", "share s, loopback",
+                       "share s, 1 Gbit/s", "share / rebuild, 1 Gbit/s, 2 threads"],
+                      [[r["scene"], r["map_bytes"] / 1e6, r["build_s_1_thread"], r["build_s_2_threads"],
+                        r["share_s_loopback"], r["share_s_1gbit"], r["share_over_rebuild_1gbit_2_threads"]]
+                       for r in share["rows"]]), "",
+                "Rebuilding wins, so it is what the service does: with pass affinity each map is built about once "
+                "(section 4), so sharing could save only the extra builds of stolen tiles (<= 0.2 per pass), but it "
+                "would cost an upload of every map (nobody knows in advance which pass will be stolen from), Redis "
+                "memory for the passes in flight (6-9 MB each), and a download per steal. An upload alone costs "
+                "about what a build does here, and builds get faster with more threads while transfers do not.", ""]
     return out
 
 
@@ -300,3 +316,62 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
+
+
+# --- would shipping a built photon map beat building it again? -------------------------------------------
+
+MAP_SCENES = ("cornell", "underwater")
+
+
+def map_build_seconds(env: Env, scene: str, threads: int) -> tuple[float, int]:
+    """(seconds to build pass 1's photon map, its bytes) by `snell info --integrator pm`."""
+    import re
+    argv = [str(env.cli), "info", str(scene_variant(scene, env.work)), "--integrator", "pm"]
+    if threads == 1:
+        argv = ["taskset", "-c", str(min(os.sched_getaffinity(0))), *argv]
+    out = subprocess.run(argv, capture_output=True, text=True, timeout=300, check=True).stdout
+    m = re.search(r"photon map\s+\d+ photons emitted, \d+ stored, ([\d.]+) MB, build ([\d.]+)s", out)
+    return float(m[2]), int(float(m[1]) * 1e6)
+
+
+def map_transfer_seconds(env: Env, size: int, repeats: int = 5) -> float:
+    """Seconds to move `size` bytes from Redis to a worker through the coordinator's
+    GetBlob (the way a shared map would travel), on loopback: the median of `repeats`."""
+    cluster = _cluster_module()
+    sys.path.insert(0, str(cluster.GEN_PYTHON))
+    sys.path.insert(0, str(REPO / "tests" / "service"))
+    from queue_client import QueueClient
+    line = b"v 0.123456 0.654321 0.111111\n"
+    mesh = line * (size // len(line)) + b"f 1 2 3\n"
+    logs = env.work / "map-share"
+    logs.mkdir(parents=True, exist_ok=True)
+    with cluster.Cluster(logs, log_level="warning") as c:
+        job = {"scene": {"camera": {"width": 16, "height": 16}, "shapes": [{"mesh": {"file": "m.obj"}}]},
+               "renders": [{"name": "pt", "integrator": "pt", "spp": 1}], "tile_size": 16}
+        c.submit(job, files={"m.obj": mesh}).raise_for_status()
+        w = QueueClient(c.coordinator.grpc_address, "map-share", token=c.tokens["worker"])
+        task = w.lease(wait_ms=2000)
+        sha = w.get_scene(task).blobs[0]
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            assert len(w.get_blob(task, sha)) == len(mesh)
+            times.append(time.perf_counter() - t0)
+        w.close()
+    return sorted(times)[len(times) // 2]
+
+
+def map_share(env: Env) -> dict:
+    rows = []
+    for scene in MAP_SCENES[:1] if env.smoke else MAP_SCENES:
+        build1, size = map_build_seconds(env, scene, 1)
+        build2, _ = map_build_seconds(env, scene, 2)
+        rows.append({"scene": scene, "map_bytes": size, "build_s_1_thread": build1, "build_s_2_threads": build2})
+    transfer = map_transfer_seconds(env, max(r["map_bytes"] for r in rows))
+    for r in rows:
+        # Sharing = the builder's upload plus the other worker's download (each about one transfer),
+        # against the second build it saves; on a 1 Gbit/s link a transfer takes at least bytes / 125 MB/s.
+        r["share_s_loopback"] = 2 * transfer * r["map_bytes"] / max(x["map_bytes"] for x in rows)
+        r["share_s_1gbit"] = 2 * r["map_bytes"] / 125e6
+        r["share_over_rebuild_1gbit_2_threads"] = r["share_s_1gbit"] / r["build_s_2_threads"]
+    return {"rows": rows, "transfer_s": transfer}

@@ -9,7 +9,13 @@ to the SSE `end` event (end-to-end), to the first SSE `tile` event, and to that
 tile's EXR downloaded (first tile visible). The baseline is `snell render` of the
 same scene, spp, seed, tile size and thread count, run right before each job: its render time
 (stats `seconds`, as the workers' processes are already up and the job's
-overhead is queueing, transport and merging), and its whole process wall time."""
+overhead is queueing, transport and merging), and its whole process wall time.
+The coordinator's CPU seconds (/proc, every thread) from submission to the end
+event, over the tasks committed, is its cost per task.
+
+Photon mapping (photon_scaling): 2 workers x 1 thread over 1 x 1 on the Cornell
+box and underwater, PM_PASSES passes; each pass builds one photon map, and the
+render's photon_maps_per_pass (RenderPublic) says how often each was built."""
 import json
 import sys
 import threading
@@ -19,6 +25,7 @@ from pathlib import Path
 import httpx
 
 from .common import REPO, Env, render, scene_variant
+from .queue_sim import process_cpu_s
 
 LAYOUTS = [("1x2", 1, 2), ("2x1", 2, 1), ("1x1", 1, 1)]
 
@@ -32,14 +39,15 @@ def _cluster_module():
 class EventWatcher(threading.Thread):
     """Reads a job's SSE stream; records when the first tile and the end arrive."""
 
-    def __init__(self, url: str):
+    def __init__(self, url: str, headers: dict | None = None):
         super().__init__(daemon=True)
         self.url, self.first_tile, self.end, self.tiles, self.error = url, None, None, 0, None
+        self.headers = headers
         self.first_index = None
 
     def run(self) -> None:
         try:
-            with httpx.stream("GET", self.url, timeout=httpx.Timeout(600, connect=10)) as resp:
+            with httpx.stream("GET", self.url, timeout=httpx.Timeout(600, connect=10), headers=self.headers) as resp:
                 event = None
                 for line in resp.iter_lines():
                     if line.startswith("event: "):
@@ -56,12 +64,15 @@ class EventWatcher(threading.Thread):
             self.error = e
 
 
-def run_job(url: str, job: dict) -> dict:
+def run_job(url: str, job: dict, headers: dict | None = None, coordinator_pids: list[int] = ()) -> dict:
+    """One job through the service, timed client-side; with the coordinators' CPU seconds
+    from submission to the end event."""
+    cpu0 = sum(process_cpu_s(p) for p in coordinator_pids)
     t0 = time.perf_counter()
-    r = httpx.post(f"{url}/api/v1/jobs", json=job, timeout=30)
+    r = httpx.post(f"{url}/api/v1/jobs", json=job, timeout=30, headers=headers)
     r.raise_for_status()
     job_id = r.json()["id"]
-    watcher = EventWatcher(f"{url}/api/v1/jobs/{job_id}/events")
+    watcher = EventWatcher(f"{url}/api/v1/jobs/{job_id}/events", headers)
     watcher.start()
     while watcher.first_tile is None and watcher.is_alive():
         time.sleep(0.002)
@@ -69,18 +80,36 @@ def run_job(url: str, job: dict) -> dict:
     if watcher.first_tile is not None:
         render = job["renders"][0]["name"]
         httpx.get(f"{url}/api/v1/jobs/{job_id}/renders/{render}/tiles/{watcher.first_index}.exr",
-                  timeout=30).raise_for_status()
+                  timeout=30, headers=headers).raise_for_status()
         visible = time.perf_counter() - t0
     watcher.join(900)
+    cpu = sum(process_cpu_s(p) for p in coordinator_pids) - cpu0
     if watcher.error or watcher.end is None:
         raise RuntimeError(f"job {job_id} did not end: {watcher.error}")
-    status = httpx.get(f"{url}/api/v1/jobs/{job_id}", timeout=10).json()
+    status = httpx.get(f"{url}/api/v1/jobs/{job_id}", timeout=10, headers=headers).json()
     t_exr = time.perf_counter()
-    httpx.get(f"{url}/api/v1/jobs/{job_id}/renders/{job['renders'][0]['name']}.exr", timeout=60).raise_for_status()
+    httpx.get(f"{url}/api/v1/jobs/{job_id}/renders/{job['renders'][0]['name']}.exr", timeout=60,
+              headers=headers).raise_for_status()
+    render = status["renders"][0]
     return {"job": job_id, "status": status["status"], "end_to_end_s": watcher.end - t0,
             "first_tile_event_s": watcher.first_tile - t0, "first_tile_visible_s": visible,
             "exr_download_s": time.perf_counter() - t_exr, "tile_events": watcher.tiles,
-            "samples": status["renders"][0]["samples"]}
+            "samples": render["samples"], "coordinator_cpu_s": cpu,
+            "photon_maps_per_pass": render.get("photon_maps_per_pass")}
+
+
+def measured_job(c, job: dict) -> dict:
+    """run_job, with the tasks it took (the coordinators' counter) and the CPU per task."""
+    before = c.metrics().get("snell_tasks_done_total", 0)
+    res = run_job(c.url, job, c.headers(), [x.proc.pid for x in c.coordinators])
+    tasks = c.metrics().get("snell_tasks_done_total", 0) - before
+    return {**res, "tasks": int(tasks), "coordinator_cpu_ms_per_task": 1000 * res["coordinator_cpu_s"] / max(tasks, 1)}
+
+
+def connected(cluster, c, workers: int) -> None:
+    cluster.wait_until(lambda: len(httpx.get(f"{c.url}/api/v1/workers", timeout=5,
+                                             headers=c.headers("admin")).json()["workers"]) >= workers,
+                       30, "workers to connect")
 
 
 def scaling(env: Env) -> dict:
@@ -100,27 +129,27 @@ def scaling(env: Env) -> dict:
         # The coordinator's own defaults for leases and heartbeats, not the tests' fast ones.
         with cluster.Cluster(logs, workers=workers, threads=threads, log_level="warning", lease_timeout_s=10.0,
                              heartbeat_ms=2000) as c:
-            cluster.wait_until(lambda: len(httpx.get(f"{c.url}/api/v1/workers", timeout=5).json()["workers"])
-                               >= workers, 30, "workers to connect")
+            connected(cluster, c, workers)
             for tile in tile_sizes:
                 cli_threads = workers * threads
                 cli = render(env, scene_path, "pt", spp, work / f"cli-{layout}-{tile}.exr", threads=cli_threads,
                              seed=3, tile_size=tile)
                 job = {"scene": scene, "renders": [{"name": "pt", "integrator": "pt", "spp": spp}],
                        "tile_size": tile, "seed": 3}
-                res = run_job(c.url, job)
+                res = measured_job(c, job)
                 tiles = ((size + tile - 1) // tile) ** 2
                 row = {"layout": layout, "workers": workers, "threads": threads, "tile_size": tile,
                        "tiles": tiles, "spp": spp, "cli_seconds": cli["seconds"],
                        "cli_wall_seconds": cli["wall_seconds"], **res,
-                       "tasks_per_s": res["tile_events"] / res["end_to_end_s"],
+                       "tasks_per_s": res["tasks"] / res["end_to_end_s"],
                        "tiles_per_s": tiles / res["end_to_end_s"],
                        "msamples_per_s": size * size * spp / res["end_to_end_s"] / 1e6,
                        "overhead_vs_cli": res["end_to_end_s"] / cli["seconds"],
                        "overhead_vs_cli_process": res["end_to_end_s"] / cli["wall_seconds"]}
                 rows.append(row)
                 env.say(f"  {layout} tile {tile}: {res['end_to_end_s']:.2f} s end to end vs CLI {cli['seconds']:.2f} s "
-                        f"(x{row['overhead_vs_cli']:.3f}), first tile visible {res['first_tile_visible_s']:.3f} s")
+                        f"(x{row['overhead_vs_cli']:.3f}), first tile visible {res['first_tile_visible_s']:.3f} s, "
+                        f"coordinator {row['coordinator_cpu_ms_per_task']:.3f} ms CPU/task")
     for tile in tile_sizes:
         by = {r["layout"]: r for r in rows if r["tile_size"] == tile}
         one = by["1x1"]["msamples_per_s"]
@@ -131,4 +160,42 @@ def scaling(env: Env) -> dict:
             # The CLI's own 2-thread over 1-thread speed-up in the same run: what 2 cores gave
             # here at the time, for judging the service's.
             r["cli_speedup_over_1t"] = cli_one / r["cli_seconds"]
-    return {"size": size, "spp": spp, "rows": rows}
+    return {"size": size, "spp": spp, "rows": rows, "pm": photon_scaling(env, cluster, work, logs)}
+
+
+PM_SCENES = ("cornell", "underwater")
+PM_PASSES, PM_TILE = 16, 64
+
+
+def photon_scaling(env: Env, cluster, work: Path, logs: Path) -> list[dict]:
+    """pm, 2 workers x 1 thread over 1 x 1: each pass is one photon map, and pass
+    affinity should build each about once (photon_maps_per_pass from RenderPublic)."""
+    size, passes = (32, 3) if env.smoke else (256, PM_PASSES)
+    rows = []
+    for layout, workers in (("2x1", 2), ("1x1", 1)):
+        with cluster.Cluster(logs, workers=workers, threads=1, log_level="warning", lease_timeout_s=10.0,
+                             heartbeat_ms=2000) as c:
+            connected(cluster, c, workers)
+            for name in PM_SCENES:
+                path = scene_variant(name, work, size, size)
+                scene = json.loads(path.read_text())
+                files = {m: (path.parent / m).read_bytes()
+                         for m in (s.get("mesh", {}).get("file") for s in scene.get("shapes", [])) if m}
+                if files:  # meshes go up first, the scene refers to them by blob
+                    for shape in scene["shapes"]:
+                        if shape.get("mesh", {}).get("file"):
+                            content = files[shape["mesh"].pop("file")]
+                            shape["mesh"]["blob"] = httpx.post(f"{c.url}/api/v1/blobs", content=content, timeout=30,
+                                                               headers=c.headers()).json()["sha256"]
+                job = {"scene": scene, "renders": [{"name": "pm", "integrator": "pm", "passes": passes}],
+                       "tile_size": PM_TILE, "seed": 5}
+                res = measured_job(c, job)
+                rows.append({"layout": layout, "workers": workers, "scene": name, "passes": passes, **res,
+                             "passes_per_s": passes / res["end_to_end_s"]})
+                env.say(f"  pm {name} {layout}: {res['end_to_end_s']:.2f} s, {res['photon_maps_per_pass']} maps/pass, "
+                        f"coordinator {rows[-1]['coordinator_cpu_ms_per_task']:.3f} ms CPU/task")
+    for name in PM_SCENES:
+        by = {r["layout"]: r for r in rows if r["scene"] == name}
+        for r in by.values():
+            r["speedup_over_1x1"] = r["passes_per_s"] / by["1x1"]["passes_per_s"]
+    return rows

@@ -186,6 +186,14 @@ def done_field(pass_index: int) -> str:
 DONE_FIELD = re.compile("^" + re.escape(FIELDS["done_field"]).replace(r"\{pass\}", r"(\d+)") + "$")
 
 
+def secret_field(attempt: int) -> str:
+    return _fill(FIELDS["secret_field"], attempt=attempt)
+
+
+def holder_field(attempt: int) -> str:
+    return _fill(FIELDS["holder_field"], attempt=attempt)
+
+
 def acc_field(tile: int) -> str:
     return _fill(FIELDS["acc_field"], tile=tile)
 
