@@ -40,7 +40,8 @@ class Accumulator:
         n = 24 * pixels
         if len(data) != packed_size(pixels):
             raise ValueError(f"accumulator of {len(data)} bytes for {pixels} pixels")
-        return cls.from_parts(data[:n], data[n:2 * n], data[2 * n:])
+        view = memoryview(data)  # slices without copies
+        return cls.from_parts(view[:n], view[n:2 * n], view[2 * n:])
 
     def to_bytes(self) -> bytes:
         """sum, sum_sq (float64 x 3 per pixel) and samples (uint32 per pixel), little-endian, concatenated."""
@@ -74,15 +75,18 @@ def error_sum(acc: Accumulator) -> float | None:
     lo, hi = int(acc.samples.min()), int(acc.samples.max())
     if lo < 2:
         return None
-    if lo == hi:  # every pixel of a tile has the same count: the same operations on a scalar n, cheaper
+    if lo == hi:  # every pixel of a tile has the same count: a scalar n, fewer and in-place operations
         n = float(lo)
         mean = acc.sum / n
-        var = np.maximum(0.0, (acc.sum_sq - acc.sum * mean) / (n - 1)) / n
+        var = acc.sum_sq - acc.sum * mean
+        np.maximum(var, 0.0, out=var)
+        var /= (n - 1) * n
     else:
         mean, var = mean_and_variance(acc.sum, acc.sum_sq, acc.samples)
-    m = mean.reshape(-1, 3).mean(axis=1)
-    v = var.reshape(-1, 3).mean(axis=1)
-    return float(np.sum(v / (m * m + EPS)))
+    # channel sums m3 = 3 m and v3 = 3 v: v / (m^2 + eps) = 3 v3 / (m3^2 + 9 eps)
+    m3 = mean[0::3] + mean[1::3] + mean[2::3]  # strided adds: far cheaper than a reduction over a short axis
+    v3 = var[0::3] + var[1::3] + var[2::3]
+    return 3.0 * float(np.sum(v3 / (m3 * m3 + 9 * EPS)))
 
 
 def rel_mse(image: np.ndarray, reference: np.ndarray) -> float:
