@@ -447,3 +447,24 @@ def test_a_redis_outage_is_unavailable_and_the_coordinator_comes_back(make_clust
     assert len(w.drain()) == 12  # 4 tiles, passes of 1, 2 and 4 spp
     assert cluster.wait_job(job["id"], 30)["status"] == "done"
     w.close()
+
+
+def test_load_jobs_reads_any_number_of_jobs_in_two_round_trips(cluster):
+    import asyncio
+
+    from redis.asyncio import Redis
+
+    from snell_service.queue import store
+    ids = [submit(cluster)["id"] for _ in range(3)] + ["0" * 16]  # the last is gone
+
+    async def load():
+        r = Redis.from_url(cluster.redis.url)
+        sync = cluster.redis.client()
+        sync.config_resetstat()
+        jobs = await store.load_jobs(r, ids)
+        stats = sync.info("commandstats")
+        await r.aclose()
+        return jobs, stats["cmdstat_hgetall"]["calls"]
+    jobs, commands = asyncio.run(load())
+    assert [j.id for j, _ in jobs] == ids[:3] and all([x.name for x in rs] == ["pt"] for _, rs in jobs)
+    assert commands == len(ids) + 3  # one HGETALL per job and one per render, in two pipelines
