@@ -1,0 +1,53 @@
+"""A bad job cannot stall others: a task that keeps getting lost fails its own job
+after max_tries, naming the render, while a normal job beside it goes on. Real
+redis-server, coordinator and snell-worker processes; the poison is played by
+killing (SIGKILL) whichever worker holds a lease of the poison job, as a scene
+that crashes or hangs its worker would."""
+import json
+
+import pytest
+from cluster import CLI_BIN, SCENES, WORKER_BIN, wait_until
+from test_end_to_end import held_leases
+
+from snell_service.queue import keys
+
+pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
+                                reason="snell-worker and snell are not built (make build)")
+
+MAX_TRIES = 3
+
+
+def cornell(size: int, spp: int, tile: int) -> dict:
+    scene = json.loads((SCENES / "cornell.json").read_text())
+    scene["camera"].update(width=size, height=size)
+    return {"scene": scene, "renders": [{"name": "pt", "integrator": "pt", "spp": spp}], "tile_size": tile}
+
+
+def test_a_task_lost_max_tries_times_fails_its_job_and_the_job_beside_it_goes_on(make_cluster):
+    cluster = make_cluster(lease_timeout_s=1.0, heartbeat_ms=200, max_tries=MAX_TRIES, task_paths=1 << 22)
+    for _ in range(2):
+        cluster.add_worker()
+    r = cluster.redis.client()
+    poison = cluster.submit(cornell(64, 100000, 64)).json()  # one tile, long passes: always in flight
+    normal = cluster.submit(cornell(32, 16, 16)).json()
+    kills = 0
+    while cluster.job(poison["id"])["status"] == "running" or kills == 0:
+        def holder():
+            for w in cluster.workers:
+                if w.proc.alive() and any(t.job_id == poison["id"] for t in held_leases(r, w.name)):
+                    return w
+            return None
+        victim = wait_until(holder, 60, "a worker to hold the poison job's lease")
+        victim.kill()
+        kills += 1
+        cluster.add_worker()
+        if kills > MAX_TRIES + 2:
+            break
+    failed = cluster.wait_job(poison["id"], 60)
+    assert failed["status"] == "failed" and kills == MAX_TRIES
+    assert failed["error"]["field"] == "renders[0]" and f"lost {MAX_TRIES} times" in failed["error"]["message"]
+    done = cluster.wait_job(normal["id"], 120)
+    assert done["status"] == "done", done["error"]
+    # The normal job lost no lease: one lease per task, none of its tiles waited behind the poison.
+    tasks = sum(r_["tiles_per_pass"] * r_["passes_done"] for r_ in done["renders"])
+    assert int(r.hget(keys.job(normal["id"]), "leases")) == tasks
