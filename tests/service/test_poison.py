@@ -30,7 +30,7 @@ def test_a_task_lost_max_tries_times_fails_its_job_and_the_job_beside_it_goes_on
     r = cluster.redis.client()
     poison = cluster.submit(cornell(64, 100000, 64)).json()  # one tile, long passes: always in flight
     normal = cluster.submit(cornell(32, 16, 16)).json()
-    kills = 0
+    kills, lost = 0, []  # lost: the normal job's tasks a killed worker held
     while cluster.job(poison["id"])["status"] == "running" or kills == 0:
         def holder():
             for w in cluster.workers:
@@ -38,6 +38,9 @@ def test_a_task_lost_max_tries_times_fails_its_job_and_the_job_beside_it_goes_on
                     return w
             return None
         victim = wait_until(holder, 60, "a worker to hold the poison job's lease")
+        victim.proc.popen.send_signal(9)
+        victim.proc.popen.wait(10)
+        lost += [t.id for t in held_leases(r, victim.name) if t.job_id == normal["id"]]
         victim.kill()
         kills += 1
         cluster.add_worker()
@@ -48,6 +51,9 @@ def test_a_task_lost_max_tries_times_fails_its_job_and_the_job_beside_it_goes_on
     assert failed["error"]["field"] == "renders[0]" and f"lost {MAX_TRIES} times" in failed["error"]["message"]
     done = cluster.wait_job(normal["id"], 120)
     assert done["status"] == "done", done["error"]
-    # The normal job lost no lease: one lease per task, none of its tiles waited behind the poison.
+    # The normal job was delayed by at most one lease timeout per tile: its only
+    # re-leases are of tiles a killed worker held (a batch holds one job's tiles, so
+    # none waited behind the poison in a worker's queue), each lost once.
     tasks = sum(r_["tiles_per_pass"] * r_["passes_done"] for r_ in done["renders"])
-    assert int(r.hget(keys.job(normal["id"]), "leases")) == tasks
+    assert len(set(lost)) == len(lost)
+    assert int(r.hget(keys.job(normal["id"]), "leases")) == tasks + len(lost)
