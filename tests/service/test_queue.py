@@ -468,3 +468,25 @@ def test_load_jobs_reads_any_number_of_jobs_in_two_round_trips(cluster):
     jobs, commands = asyncio.run(load())
     assert [j.id for j, _ in jobs] == ids[:3] and all([x.name for x in rs] == ["pt"] for _, rs in jobs)
     assert commands == len(ids) + 3  # one HGETALL per job and one per render, in two pipelines
+
+
+def test_commits_of_one_tile_through_two_coordinators_merge_every_pass(make_cluster):
+    """Each coordinator keeps the tile sums it wrote as a hint; when another one wrote
+    since, the commit script sees the tile's state moved and the merge is redone."""
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, pass_window=3)
+    second = cluster.add_coordinator(lease_timeout_s=5.0, heartbeat_ms=200, pass_window=3)
+    one_tile = {"scene": {**SCENE, "camera": {"width": 16, "height": 16}},
+                "renders": [{"name": "pt", "integrator": "pt", "spp": 15}], "tile_size": 16}  # passes 1 2 4 8
+    a, b = worker(cluster, "two-a"), worker(cluster, "two-a", second)  # one worker, both coordinators
+    job = submit(cluster, one_tile)
+    tasks = a.lease_many(3)
+    assert a.report(tasks[0], 0.5).accepted   # via the first: it caches the tile
+    assert b.report(tasks[1], 0.5).accepted   # via the second
+    assert a.report(tasks[2], 0.5).accepted   # the first's hint is stale now
+    last = a.lease_many(1)
+    assert a.report(last[0], 0.5).accepted
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    image = cluster.exr(job["id"], "pt")
+    assert set(image["samples"].ravel()) == {15.0} and set(image["rgb"].ravel()) == {0.5}
+    a.close()
+    b.close()

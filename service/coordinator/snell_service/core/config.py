@@ -58,6 +58,10 @@ class Settings(BaseSettings):
     max_time_budget_s: float = 24 * 3600.0
     max_renders: int = 8
 
+    # Bytes of tile sums a coordinator keeps as it wrote them, so a commit need not read
+    # them back (a hint only: queue/commit.py checks them against Redis).
+    accumulator_cache_bytes: int = 64 << 20
+
     # Passes of one render queued ahead; pass k+window is queued when pass k completes.
     pass_window: int = 2
     # PT pass sizes double up to the power of two nearest this many paths per task,

@@ -66,6 +66,50 @@ class Geometry(OrderedDict):
 GEOMETRY = Geometry()
 
 
+class Accumulators(OrderedDict):
+    """(job, render, tile) -> (accumulator bytes, state) as this coordinator last wrote
+    them, bounded in bytes (LRU), so a commit need not read the tile back first. Only
+    a hint: the commit script swaps the sums only if the tile's state in Redis is the
+    one the merge started from (states never repeat: the next pass only grows), and
+    a conflict reads the tile from Redis."""
+
+    def __init__(self, max_bytes: int):
+        super().__init__()
+        self.max_bytes, self.bytes = max_bytes, 0
+
+    def put(self, key: tuple, acc: bytes | None, state: str) -> None:
+        self.drop(key)
+        size = len(acc or b"")
+        if size > self.max_bytes:
+            return
+        self[key] = (acc, state)
+        self.bytes += size
+        while self.bytes > self.max_bytes:
+            _, (old, _state) = self.popitem(last=False)
+            self.bytes -= len(old or b"")
+
+    def take(self, key: tuple) -> tuple[bytes | None, str] | None:
+        if key in self:
+            self.move_to_end(key)
+            return self[key]
+        return None
+
+    def drop(self, key: tuple) -> None:
+        old = self.pop(key, None)
+        if old is not None:
+            self.bytes -= len(old[0] or b"")
+
+
+ACCUMULATORS: Accumulators | None = None
+
+
+def accumulators(s: Settings) -> Accumulators:
+    global ACCUMULATORS
+    if ACCUMULATORS is None or ACCUMULATORS.max_bytes != s.accumulator_cache_bytes:
+        ACCUMULATORS = Accumulators(s.accumulator_cache_bytes)
+    return ACCUMULATORS
+
+
 @dataclass
 class Merge:
     """What the commit script is given for one result."""
@@ -77,6 +121,7 @@ class Merge:
     folded: list[str]   # delta fields merged now
     error: str          # the tile's new error share: '-' unchanged, '' unknown, else a float
     samples: int        # samples per pixel of the merged tile now
+    old_acc: bytes | None = None  # the accumulator it started from
 
 
 async def report(r: Redis, s: Settings, caller: Caller, res: queue_pb2.TileResult) -> tuple[bool, str]:
@@ -90,8 +135,9 @@ async def report(r: Redis, s: Settings, caller: Caller, res: queue_pb2.TileResul
     rect = tile_rect(*geometry, ref.tile)
     result = check_result(res, ref, rect)
     proof = keys.secret_hash(secret)
+    cache, key = accumulators(s), (ref.job_id, ref.render, ref.tile)
     for _ in range(MAX_CONFLICTS):
-        m = await merge(r, ref, result, rect[2] * rect[3])
+        m = await merge(r, ref, result, rect[2] * rect[3], cache.take(key))
         event = {"render": ref.render, "index": ref.tile, "x": rect[0], "y": rect[1], "width": rect[2],
                  "height": rect[3], "pass": keys.parse_acc_state(m.new_state)[0] - 1, "samples": m.samples}
         status, detail = await lua.commit(
@@ -100,8 +146,10 @@ async def report(r: Redis, s: Settings, caller: Caller, res: queue_pb2.TileResul
             res.stats.photon_maps_built, res.worker_id, json.dumps(event))
         status = status.decode()
         if status == "conflict":
+            cache.drop(key)
             continue
         if status == "ok":
+            cache.put(key, m.acc or m.old_acc, m.new_state)
             if int(detail) >= 0:
                 await progress.advance(r, s, ref.job_id, ref.render)
             return True, ""
@@ -137,17 +185,22 @@ def check_result(res: queue_pb2.TileResult, ref: keys.TaskRef, rect: tuple[int, 
     return acc
 
 
-async def merge(r: Redis, ref: keys.TaskRef, result: Accumulator, pixels: int) -> Merge:
+async def merge(r: Redis, ref: keys.TaskRef, result: Accumulator, pixels: int,
+                cached: tuple[bytes | None, str] | None = None) -> Merge:
     """Merge the result into the tile's accumulator if its pass is the next one (with any
-    later passes kept aside that it makes contiguous), else keep it aside."""
+    later passes kept aside that it makes contiguous), else keep it aside. `cached`:
+    the tile as this coordinator last wrote it, instead of reading it."""
     ak = keys.accumulators(ref.job_id, ref.render)
-    acc_bytes, raw_state = await r.hmget(ak, keys.acc_field(ref.tile), keys.acc_state_field(ref.tile))
-    state = raw_state.decode() if raw_state else ""
+    if cached is None:
+        acc_bytes, raw_state = await r.hmget(ak, keys.acc_field(ref.tile), keys.acc_state_field(ref.tile))
+        state = raw_state.decode() if raw_state else ""
+    else:
+        acc_bytes, state = cached
     next_pass, pending = keys.parse_acc_state(state)
     if ref.pass_index != next_pass:
         kept = sorted(set(pending) | {ref.pass_index})
         return Merge(state, b"", keys.acc_state(next_pass, kept), keys.delta_field(ref.tile, ref.pass_index),
-                     result.to_bytes(), [], "-", 0)
+                     result.to_bytes(), [], "-", 0, acc_bytes)
     chain = []
     while next_pass + 1 + len(chain) in pending:
         chain.append(next_pass + 1 + len(chain))
@@ -161,4 +214,4 @@ async def merge(r: Redis, ref: keys.TaskRef, result: Accumulator, pixels: int) -
     new_next = next_pass + 1 + len(chain)
     err = error_sum(acc)
     return Merge(state, acc.to_bytes(), keys.acc_state(new_next, [p for p in pending if p > new_next]), "", b"",
-                 folded, "" if err is None else repr(err), int(acc.samples.max()))
+                 folded, "" if err is None else repr(err), int(acc.samples.max()), acc_bytes)
