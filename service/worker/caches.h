@@ -1,71 +1,92 @@
 // What the worker keeps between tasks, so that consecutive tiles of a job cost
-// only their rendering: scene descriptions by id, mesh blobs by sha256 (fetched
-// once, hash-checked), built scenes and renderers (LRU). A photon-mapping
-// Renderer keeps its photon map per pass, so it is cached like the others.
+// only their rendering: mesh blobs by sha256 (fetched once, hash-checked),
+// built scenes with their renderers, and the renderers' photon maps, all in
+// one MemoryCache bounded by the worker's memory budget.
 #pragma once
 
-#include <list>
+#include <atomic>
 #include <map>
 #include <memory>
+#include <mutex>
+#include <optional>
 #include <string>
+#include <vector>
 
-#include "client.h"
+#include "memory_cache.h"
+#include "queue.pb.h"
 #include "snell/render.h"
 #include "snell/scene.h"
 
 namespace snell::worker {
 
-// A small least-recently-used map; evicts beyond `capacity` entries.
-template <typename Value>
-class Lru {
+// Where the caches get what they miss: the coordinator, through the lease of
+// the task that needs it (or a test's own).
+class Source {
  public:
-  explicit Lru(size_t capacity) : capacity_(capacity) {}
-  Value* find(const std::string& key) {
-    auto it = index_.find(key);
-    if (it == index_.end()) return nullptr;
-    order_.splice(order_.begin(), order_, it->second);
-    return &it->second->second;
-  }
-  Value& put(const std::string& key, Value value) {
-    if (auto* v = find(key)) return *v = std::move(value);
-    order_.emplace_front(key, std::move(value));
-    index_[key] = order_.begin();
-    while (order_.size() > capacity_) {
-      index_.erase(order_.back().first);
-      order_.pop_back();
-    }
-    return order_.front().second;
-  }
+  virtual ~Source() = default;
+  virtual v1::GetSceneReply scene(const v1::TileTask& task) = 0;
+  // Throws OverBudget (no field) when the blob is larger than max_bytes.
+  virtual std::string blob(const std::string& sha256, const v1::TileTask& task, uint64_t max_bytes,
+                           const std::atomic<bool>& cancel) = 0;
+};
 
- private:
-  size_t capacity_;
-  std::list<std::pair<std::string, Value>> order_;
-  std::map<std::string, typename std::list<std::pair<std::string, Value>>::iterator> index_;
+// A render of a job, and a pass of it whose photon map the worker holds.
+struct HeldPass {
+  std::string job_id, render_name;
+  uint32_t pass = 0;
+};
+
+// A built scene and the renderers made for it, one per integrator
+// configuration. Evicting it from the cache drops its renderers and maps.
+struct SceneEntry {
+  std::shared_ptr<const Scene> scene;
+  std::mutex mutex;
+  struct Use {
+    std::shared_ptr<Renderer> renderer;
+    std::map<std::pair<std::string, std::string>, uint64_t> renders;  // (job, render) -> seed; recent few
+  };
+  std::map<std::string, Use> renderers;  // by integrator configuration; guarded by mutex
+};
+
+// What a task renders with. Holding it keeps its scene and renderer in use, so
+// the cache cannot evict them meanwhile.
+struct Prepared {
+  std::shared_ptr<SceneEntry> scene;
+  std::shared_ptr<Renderer> renderer;
 };
 
 class Caches {
  public:
-  explicit Caches(Client& client);
+  Caches(Source& source, uint64_t budget_bytes);
+  ~Caches();  // renderers hold the cache as their store: break the cycle
 
-  // The renderer for a task's scene and integrator: from the cache, or fetched,
-  // validated, built and created. Throws InputError when the renderer rejects
-  // the scene or the parameters.
-  Renderer& renderer_for(const v1::TileTask& task);
+  // The renderer for a task's scene and integrator: from the cache, or
+  // fetched, validated, built and created. Nullopt when cancel was set on the
+  // way. Throws InputError when the renderer rejects the scene or parameters,
+  // OverBudget (with the field) when the scene cannot fit the budget.
+  std::optional<Prepared> prepare(const v1::TileTask& task, const std::atomic<bool>& cancel);
+  // Every pass whose photon map is held now, for pass affinity.
+  std::vector<HeldPass> held_passes();
+  MemoryCache& memory() { return *memory_; }
 
  private:
-  std::shared_ptr<const Scene> built_scene(const std::string& scene_id);
-  v1::Scene fetch_scene(const std::string& scene_id);
-  const std::string& blob(const std::string& sha256);
-  MeshReader blob_reader();
+  std::shared_ptr<SceneEntry> scene_entry(const v1::TileTask& task, const std::atomic<bool>& cancel);
+  // The blobs a scene needs, fetched and held (in use) until the build is done.
+  std::optional<std::map<std::string, std::shared_ptr<const std::string>>> fetch_blobs(
+      const v1::GetSceneReply& reply, const v1::TileTask& task, const std::atomic<bool>& cancel);
+  std::shared_ptr<const std::string> blob(const std::string& sha256, const std::string& field,
+                                          const v1::TileTask& task, const std::atomic<bool>& cancel);
 
-  Client& client_;
+  Source& source_;
   std::shared_ptr<Device> device_;
-  Lru<std::shared_ptr<std::string>> blobs_{64};
-  Lru<std::shared_ptr<const Scene>> scenes_{4};
-  Lru<std::shared_ptr<Renderer>> renderers_{8};
+  std::shared_ptr<MemoryCache> memory_;
+  std::mutex mutex_;
+  std::map<std::string, std::weak_ptr<SceneEntry>> scenes_;  // to list held passes; guarded by mutex_
 };
 
 // Lowercase hex SHA-256 of bytes.
 std::string sha256_hex(const std::string& data);
+// The field path of the mesh that needs blob sha256 ("shapes[2].mesh.file").
+std::string blob_field(const v1::Scene& scene, const std::string& sha256);
 
 }  // namespace snell::worker

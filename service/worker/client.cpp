@@ -7,40 +7,98 @@
 #include <cstdlib>
 #include <fstream>
 #include <random>
-#include <stdexcept>
+#include <sstream>
 #include <thread>
 
 #include "log.h"
+#include "memory.h"
 
 namespace snell::worker {
 namespace {
 
 using namespace std::chrono_literals;
 
-constexpr int kMaxMessage = 512 << 20;  // big inline meshes and tiles exceed gRPC's 4 MB default
 constexpr auto kFirstBackoff = 100ms;
 constexpr auto kMaxBackoff = 2s;  // a restarted coordinator is found within 2 s; a dead one costs a call per 2 s
+constexpr int kUnknownErrorTries = 5;  // UNKNOWN / INTERNAL: a coordinator bug may not be transient
+constexpr size_t kMaxFailMessage = 16 << 10;
 
-std::shared_ptr<grpc::Channel> make_channel(const std::string& target) {
+// Message limits per RPC, in bytes: what the largest legitimate message of
+// each needs, so that no coordinator can make a worker take in more.
+struct MethodLimit {
+  const char* method;
+  int request, response;
+};
+constexpr MethodLimit kLimits[] = {
+    {"Lease", 1 << 20, 4 << 20},        // worker info and held passes; a batch of tasks of a few hundred bytes each
+    {"GetScene", 64 << 10, 320 << 20},  // a scene with inline meshes: the coordinator accepts uploads up to 256 MB
+    {"GetBlob", 64 << 10, 8 << 20},     // one chunk (the coordinator sends 1 MB)
+    {"Heartbeat", 1 << 20, 1 << 20},    // a lease id and state per held lease
+    {"Report", 16 << 20, 64 << 10},     // a 256x256 tile (the largest) is 3.4 MB of sums
+    {"Release", 64 << 10, 64 << 10},
+    {"Fail", 64 << 10, 64 << 10},
+};
+
+std::string service_config() {
+  std::ostringstream json;
+  json << R"({"methodConfig": [)";
+  bool first = true;
+  for (const auto& l : kLimits) {
+    json << (first ? "" : ",") << R"({"name": [{"service": "snell.v1.TileQueue", "method": ")" << l.method
+         << R"("}], "maxRequestMessageBytes": )" << l.request << R"(, "maxResponseMessageBytes": )" << l.response
+         << "}";
+    first = false;
+  }
+  json << "]}";
+  return json.str();
+}
+
+std::shared_ptr<grpc::ChannelCredentials> credentials(const ClientOptions& o) {
+  if (!o.tls) return grpc::InsecureChannelCredentials();
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs = o.tls_ca;  // empty: the system's roots
+  ssl.pem_private_key = o.tls_key;
+  ssl.pem_cert_chain = o.tls_cert;
+  return grpc::SslCredentials(ssl);
+}
+
+std::shared_ptr<grpc::Channel> make_channel(const std::string& target, const ClientOptions& o) {
   grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(kMaxMessage);
-  args.SetMaxSendMessageSize(kMaxMessage);
+  int largest_request = 0, largest_response = 0;
+  for (const auto& l : kLimits) {
+    largest_request = std::max(largest_request, l.request);
+    largest_response = std::max(largest_response, l.response);
+  }
+  args.SetMaxSendMessageSize(largest_request);
+  args.SetMaxReceiveMessageSize(largest_response);
+  args.SetServiceConfigJSON(service_config());  // the limit of each method, within those
   // gRPC's own reconnect backoff grows to 2 minutes; keep it short so a
   // restarted coordinator is found again within a second or two.
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
-  return grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
+  return grpc::CreateCustomChannel(target, credentials(o), args);
 }
 
-// Worth retrying: the coordinator is down, restarting (it cancels calls in flight
-// when it stops) or overloaded. A Lease the worker cancels itself on shutdown is
-// not retried: with_retry gives up once stop was requested.
-bool retryable(const grpc::Status& s) {
-  return s.error_code() == grpc::StatusCode::UNAVAILABLE || s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
-         s.error_code() == grpc::StatusCode::CANCELLED ||
-         s.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED || s.error_code() == grpc::StatusCode::ABORTED ||
-         s.error_code() == grpc::StatusCode::UNKNOWN || s.error_code() == grpc::StatusCode::INTERNAL;
+enum class Kind { Retry, FailOver, Unauthenticated, Unknown, Final };
+
+// What a status means for the call (proto/queue.proto, "status codes").
+Kind classify(const grpc::Status& s) {
+  switch (s.error_code()) {
+    case grpc::StatusCode::UNAVAILABLE:
+    case grpc::StatusCode::DEADLINE_EXCEEDED:  // a coordinator that hangs is as good as gone
+      return Kind::FailOver;
+    case grpc::StatusCode::CANCELLED:  // a coordinator cancels calls in flight when it stops
+    case grpc::StatusCode::ABORTED:
+      return Kind::Retry;
+    case grpc::StatusCode::UNAUTHENTICATED:
+      return Kind::Unauthenticated;
+    case grpc::StatusCode::UNKNOWN:
+    case grpc::StatusCode::INTERNAL:
+      return Kind::Unknown;
+    default:  // PERMISSION_DENIED, NOT_FOUND, INVALID_ARGUMENT, RESOURCE_EXHAUSTED, ...
+      return Kind::Final;
+  }
 }
 
 void set_deadline(grpc::ClientContext& ctx, std::chrono::milliseconds d) {
@@ -49,69 +107,113 @@ void set_deadline(grpc::ClientContext& ctx, std::chrono::milliseconds d) {
 
 }  // namespace
 
-Client::Client(const std::string& target, v1::WorkerInfo me, Stop& stop, std::string token)
-    : me_(std::move(me)), stop_(stop), channel_(make_channel(target)), stub_(v1::TileQueue::NewStub(channel_)),
-      target_(target), token_(std::move(token)) {}
+CallFailed::CallFailed(const std::string& call, const grpc::Status& status)
+    : std::runtime_error(call + ": " + status.error_message()), code_(status.error_code()) {}
+
+bool CallFailed::drops_task() const {
+  return code_ == grpc::StatusCode::PERMISSION_DENIED || code_ == grpc::StatusCode::NOT_FOUND;
+}
+
+Client::Client(ClientOptions options, v1::WorkerInfo me, Stop& stop)
+    : options_(std::move(options)), me_(std::move(me)), stop_(stop) {
+  if (options_.coordinators.empty()) throw std::invalid_argument("no coordinator address");
+  for (const auto& target : options_.coordinators) {
+    Endpoint e;
+    e.target = target;
+    e.channel = make_channel(target, options_);
+    e.stub = v1::TileQueue::NewStub(e.channel);
+    endpoints_.push_back(std::move(e));
+  }
+}
+
+v1::WorkerInfo Client::me() const { return me_; }
 
 void Client::prepare(grpc::ClientContext& ctx, std::chrono::milliseconds deadline) const {
   set_deadline(ctx, deadline);
-  if (!token_.empty()) ctx.AddMetadata("authorization", "Bearer " + token_);
+  if (!options_.token.empty()) ctx.AddMetadata("authorization", "Bearer " + options_.token);
+}
+
+std::function<bool()> Client::after_stop(double grace_s) const {
+  return [this, grace_s] { return stop_.requested() && stop_.seconds_since() >= grace_s; };
 }
 
 template <typename Call>
-grpc::Status Client::with_retry(Call call, double give_up_after_stop_s, std::chrono::milliseconds deadline) {
+grpc::Status Client::with_retry(Call call, const std::function<bool()>& give_up, std::chrono::milliseconds deadline) {
   auto backoff = std::chrono::duration_cast<std::chrono::milliseconds>(kFirstBackoff);
+  size_t failed_in_a_row = 0;
+  int unknown = 0;
   while (true) {
+    const size_t i = active_.load() % endpoints_.size();
     grpc::ClientContext ctx;
     prepare(ctx, deadline);
-    const grpc::Status status = call(ctx);
-    note(status);
-    if (status.ok() || !retryable(status)) return status;
-    if (stop_.requested() && stop_.seconds_since() >= give_up_after_stop_s) return status;
-    if (status.error_code() != grpc::StatusCode::UNAVAILABLE)  // unreachability is logged by note()
+    const grpc::Status status = call(*endpoints_[i].stub, ctx);
+    if (!note(i, status)) return status;
+    if (classify(status) == Kind::Unknown && ++unknown >= kUnknownErrorTries) return status;
+    if (give_up()) return status;
+    // Every coordinator once, without waiting, before backing off.
+    if (++failed_in_a_row % endpoints_.size() != 0 && classify(status) == Kind::FailOver) continue;
+    if (classify(status) != Kind::FailOver && classify(status) != Kind::Unauthenticated)
       log("coordinator call failed (", status.error_message(), "); retrying");
     stop_.wait_for(backoff);
     backoff = std::min<std::chrono::milliseconds>(backoff * 2, kMaxBackoff);
   }
 }
 
-void Client::note(const grpc::Status& status) {
-  // Only a success shows the coordinator is back; other errors (a call cancelled
-  // by a server shutting down, a deadline) leave the state as it was.
-  if (!status.ok() && status.error_code() != grpc::StatusCode::UNAVAILABLE) return;
-  const bool reachable = status.ok();
+bool Client::note(size_t i, const grpc::Status& status) {
+  Endpoint& e = endpoints_[i];
+  const Kind kind = status.ok() ? Kind::Final : classify(status);
   std::lock_guard lock(mutex_);
-  if (reachable == reachable_) return;
-  reachable_ = reachable;
-  if (reachable) log("coordinator ", target_, " reachable again");
-  else log("coordinator ", target_, " unreachable (", status.error_message(), "); retrying with backoff");
+  if (status.ok() || kind == Kind::Final) {  // an answer: reachable, and we got past authentication
+    if (!e.reachable) log("coordinator ", e.target, " reachable again");
+    if (!e.authenticated) log("coordinator ", e.target, " accepts the worker's credentials again");
+    e.reachable = e.authenticated = true;
+    return false;
+  }
+  if (kind == Kind::FailOver && status.error_code() == grpc::StatusCode::UNAVAILABLE) {
+    if (e.reachable) log("coordinator ", e.target, " unreachable (", status.error_message(), "); retrying with backoff");
+    e.reachable = false;
+  }
+  if (kind == Kind::Unauthenticated) {
+    // An operator may be rotating tokens or certificates: never fatal.
+    if (e.authenticated)
+      log("coordinator ", e.target, " refused the worker's credentials (", status.error_message(),
+          "); check --token-file / $SNELL_WORKER_TOKEN or the client certificate; retrying with backoff");
+    e.authenticated = false;
+  }
+  if (kind == Kind::FailOver && endpoints_.size() > 1) {
+    const size_t next = (i + 1) % endpoints_.size();
+    size_t expected = i;
+    // Said once per move to a coordinator believed up, not on every round while all are down.
+    if (active_.compare_exchange_strong(expected, next) && endpoints_[next].reachable)
+      log("failing over to coordinator ", endpoints_[next].target);
+  }
+  return true;
 }
 
-std::optional<v1::TileTask> Client::lease(uint32_t wait_ms) {
+std::vector<v1::TileTask> Client::lease(uint32_t wait_ms, uint32_t max_tasks, const std::vector<HeldPass>& held) {
   v1::LeaseRequest request;
-  *request.mutable_worker() = me_;
+  *request.mutable_worker() = me();
   request.set_wait_ms(wait_ms);
   v1::LeaseReply reply;
   const auto status = with_retry(
-      [&](grpc::ClientContext& ctx) {
+      [&](v1::TileQueue::Stub& stub, grpc::ClientContext& ctx) {
         {
           std::lock_guard lock(mutex_);
           if (stop_.requested()) return grpc::Status(grpc::StatusCode::CANCELLED, "stopping");
           lease_context_ = &ctx;
         }
-        auto s = stub_->Lease(&ctx, request, &reply);
+        auto s = stub.Lease(&ctx, request, &reply);
         std::lock_guard lock(mutex_);
         lease_context_ = nullptr;
         return s;
       },
-      0.0, std::chrono::milliseconds(wait_ms) + 10s);
+      [this] { return stop_.requested(); }, std::chrono::milliseconds(wait_ms) + 10s);
   if (!status.ok()) {
-    if (status.error_code() != grpc::StatusCode::CANCELLED)
-      log("lease failed: ", status.error_message());
-    return std::nullopt;
+    if (!stop_.requested()) log("lease failed: ", status.error_message());
+    return {};
   }
-  if (!reply.has_task()) return std::nullopt;
-  return reply.task();
+  if (!reply.has_task()) return {};
+  return {reply.task()};
 }
 
 void Client::cancel_lease() {
@@ -119,69 +221,99 @@ void Client::cancel_lease() {
   if (lease_context_) lease_context_->TryCancel();
 }
 
-v1::GetSceneReply Client::get_scene(const std::string& scene_id) {
+v1::GetSceneReply Client::scene(const v1::TileTask& task) {
   v1::GetSceneRequest request;
-  request.set_scene_id(scene_id);
+  request.set_scene_id(task.scene_id());
   v1::GetSceneReply reply;
-  const auto status =
-      with_retry([&](grpc::ClientContext& ctx) { return stub_->GetScene(&ctx, request, &reply); }, 0.0, 60s);
-  if (!status.ok()) throw std::runtime_error("GetScene " + scene_id + ": " + status.error_message());
+  const auto status = with_retry(
+      [&](v1::TileQueue::Stub& stub, grpc::ClientContext& ctx) { return stub.GetScene(&ctx, request, &reply); },
+      after_stop(0), 10min);
+  if (!status.ok()) throw CallFailed("GetScene " + task.scene_id(), status);
   return reply;
 }
 
-std::string Client::get_blob(const std::string& sha256) {
+std::string Client::blob(const std::string& sha256, const v1::TileTask& task, uint64_t max_bytes,
+                         const std::atomic<bool>& cancel) {
   v1::GetBlobRequest request;
   request.set_sha256(sha256);
   std::string data;
+  bool too_large = false;
   const auto status = with_retry(
-      [&](grpc::ClientContext& ctx) {
+      [&](v1::TileQueue::Stub& stub, grpc::ClientContext& ctx) {
         data.clear();
-        auto reader = stub_->GetBlob(&ctx, request);
+        auto reader = stub.GetBlob(&ctx, request);
         v1::BlobChunk chunk;
         while (reader->Read(&chunk)) {
+          // Stop at the first chunk that says (or shows) the blob cannot fit.
+          if (std::max<uint64_t>(chunk.total_size(), data.size() + chunk.data().size()) > max_bytes) {
+            too_large = true;
+            max_bytes = std::max<uint64_t>(chunk.total_size(), data.size() + chunk.data().size());
+            ctx.TryCancel();
+          }
+          if (too_large || cancel) {
+            ctx.TryCancel();
+            break;
+          }
           if (data.empty()) data.reserve(chunk.total_size());
           data += chunk.data();
         }
-        return reader->Finish();
+        const grpc::Status s = reader->Finish();
+        return too_large || cancel ? grpc::Status::OK : s;
       },
-      0.0, 10min);
-  if (!status.ok()) throw std::runtime_error("GetBlob " + sha256 + ": " + status.error_message());
+      [&] { return cancel.load() || after_stop(0)(); }, 10min);
+  if (too_large)
+    throw OverBudget("", "takes " + megabytes(max_bytes) + ", more than the worker's memory budget of " +
+                             megabytes(options_.memory_budget_bytes) + " has room for",
+                     max_bytes, options_.memory_budget_bytes);
+  if (!status.ok()) throw CallFailed("GetBlob " + sha256, status);
   return data;
 }
 
-std::optional<v1::HeartbeatReply> Client::heartbeat(const v1::TileTask& task) {
-  v1::HeartbeatRequest request;
-  request.set_lease_id(task.lease_id());
-  request.set_attempt(task.attempt());
-  *request.mutable_worker() = me_;
-  v1::HeartbeatReply reply;
-  grpc::ClientContext ctx;
-  prepare(ctx, std::chrono::milliseconds(std::max<uint32_t>(task.heartbeat_ms(), 1000)));
-  const auto status = stub_->Heartbeat(&ctx, request, &reply);
-  note(status);
-  if (!status.ok()) return std::nullopt;
-  return reply;
+std::optional<std::vector<LeaseVerdict>> Client::heartbeat(const std::vector<v1::TileTask>& tasks) {
+  std::vector<LeaseVerdict> verdicts;
+  for (const auto& task : tasks) {
+    v1::HeartbeatRequest request;
+    request.set_lease_id(task.lease_id());
+    request.set_attempt(task.attempt());
+    *request.mutable_worker() = me();
+    v1::HeartbeatReply reply;
+    const size_t i = active_.load() % endpoints_.size();
+    grpc::ClientContext ctx;
+    prepare(ctx, std::chrono::milliseconds(std::max<uint32_t>(task.heartbeat_ms(), 1000)));
+    const auto status = endpoints_[i].stub->Heartbeat(&ctx, request, &reply);
+    note(i, status);
+    if (status.ok()) verdicts.push_back({reply.keep_going(), reply.reason()});
+    else if (CallFailed("", status).drops_task()) verdicts.push_back({false, "lease lost: " + status.error_message()});
+    else return std::nullopt;
+  }
+  return verdicts;
 }
 
-std::optional<v1::ReportReply> Client::report(const v1::TileResult& result, double give_up_after_stop_s) {
+Client::Reported Client::report(const v1::TileResult& result, const std::function<bool()>& give_up) {
   v1::ReportReply reply;
-  const auto status = with_retry([&](grpc::ClientContext& ctx) { return stub_->Report(&ctx, result, &reply); },
-                                 give_up_after_stop_s, 60s);
-  if (!status.ok()) {
-    log("report of ", result.lease_id(), " not delivered: ", status.error_message());
-    return std::nullopt;
-  }
-  return reply;
+  Reported out{Delivery::GaveUp, "", 0};
+  const auto status = with_retry(
+      [&](v1::TileQueue::Stub& stub, grpc::ClientContext& ctx) {
+        ++out.tries;
+        return stub.Report(&ctx, result, &reply);
+      },
+      give_up, 60s);
+  out.reason = status.ok() ? reply.reason() : status.error_message();
+  if (status.ok()) out.delivery = reply.accepted() ? Delivery::Accepted : Delivery::Stale;
+  else if (CallFailed("", status).drops_task()) out.delivery = Delivery::Dropped;
+  else if (classify(status) == Kind::Final || classify(status) == Kind::Unknown) out.delivery = Delivery::Refused;
+  return out;
 }
 
 void Client::release(const v1::TileTask& task) {
   v1::ReleaseRequest request;
   request.set_lease_id(task.lease_id());
   request.set_attempt(task.attempt());
-  *request.mutable_worker() = me_;
+  *request.mutable_worker() = me();
   v1::ReleaseReply reply;
   // A release is a courtesy: if it fails the lease times out and is reclaimed anyway.
-  with_retry([&](grpc::ClientContext& ctx) { return stub_->Release(&ctx, request, &reply); }, 2.0, 5s);
+  with_retry([&](v1::TileQueue::Stub& stub, grpc::ClientContext& ctx) { return stub.Release(&ctx, request, &reply); },
+             after_stop(2.0), 5s);
 }
 
 void Client::fail(const v1::TileTask& task, const std::string& field, const std::string& message, bool transient) {
@@ -189,12 +321,13 @@ void Client::fail(const v1::TileTask& task, const std::string& field, const std:
   request.set_lease_id(task.lease_id());
   request.set_attempt(task.attempt());
   request.set_job_id(task.job_id());
-  request.set_field(field);
-  request.set_message(message);
+  request.set_field(field.substr(0, 1024));
+  request.set_message(message.substr(0, kMaxFailMessage));
   request.set_transient(transient);
-  *request.mutable_worker() = me_;
+  *request.mutable_worker() = me();
   v1::FailReply reply;
-  with_retry([&](grpc::ClientContext& ctx) { return stub_->Fail(&ctx, request, &reply); }, 2.0, 10s);
+  with_retry([&](v1::TileQueue::Stub& stub, grpc::ClientContext& ctx) { return stub.Fail(&ctx, request, &reply); },
+             after_stop(2.0), 10s);
 }
 
 std::string read_worker_token(const std::string& path) {
@@ -208,6 +341,25 @@ std::string read_worker_token(const std::string& path) {
   std::getline(in, token);
   while (!token.empty() && std::isspace(static_cast<unsigned char>(token.back()))) token.pop_back();
   return token;
+}
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error("cannot read " + path);
+  std::ostringstream out;
+  out << in.rdbuf();
+  return out.str();
+}
+
+std::vector<std::string> split_addresses(const std::vector<std::string>& flags) {
+  std::vector<std::string> out;
+  for (const auto& flag : flags) {
+    std::stringstream in(flag);
+    std::string item;
+    while (std::getline(in, item, ','))
+      if (!item.empty()) out.push_back(item);
+  }
+  return out;
 }
 
 std::string host_name() {

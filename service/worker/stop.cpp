@@ -29,6 +29,11 @@ double Stop::seconds_since() const {
   return requested_ ? std::chrono::duration<double>(Clock::now() - when_).count() : 0.0;
 }
 
+Stop::Clock::time_point Stop::when() const {
+  std::lock_guard lock(mutex_);
+  return when_;
+}
+
 void Stop::on_request(std::function<void()> callback) {
   std::lock_guard lock(mutex_);
   callback_ = std::move(callback);

@@ -21,6 +21,8 @@ class Stop {
   bool wait_for(Clock::duration d);
   // Seconds since stop was requested (0 if it was not).
   double seconds_since() const;
+  // When stop was requested (meaningful once requested()).
+  Clock::time_point when() const;
   // Called once when stop is requested (e.g. to cancel a blocking RPC).
   void on_request(std::function<void()> callback);
 

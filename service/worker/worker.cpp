@@ -4,107 +4,97 @@
 #include <exception>
 
 #include "log.h"
+#include "memory.h"
 
 namespace snell::worker {
 
-Reporter::Reporter(Client& client, double grace_s) : client_(client), grace_s_(grace_s), thread_([this] { run(); }) {}
-
-Reporter::~Reporter() {
-  {
-    std::lock_guard lock(mutex_);
-    closing_ = true;
-  }
-  changed_.notify_all();
-  thread_.join();
-}
-
-void Reporter::submit(v1::TileResult result) {
-  std::unique_lock lock(mutex_);
-  changed_.wait(lock, [&] { return !waiting_ && !busy_; });
-  waiting_ = std::move(result);
-  changed_.notify_all();
-}
-
-void Reporter::flush() {
-  std::unique_lock lock(mutex_);
-  changed_.wait(lock, [&] { return !waiting_ && !busy_; });
-}
-
-void Reporter::run() {
-  for (;;) {
-    v1::TileResult result;
-    {
-      std::unique_lock lock(mutex_);
-      changed_.wait(lock, [&] { return waiting_ || closing_; });
-      if (!waiting_) return;  // closing with nothing left to deliver
-      result = std::move(*waiting_);
-      waiting_.reset();
-      busy_ = true;
-    }
-    // While shutting down, keep trying to deliver for the grace period only.
-    const auto reply = client_.report(result, grace_s_);
-    if (reply && reply->accepted()) ++accepted_;
-    else if (reply) log("result of ", result.lease_id(), " dropped by the coordinator: ", reply->reason());
-    {
-      std::lock_guard lock(mutex_);
-      busy_ = false;
-    }
-    changed_.notify_all();
-  }
-}
-
 Worker::Worker(Client& client, Stop& stop, Options options)
-    : client_(client), stop_(stop), options_(options), caches_(client), reporter_(client, options.grace_s) {}
+    : client_(client),
+      stop_(stop),
+      options_(options),
+      caches_(client, options.memory_budget_bytes),
+      heartbeat_([&client](const std::vector<v1::TileTask>& tasks) { return client.heartbeat(tasks); }, stop,
+                 options.grace_s),
+      reporter_(client, heartbeat_, stop, options.grace_s, options.max_tasks) {
+  heartbeat_.start();
+}
 
 int Worker::run() {
-  log("worker ", client_.me().worker_id(), " started with ", client_.me().threads(), " threads");
+  log("worker ", client_.worker_id(), " started with ", options_.threads, " threads, a memory budget of ",
+      megabytes(options_.memory_budget_bytes), ", up to ", options_.max_tasks, " tasks per lease");
   while (!stop_.requested()) {
-    if (auto task = client_.lease(options_.lease_wait_ms)) process(*task);
+    const auto tasks = client_.lease(options_.lease_wait_ms, options_.max_tasks, caches_.held_passes());
+    std::vector<std::shared_ptr<Held>> batch;
+    for (const auto& task : tasks) {
+      batch.push_back(std::make_shared<Held>(task));
+      heartbeat_.hold(batch.back());  // waiting its turn is holding it too
+    }
+    for (const auto& lease : batch) process(lease);
   }
   reporter_.flush();
-  log("worker ", client_.me().worker_id(), " stopped after ", reporter_.accepted(), " tiles");
+  log("worker ", client_.worker_id(), " stopped after ", reporter_.accepted(), " tiles");
   return 0;
 }
 
-void Worker::process(const v1::TileTask& task) {
-  if (stop_.requested()) return client_.release(task);  // leased just as we were told to stop
+void Worker::process(const std::shared_ptr<Held>& lease) {
+  const v1::TileTask& task = lease->task();
+  if (stop_.requested() && lease->ending() == Ending::None)
+    lease->end(Ending::ShuttingDown, "leased as the worker was told to stop");
+  if (lease->ending() != Ending::None) return finish_ended(*lease);
   try {
-    Renderer& renderer = caches_.renderer_for(task);
-    const Rendered rendered = render(task, renderer);
-    switch (rendered.cancelled) {
-      case CancelReason::None: return report(task, rendered);
-      case CancelReason::ShuttingDown:
-        log("handing back ", task.lease_id(), ": ", rendered.detail);
-        return client_.release(task);
-      case CancelReason::LeaseLost:
-        log("stopped ", task.lease_id(), ": ", rendered.detail);
-        return;
-    }
+    render_and_report(lease);
+  } catch (const CallFailed& e) {
+    if (lease->ending() != Ending::None) return finish_ended(*lease);
+    if (!e.drops_task()) return fail(*lease, "", e.what(), true);
+    log("dropping ", task.lease_id(), ": ", e.what());  // not ours, or its job is gone
+    heartbeat_.drop(*lease);
+  } catch (const OverBudget& e) {
+    // Beyond the whole budget it never fits this worker; otherwise another try may find room.
+    log("task ", task.lease_id(), " over the memory budget: ", e.what());
+    fail(*lease, e.field(), e.message(), e.ever_fits());
   } catch (const InputError& e) {
     // The renderer rejected the scene or parameters: that job fails, the worker goes on.
     log("job ", task.job_id(), " rejected by the renderer: ", e.what());
-    client_.fail(task, e.field(), e.message(), false);
+    fail(*lease, e.field(), e.message(), false);
   } catch (const std::exception& e) {
     // Not the input's fault as far as we know (memory, transport): the task is
     // retried elsewhere, and only a task that keeps failing fails its job.
     log("task ", task.lease_id(), " failed: ", e.what());
-    client_.fail(task, "", e.what(), true);
+    fail(*lease, "", e.what(), true);
   }
 }
 
-Worker::Rendered Worker::render(const v1::TileTask& task, Renderer& renderer) {
+void Worker::render_and_report(const std::shared_ptr<Held>& lease) {
+  const auto prepared = caches_.prepare(lease->task(), lease->cancel());
+  if (!prepared || lease->ending() != Ending::None) return finish_ended(*lease);
+  const Rendered rendered = render(*lease, *prepared->renderer);
+  if (lease->ending() != Ending::None) return finish_ended(*lease);
+  reporter_.submit(lease, result_of(lease->task(), rendered));  // it lets go of the lease once delivered
+}
+
+void Worker::finish_ended(Held& lease) {
+  heartbeat_.drop(lease);
+  if (lease.ending() == Ending::ShuttingDown) {
+    log("handing back ", lease.lease_id(), ": ", lease.detail());
+    client_.release(lease.task());
+  } else {
+    log("stopped ", lease.lease_id(), ": ", lease.detail());
+  }
+}
+
+void Worker::fail(Held& lease, const std::string& field, const std::string& message, bool transient) {
+  heartbeat_.drop(lease);
+  client_.fail(lease.task(), field, message, transient);
+}
+
+Worker::Rendered Worker::render(const Held& lease, Renderer& renderer) {
+  const v1::TileTask& task = lease.task();
   const auto& t = task.tile();
   const Rect rect{int(t.x()), int(t.y()), int(t.width()), int(t.height())};
-  Rendered out{TileBuffer(rect), {}, CancelReason::None, {}};
-  std::atomic<bool> cancel{false};
+  Rendered out{TileBuffer(rect), {}};
   const auto start = std::chrono::steady_clock::now();
-  {
-    Heartbeat heartbeat(client_, task, stop_, options_.grace_s, cancel);
-    renderer.render(TileSpec{rect, task.first(), task.count(), task.seed()}, out.buffer, out.stats,
-                    options_.threads, &cancel);
-    out.cancelled = heartbeat.reason();
-    if (out.cancelled != CancelReason::None) out.detail = heartbeat.detail();
-  }
+  renderer.render(TileSpec{rect, task.first(), task.count(), task.seed()}, out.buffer, out.stats, options_.threads,
+                  &lease.cancel());
   out.stats.set_seconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   out.stats.set_integrator(integrator_name(task.integrator()));
   out.stats.set_samples(task.count());
@@ -112,7 +102,7 @@ Worker::Rendered Worker::render(const v1::TileTask& task, Renderer& renderer) {
   return out;
 }
 
-void Worker::report(const v1::TileTask& task, const Rendered& rendered) {
+v1::TileResult Worker::result_of(const v1::TileTask& task, const Rendered& rendered) const {
   v1::TileResult result;
   result.set_lease_id(task.lease_id());
   result.set_job_id(task.job_id());
@@ -122,12 +112,12 @@ void Worker::report(const v1::TileTask& task, const Rendered& rendered) {
   result.set_count(task.count());
   result.set_pass(task.pass());
   result.set_attempt(task.attempt());
-  result.set_worker_id(client_.me().worker_id());
+  result.set_worker_id(client_.worker_id());
   result.mutable_sum()->Add(rendered.buffer.sum().begin(), rendered.buffer.sum().end());
   result.mutable_sum_sq()->Add(rendered.buffer.sum_sq().begin(), rendered.buffer.sum_sq().end());
   result.mutable_samples()->Add(rendered.buffer.samples().begin(), rendered.buffer.samples().end());
   *result.mutable_stats() = rendered.stats;
-  reporter_.submit(std::move(result));
+  return result;
 }
 
 }  // namespace snell::worker

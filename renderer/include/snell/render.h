@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -38,10 +39,54 @@ v1::Integrator integrator_from_params(const std::string& integrator,
 // Every registered integrator with its parameters, defaults and docs (for --help).
 std::string describe_integrators();
 
+// Where renderers keep what several render calls share (a pass's photon map),
+// so that a host running many renderers bounds it in bytes together with its
+// other caches. Implementations are thread-safe.
+class SharedStore {
+ public:
+  virtual ~SharedStore() = default;
+  // The value kept under key, or null; a hit counts as a use.
+  virtual std::shared_ptr<const void> find(const std::string& key) = 0;
+  // Keep value, which takes `bytes`, evicting what was used least recently.
+  // Throws OverBudget when it cannot fit beside what is in use.
+  virtual void put(const std::string& key, std::shared_ptr<const void> value, uint64_t bytes) = 0;
+  virtual void erase(const std::string& key) = 0;
+  // Bytes a new value may take now, once everything not in use is evicted.
+  virtual uint64_t room() const = 0;
+  // Bytes the store holds at most.
+  virtual uint64_t capacity() const = 0;
+};
+
+// Something (a photon map, a scene) needs more memory than the host's budget
+// has room for. `field` names the input that decides its size ("params.
+// photons_per_pass"); when needed > capacity it can never fit this host.
+class OverBudget : public std::runtime_error {
+ public:
+  OverBudget(std::string field, const std::string& message, uint64_t needed, uint64_t capacity)
+      : std::runtime_error(field.empty() ? message : field + ": " + message),
+        field_(std::move(field)), message_(message), needed_(needed), capacity_(capacity) {}
+  const std::string& field() const { return field_; }
+  const std::string& message() const { return message_; }
+  uint64_t needed() const { return needed_; }  // at least this many bytes
+  uint64_t capacity() const { return capacity_; }
+  bool ever_fits() const { return needed_ <= capacity_; }
+
+ private:
+  std::string field_, message_;
+  uint64_t needed_, capacity_;
+};
+
+struct RendererOptions {
+  // Where photon maps are kept between calls. Null: the renderer keeps the
+  // last few passes' maps itself, unbounded in bytes (the CLI renders pass by pass).
+  std::shared_ptr<SharedStore> store;
+};
+
 class Renderer {
  public:
   // Applies the parameters' defaults and checks them (InputError "params.<name>").
-  static std::unique_ptr<Renderer> create(std::shared_ptr<const Scene> scene, const v1::Integrator& config);
+  static std::unique_ptr<Renderer> create(std::shared_ptr<const Scene> scene, const v1::Integrator& config,
+                                          RendererOptions options = {});
   virtual ~Renderer() = default;
 
   // Render spec into out (which must cover spec.rect) on up to `threads`
@@ -57,13 +102,24 @@ class Renderer {
   virtual bool passes_span_image() const { return false; }
   // Build what sample units [first, first + count) share across tiles (the
   // photon maps of those passes) with the threads of the calling arena, so
-  // that tiles rendered one thread each afterwards find it ready.
-  virtual void prepare(uint64_t seed, uint64_t first, uint32_t count, v1::RenderStats& stats) {}
+  // that tiles rendered one thread each afterwards find it ready. Stops early
+  // when *cancel becomes true; throws OverBudget when the store has no room.
+  virtual void prepare(uint64_t seed, uint64_t first, uint32_t count, v1::RenderStats& stats,
+                       const std::atomic<bool>* cancel = nullptr) {}
+  // The passes of `seed` whose shared state (photon map) this renderer holds
+  // now, ascending: a scheduler gives their tiles to this host first.
+  virtual std::vector<uint32_t> held_passes(uint64_t seed) const { return {}; }
   const Scene& scene() const { return *scene_; }
 
  protected:
   explicit Renderer(std::shared_ptr<const Scene> scene) : scene_(std::move(scene)) {}
+  // Set by create() when the caller gave a store; read through store().
+  void use_store(std::shared_ptr<SharedStore> store) { store_ = std::move(store); }
+  SharedStore* store() const { return store_.get(); }
   std::shared_ptr<const Scene> scene_;
+
+ private:
+  std::shared_ptr<SharedStore> store_;
 };
 
 struct ImageProgress {

@@ -73,14 +73,17 @@ std::string describe_integrators() {
   return out.str();
 }
 
-std::unique_ptr<Renderer> Renderer::create(std::shared_ptr<const Scene> scene, const v1::Integrator& config) {
+std::unique_ptr<Renderer> Renderer::create(std::shared_ptr<const Scene> scene, const v1::Integrator& config,
+                                           RendererOptions options) {
   if (config.kind_case() == v1::Integrator::KIND_NOT_SET) throw InputError("integrator", "required");
   const IntegratorEntry& entry = find_integrator(integrator_name(config));
   v1::Integrator filled = config;
   google::protobuf::Message* params = entry.params(filled);
   apply_rule_defaults(*params);
   check_rules(*params, "params");
-  return entry.create(std::move(scene), filled);
+  std::unique_ptr<Renderer> renderer = entry.create(std::move(scene), filled);
+  if (options.store) renderer->use_store(std::move(options.store));
+  return renderer;
 }
 
 }  // namespace snell

@@ -2,25 +2,69 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 
 #include "core/sampling.h"
 
 namespace snell {
 namespace {
 
-// Maps kept per renderer: a worker renders a pass's tiles together, and the
-// previous pass's stragglers may still need theirs.
-constexpr size_t kCachedMaps = 3;
+// Without a store of the host's, a renderer keeps the maps of the last few
+// passes: the CLI renders a pass's tiles together, and the previous pass's
+// stragglers may still need theirs.
+constexpr size_t kRecentMaps = 3;
+
+class RecentMaps final : public SharedStore {
+ public:
+  std::shared_ptr<const void> find(const std::string& key) override {
+    std::lock_guard lock(mutex_);
+    for (const auto& [k, v] : entries_)
+      if (k == key) return v;
+    return nullptr;
+  }
+  void put(const std::string& key, std::shared_ptr<const void> value, uint64_t) override {
+    std::shared_ptr<const void> evicted;  // destroyed after the lock is released
+    std::lock_guard lock(mutex_);
+    entries_.emplace_back(key, std::move(value));
+    if (entries_.size() > kRecentMaps) {
+      evicted = std::move(entries_.front().second);
+      entries_.erase(entries_.begin());
+    }
+  }
+  void erase(const std::string& key) override {
+    std::lock_guard lock(mutex_);
+    std::erase_if(entries_, [&](const auto& e) { return e.first == key; });
+  }
+  uint64_t room() const override { return UINT64_MAX; }
+  uint64_t capacity() const override { return UINT64_MAX; }
+
+ private:
+  std::mutex mutex_;
+  std::vector<std::pair<std::string, std::shared_ptr<const void>>> entries_;
+};
+
+std::atomic<uint64_t> next_renderer_id{1};
 
 double seconds_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
 }
 
+std::string megabytes(uint64_t bytes) {
+  char out[32];
+  std::snprintf(out, sizeof out, "%.1f MB", double(bytes) / 1e6);
+  return out;
+}
+
 }  // namespace
 
 PhotonMapper::PhotonMapper(std::shared_ptr<const Scene> scene, const v1::Integrator& config)
-    : Renderer(std::move(scene)), config_(config), p_(config.pm()) {
+    : Renderer(std::move(scene)), config_(config), p_(config.pm()), id_(next_renderer_id++) {
   radius_1_ = p_.radius() > 0 ? p_.radius() : 0.02f * scene_->radius();
+  use_store(std::make_shared<RecentMaps>());  // Renderer::create swaps in the host's store, if any
+}
+
+PhotonMapper::~PhotonMapper() {
+  for (const auto& [pass, map] : kept_) store()->erase(store_key(pass));
 }
 
 float PhotonMapper::radius(uint32_t pass) const {
@@ -30,37 +74,103 @@ float PhotonMapper::radius(uint32_t pass) const {
   return float(double(radius_1_) * std::sqrt(std::exp(log_ratio)));
 }
 
-std::shared_ptr<const PhotonMap> PhotonMapper::photon_map(uint64_t seed, uint32_t pass, v1::RenderStats& stats) {
-  std::shared_ptr<CacheEntry> entry;
-  {
-    std::lock_guard lock(cache_mutex_);
-    auto& slot = cache_[{seed, pass}];
-    if (!slot) slot = std::make_shared<CacheEntry>();
-    entry = slot;
-    while (cache_.size() > kCachedMaps) cache_.erase(cache_.begin());
-  }
-  // Threads that ask for a map being built join in building it.
-  tbb::collaborative_call_once(entry->once, [&] {
-    const auto start = std::chrono::steady_clock::now();
-    PhotonTraceOptions o;
-    o.seed = seed;
-    o.pass = pass;
-    o.photons = p_.photons_per_pass();
-    o.max_depth = p_.max_depth();
-    o.store_direct = !p_.nee() || p_.final_gather();
-    entry->map = PhotonMap::build(*scene_, o);
-    stats.set_photon_build_seconds(stats.photon_build_seconds() + seconds_since(start));
-    stats.set_photons_emitted(stats.photons_emitted() + entry->map->emitted());
-    stats.set_photons_stored(stats.photons_stored() + entry->map->photons().size());
-    stats.set_photon_maps_built(stats.photon_maps_built() + 1);
-    stats.set_rays(stats.rays() + entry->map->rays());
-  });
-  stats.set_photon_map_bytes(std::max<uint64_t>(stats.photon_map_bytes(), entry->map->bytes()));
-  return entry->map;
+std::string PhotonMapper::store_key(PassKey pass) const {
+  return "photon-map/" + std::to_string(id_) + "/" + std::to_string(pass.first) + "/" + std::to_string(pass.second);
 }
 
-void PhotonMapper::prepare(uint64_t seed, uint64_t first, uint32_t count, v1::RenderStats& stats) {
-  for (uint64_t pass = first; pass < first + count; ++pass) photon_map(seed, uint32_t(pass), stats);
+std::shared_ptr<const PhotonMap> PhotonMapper::photon_map(uint64_t seed, uint32_t pass, v1::RenderStats& stats,
+                                                          const std::atomic<bool>* cancel) {
+  const PassKey key{seed, pass};
+  std::shared_ptr<const PhotonMap> kept;
+  std::shared_ptr<Building> building;
+  {
+    std::lock_guard lock(mutex_);
+    auto it = kept_.find(key);
+    if (it != kept_.end()) kept = it->second.lock();
+    if (!kept) {
+      auto& slot = building_[key];
+      if (!slot) slot = std::make_shared<Building>();
+      building = slot;
+    }
+  }
+  if (kept) {
+    store()->find(store_key(key));  // a use, for the store's eviction order
+  } else {
+    // Threads that ask for a map being built join in building it.
+    tbb::collaborative_call_once(building->once, [&] { build_into(*building, key, stats, cancel); });
+    kept = keep(building, key);
+  }
+  if (kept) stats.set_photon_map_bytes(std::max<uint64_t>(stats.photon_map_bytes(), kept->bytes()));
+  return kept;
+}
+
+void PhotonMapper::build_into(Building& building, PassKey pass, v1::RenderStats& stats,
+                              const std::atomic<bool>* cancel) {
+  const auto start = std::chrono::steady_clock::now();
+  PhotonTraceOptions o;
+  o.seed = pass.first;
+  o.pass = pass.second;
+  o.photons = p_.photons_per_pass();
+  o.max_depth = p_.max_depth();
+  o.store_direct = !p_.nee() || p_.final_gather();
+  // The map must fit in what the store can free: stop tracing before it outgrows that.
+  building.result = PhotonMap::build(*scene_, o, {cancel, store()->room()});
+  if (building.result.status != PhotonBuild::Status::Built) return;
+  building.map = std::move(building.result.map);
+  stats.set_photon_build_seconds(stats.photon_build_seconds() + seconds_since(start));
+  stats.set_photons_emitted(stats.photons_emitted() + building.map->emitted());
+  stats.set_photons_stored(stats.photons_stored() + building.map->photons().size());
+  stats.set_photon_maps_built(stats.photon_maps_built() + 1);
+  stats.set_rays(stats.rays() + building.map->rays());
+}
+
+std::shared_ptr<const PhotonMap> PhotonMapper::keep(const std::shared_ptr<Building>& building, PassKey pass) {
+  bool first = false;
+  {
+    std::lock_guard lock(mutex_);
+    auto it = building_.find(pass);
+    if (it != building_.end() && it->second == building) {
+      building_.erase(it);
+      first = true;
+      if (building->map) {
+        std::erase_if(kept_, [](const auto& e) { return e.second.expired(); });
+        kept_[pass] = building->map;
+      }
+    }
+  }
+  const PhotonBuild& result = building->result;
+  if (result.status == PhotonBuild::Status::OverBudget)
+    throw OverBudget("params.photons_per_pass",
+                     "the photon map of pass " + std::to_string(pass.second) + " takes more than " +
+                         megabytes(result.bytes) + ", beyond the " + megabytes(store()->room()) +
+                         " the memory budget (" + megabytes(store()->capacity()) + ") has room for",
+                     result.bytes, store()->capacity());
+  if (!building->map) return nullptr;  // cancelled
+  if (first) {
+    try {
+      store()->put(store_key(pass), building->map, building->map->bytes());
+    } catch (const OverBudget& e) {
+      throw OverBudget("params.photons_per_pass", "the photon map of pass " + std::to_string(pass.second) + ": " +
+                                                      e.message(), e.needed(), e.capacity());
+    }
+  }
+  return building->map;
+}
+
+std::vector<uint32_t> PhotonMapper::held_passes(uint64_t seed) const {
+  std::vector<uint32_t> passes;
+  std::lock_guard lock(mutex_);
+  for (const auto& [key, map] : kept_)
+    if (key.first == seed && !map.expired()) passes.push_back(key.second);
+  return passes;  // ascending: kept_ is ordered by (seed, pass)
+}
+
+void PhotonMapper::prepare(uint64_t seed, uint64_t first, uint32_t count, v1::RenderStats& stats,
+                           const std::atomic<bool>* cancel) {
+  for (uint64_t pass = first; pass < first + count; ++pass) {
+    if (cancel && cancel->load()) return;
+    photon_map(seed, uint32_t(pass), stats, cancel);
+  }
 }
 
 void PhotonMapper::render(const TileSpec& spec, TileBuffer& out, v1::RenderStats& stats, int threads,
@@ -68,7 +178,8 @@ void PhotonMapper::render(const TileSpec& spec, TileBuffer& out, v1::RenderStats
   for (uint64_t pass = spec.first; pass < spec.first + spec.count; ++pass) {
     if (cancel && cancel->load()) return;
     std::shared_ptr<const PhotonMap> map;
-    run_in_arena(threads, [&] { map = photon_map(spec.seed, uint32_t(pass), stats); });
+    run_in_arena(threads, [&] { map = photon_map(spec.seed, uint32_t(pass), stats, cancel); });
+    if (!map) return;  // cancelled while it was built
     const float r = radius(uint32_t(pass));
     const auto start = std::chrono::steady_clock::now();
     Counters total;

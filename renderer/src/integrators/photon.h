@@ -27,6 +27,7 @@
 
 #include <map>
 #include <mutex>
+#include <string>
 
 #include <tbb/collaborative_call_once.h>
 
@@ -38,23 +39,34 @@ namespace snell {
 class PhotonMapper final : public Renderer {
  public:
   PhotonMapper(std::shared_ptr<const Scene> scene, const v1::Integrator& config);
+  ~PhotonMapper() override;  // takes its maps out of the store
   void render(const TileSpec& spec, TileBuffer& out, v1::RenderStats& stats, int threads,
               const std::atomic<bool>* cancel) override;
   const v1::Integrator& config() const override { return config_; }
   bool passes_span_image() const override { return true; }
-  void prepare(uint64_t seed, uint64_t first, uint32_t count, v1::RenderStats& stats) override;
+  void prepare(uint64_t seed, uint64_t first, uint32_t count, v1::RenderStats& stats,
+               const std::atomic<bool>* cancel) override;
+  std::vector<uint32_t> held_passes(uint64_t seed) const override;
 
-  // The photon map of a pass: built once per (seed, pass) and cached, since a
-  // worker renders many tiles of one pass. Build time goes into stats.
-  std::shared_ptr<const PhotonMap> photon_map(uint64_t seed, uint32_t pass, v1::RenderStats& stats);
+  // The photon map of a pass: built once per (seed, pass) and kept in the
+  // store, since a worker renders many tiles of one pass. Build time goes into
+  // stats. Null when cancelled; throws OverBudget when the store has no room.
+  std::shared_ptr<const PhotonMap> photon_map(uint64_t seed, uint32_t pass, v1::RenderStats& stats,
+                                              const std::atomic<bool>* cancel = nullptr);
   // Gather radius of pass k (0-based).
   float radius(uint32_t pass) const;
 
  private:
-  struct CacheEntry {
+  using PassKey = std::pair<uint64_t, uint32_t>;  // (seed, pass)
+  // A map being built: threads that ask for it meanwhile join in building it.
+  struct Building {
     tbb::collaborative_once_flag once;
+    PhotonBuild result;
     std::shared_ptr<const PhotonMap> map;
   };
+  std::string store_key(PassKey pass) const;
+  void build_into(Building& building, PassKey pass, v1::RenderStats& stats, const std::atomic<bool>* cancel);
+  std::shared_ptr<const PhotonMap> keep(const std::shared_ptr<Building>& building, PassKey pass);
   Rgb sample_pass(int x, int y, uint32_t pass, uint64_t seed, const PhotonMap& map, float radius,
                   Counters& counters) const;
   Rgb trace_camera(Ray ray, Sampler& sampler, const PhotonMap& map, float radius, Counters& counters) const;
@@ -75,8 +87,10 @@ class PhotonMapper final : public Renderer {
   v1::Integrator config_;
   v1::PhotonParams p_;
   float radius_1_;
-  std::mutex cache_mutex_;
-  std::map<std::pair<uint64_t, uint32_t>, std::shared_ptr<CacheEntry>> cache_;
+  const uint64_t id_;  // unique per process: store keys of a destroyed renderer are never reused
+  mutable std::mutex mutex_;
+  std::map<PassKey, std::shared_ptr<Building>> building_;    // guarded by mutex_
+  std::map<PassKey, std::weak_ptr<const PhotonMap>> kept_;   // in the store, or until it evicts them; guarded
 };
 
 // Radiance toward sp.wo from the photons within `radius` of hit, with the

@@ -98,23 +98,48 @@ void trace_photon(const Scene& scene, const PhotonTraceOptions& o, uint64_t inde
 }
 
 std::unique_ptr<PhotonMap> PhotonMap::build(const Scene& scene, const PhotonTraceOptions& o) {
-  std::unique_ptr<PhotonMap> map(new PhotonMap());
+  return std::move(build(scene, o, {}).map);
+}
+
+PhotonBuild PhotonMap::build(const Scene& scene, const PhotonTraceOptions& o, const PhotonBuildLimits& limits) {
   const uint64_t chunks = (uint64_t(o.photons) + kChunk - 1) / kChunk;
   std::vector<std::vector<Photon>> parts(chunks);
   std::vector<uint64_t> rays(chunks, 0);
+  // Chunks stop starting once the build is cancelled or over budget; the
+  // overshoot is at most the chunks in flight, one per thread.
+  std::atomic<uint64_t> stored{0};
+  std::atomic<bool> over{false};
+  const auto stopped = [&] { return over.load() || (limits.cancel && limits.cancel->load()); };
   tbb::parallel_for(uint64_t(0), chunks, [&](uint64_t c) {
+    if (stopped()) return;
     ScopedFlushDenormals ftz;
     const uint64_t end = std::min<uint64_t>(o.photons, (c + 1) * kChunk);
     for (uint64_t i = c * kChunk; i < end; ++i) trace_photon(scene, o, i, parts[c], rays[c]);
+    const uint64_t total = stored += parts[c].size();
+    if (total > limits.max_bytes / kMaxBytesPerPhoton) over = true;
   });
-  size_t total = 0;
-  for (const auto& p : parts) total += p.size();
-  map->photons_.reserve(total);
-  for (auto& p : parts) map->photons_.insert(map->photons_.end(), p.begin(), p.end());
+  PhotonBuild out;
+  if (over) {
+    out.status = PhotonBuild::Status::OverBudget;
+    out.bytes = stored * sizeof(Photon);
+    return out;
+  }
+  if (limits.cancel && limits.cancel->load()) {
+    out.status = PhotonBuild::Status::Cancelled;
+    return out;
+  }
+  std::unique_ptr<PhotonMap> map(new PhotonMap());
+  map->photons_.reserve(stored);
+  for (auto& p : parts) {
+    map->photons_.insert(map->photons_.end(), p.begin(), p.end());
+    std::vector<Photon>().swap(p);  // free as we go: the peak stays near one copy
+  }
   for (uint64_t r : rays) map->rays_ += r;
   map->emitted_ = o.photons;
   map->index_ = std::make_unique<Index>(&map->photons_);
-  return map;
+  out.bytes = map->bytes();
+  out.map = std::move(map);
+  return out;
 }
 
 std::unique_ptr<PhotonMap> PhotonMap::from_photons(std::vector<Photon> photons, uint64_t emitted) {

@@ -7,6 +7,7 @@
 // rebuild any pass's map, with any number of threads, bit for bit.
 #pragma once
 
+#include <atomic>
 #include <memory>
 #include <vector>
 
@@ -30,10 +31,21 @@ struct PhotonTraceOptions {
   bool store_direct = false;   // keep photons that hit a surface straight from a light
 };
 
+// When a build gives up: on a cancel flag, or when the map would outgrow a budget.
+struct PhotonBuildLimits {
+  const std::atomic<bool>* cancel = nullptr;
+  uint64_t max_bytes = UINT64_MAX;
+};
+
+struct PhotonBuild;
+
 class PhotonMap {
  public:
   // Trace and build, in parallel in the calling task arena.
   static std::unique_ptr<PhotonMap> build(const Scene& scene, const PhotonTraceOptions& options);
+  // The same within limits: tracing stops, and no index is built, as soon as
+  // the cancel flag is set or the photons stored outgrow max_bytes.
+  static PhotonBuild build(const Scene& scene, const PhotonTraceOptions& options, const PhotonBuildLimits& limits);
   // A map of given photons, as if `emitted` had been traced (tests, tools).
   static std::unique_ptr<PhotonMap> from_photons(std::vector<Photon> photons, uint64_t emitted);
   ~PhotonMap();
@@ -46,6 +58,9 @@ class PhotonMap {
   uint64_t emitted() const { return emitted_; }
   uint64_t rays() const { return rays_; }
   size_t bytes() const;
+  // What a map takes per stored photon at most, index included (a test checks
+  // bytes() against it), so a build can stop before it outgrows its budget.
+  static constexpr size_t kMaxBytesPerPhoton = sizeof(Photon) + 16;
 
  private:
   PhotonMap() = default;
@@ -56,6 +71,13 @@ class PhotonMap {
   std::unique_ptr<Index> index_;
   uint64_t emitted_ = 0;
   uint64_t rays_ = 0;
+};
+
+struct PhotonBuild {
+  enum class Status { Built, Cancelled, OverBudget };
+  Status status = Status::Built;
+  std::unique_ptr<PhotonMap> map;  // when Built
+  uint64_t bytes = 0;              // the map's, or at least this much when OverBudget
 };
 
 template <typename F>
