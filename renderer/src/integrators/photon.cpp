@@ -141,7 +141,7 @@ std::shared_ptr<const PhotonMap> PhotonMapper::keep(const std::shared_ptr<Buildi
   const PhotonBuild& result = building->result;
   if (result.status == PhotonBuild::Status::OverBudget)
     throw OverBudget("params.photons_per_pass",
-                     "the photon map of pass " + std::to_string(pass.second) + " takes more than " +
+                     "the photon map of pass " + std::to_string(pass.second) + " would take about " +
                          megabytes(result.bytes) + ", beyond the " + megabytes(store()->room()) +
                          " the memory budget (" + megabytes(store()->capacity()) + ") has room for",
                      result.bytes, store()->capacity());

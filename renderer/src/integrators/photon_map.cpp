@@ -107,7 +107,7 @@ PhotonBuild PhotonMap::build(const Scene& scene, const PhotonTraceOptions& o, co
   std::vector<uint64_t> rays(chunks, 0);
   // Chunks stop starting once the build is cancelled or over budget; the
   // overshoot is at most the chunks in flight, one per thread.
-  std::atomic<uint64_t> stored{0};
+  std::atomic<uint64_t> stored{0}, traced{0};
   std::atomic<bool> over{false};
   const auto stopped = [&] { return over.load() || (limits.cancel && limits.cancel->load()); };
   tbb::parallel_for(uint64_t(0), chunks, [&](uint64_t c) {
@@ -115,13 +115,15 @@ PhotonBuild PhotonMap::build(const Scene& scene, const PhotonTraceOptions& o, co
     ScopedFlushDenormals ftz;
     const uint64_t end = std::min<uint64_t>(o.photons, (c + 1) * kChunk);
     for (uint64_t i = c * kChunk; i < end; ++i) trace_photon(scene, o, i, parts[c], rays[c]);
+    traced += end - c * kChunk;
     const uint64_t total = stored += parts[c].size();
-    if (total > limits.max_bytes / kMaxBytesPerPhoton) over = true;
+    if (max_bytes(total) > limits.max_bytes) over = true;
   });
   PhotonBuild out;
   if (over) {
+    // Photons are independent, so the share stored so far extrapolates to the whole map.
     out.status = PhotonBuild::Status::OverBudget;
-    out.bytes = stored * sizeof(Photon);
+    out.bytes = max_bytes(uint64_t(double(stored) * double(o.photons) / double(std::max<uint64_t>(traced, 1))));
     return out;
   }
   if (limits.cancel && limits.cancel->load()) {

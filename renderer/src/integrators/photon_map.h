@@ -58,9 +58,10 @@ class PhotonMap {
   uint64_t emitted() const { return emitted_; }
   uint64_t rays() const { return rays_; }
   size_t bytes() const;
-  // What a map takes per stored photon at most, index included (a test checks
-  // bytes() against it), so a build can stop before it outgrows its budget.
-  static constexpr size_t kMaxBytesPerPhoton = sizeof(Photon) + 16;
+  // The most a map of this many photons takes, index included (a test checks
+  // bytes() against it; the kd-tree took 10 bytes a photon on the example
+  // scenes), so a build can stop before it outgrows its budget.
+  static constexpr uint64_t max_bytes(uint64_t photons) { return photons * (sizeof(Photon) + 24) + (64 << 10); }
 
  private:
   PhotonMap() = default;
@@ -77,7 +78,7 @@ struct PhotonBuild {
   enum class Status { Built, Cancelled, OverBudget };
   Status status = Status::Built;
   std::unique_ptr<PhotonMap> map;  // when Built
-  uint64_t bytes = 0;              // the map's, or at least this much when OverBudget
+  uint64_t bytes = 0;              // the map's; when OverBudget, what the whole map would take, extrapolated
 };
 
 template <typename F>
