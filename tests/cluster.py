@@ -121,6 +121,18 @@ class RedisServer:
         import redis
         return redis.Redis.from_url(self.url)
 
+    def restart(self, down=None) -> None:
+        """SHUTDOWN SAVE (an RDB snapshot even with saving off), run down() while
+        Redis is gone, then start it again on the same port and directory."""
+        with socket.create_connection(("127.0.0.1", self.port), timeout=5) as s:
+            s.sendall(b"SHUTDOWN SAVE\r\n")
+        self.proc.popen.wait(30)
+        self.proc.log.close()
+        if down:
+            down()
+        self.proc = Process(f"redis-{self.port}-restarted", self.proc.argv, self.dir.parent)
+        wait_until(self._pings, START_TIMEOUT_S, "redis-server to restart")
+
     def stop(self) -> None:
         self.proc.stop()
 
@@ -169,12 +181,16 @@ class Coordinator:
 
 
 class Worker:
-    def __init__(self, coordinator: Coordinator, log_dir: Path, threads: int = 1, name: str | None = None,
+    """snell-worker; `coordinator` may be a list of coordinators or addresses, tried in order."""
+
+    def __init__(self, coordinator: "Coordinator | list", log_dir: Path, threads: int = 1, name: str | None = None,
                  extra: list[str] | None = None, token_file: Path | None = None):
         if not WORKER_BIN.exists():
             raise FileNotFoundError(f"{WORKER_BIN} is not built (make build)")
         self.name = name or f"worker-{free_port()}"
-        argv = [str(WORKER_BIN), "--coordinator", coordinator.grpc_address, "--threads", str(threads),
+        targets = coordinator if isinstance(coordinator, list) else [coordinator]
+        addresses = ",".join(t if isinstance(t, str) else t.grpc_address for t in targets)
+        argv = [str(WORKER_BIN), "--coordinator", addresses, "--threads", str(threads),
                 "--id", self.name] + (["--token-file", str(token_file)] if token_file else []) + (extra or [])
         self.proc = Process(self.name, argv, log_dir)
 
@@ -234,7 +250,7 @@ class Cluster:
         self.coordinators.append(Coordinator(self.redis.url, self.log_dir, **settings))
         return self.coordinators[-1]
 
-    def add_worker(self, coordinator: Coordinator | None = None, threads: int = 1, **kw) -> Worker:
+    def add_worker(self, coordinator: "Coordinator | list | None" = None, threads: int = 1, **kw) -> Worker:
         kw.setdefault("token_file", self.log_dir / "worker.token")
         self.workers.append(Worker(coordinator or self.coordinator, self.log_dir, threads, **kw))
         return self.workers[-1]

@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "log.h"
+#include "memory.h"
 
 namespace snell::worker {
 namespace {
@@ -65,7 +66,7 @@ std::shared_ptr<SceneEntry> Caches::scene_entry(const v1::TileTask& task, const 
   const auto& report = build_report(*entry->scene);
   const uint64_t bytes = report.bvh_bytes() + report.scene_bytes();
   log("built scene ", task.scene_id().substr(0, 12), ": ", report.triangles(), " triangles, ", report.shapes(),
-      " shapes, ", bytes, " bytes in ", report.build_seconds(), " s");
+      " shapes, ", megabytes(bytes), ", load ", report.load_seconds(), " s, build ", report.build_seconds(), " s");
   blobs.reset();  // no longer in use: they stay cached while there is room
   try {
     memory_->put(scene_key(task.scene_id()), entry, bytes);

@@ -20,7 +20,9 @@ using namespace std::chrono_literals;
 
 constexpr auto kFirstBackoff = 100ms;
 constexpr auto kMaxBackoff = 2s;  // a restarted coordinator is found within 2 s; a dead one costs a call per 2 s
-constexpr int kUnknownErrorTries = 5;  // UNKNOWN / INTERNAL: a coordinator bug may not be transient
+// UNKNOWN / INTERNAL (an exception in the coordinator, e.g. while Redis is
+// down): retried for about a minute, since a coordinator bug may not be transient.
+constexpr int kUnknownErrorTries = 30;
 constexpr size_t kMaxFailMessage = 16 << 10;
 
 // Message limits per RPC, in bytes: what the largest legitimate message of
@@ -294,7 +296,7 @@ Client::Reported Client::report(const v1::TileResult& result, const std::functio
   Reported out{Delivery::GaveUp, "", 0};
   const auto status = with_retry(
       [&](v1::TileQueue::Stub& stub, grpc::ClientContext& ctx) {
-        ++out.tries;
+        if (++out.tries == 2) log("keeping the result of ", result.lease_id(), " until a coordinator takes it");
         return stub.Report(&ctx, result, &reply);
       },
       give_up, 60s);
