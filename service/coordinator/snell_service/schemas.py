@@ -3,6 +3,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from .queue.records import MAX_TILE_SIZE
 from .queue.status import JobStatus
 
 Integrator = Literal["pt", "pm"]
@@ -31,7 +32,7 @@ class JobCreate(BaseModel):
     renders: list[RenderCreate] = Field(min_length=1)
     # 64: at 32 and below the fixed per-task cost (lease, report, merge: 5-7 ms)
     # is over 5% of a task's render time (tests/bench/results/summary.md).
-    tile_size: int = Field(64, ge=8, le=256)
+    tile_size: int = Field(64, ge=8, le=MAX_TILE_SIZE)
     seed: int = Field(0, ge=0, le=2**64 - 1)
 
 
@@ -63,6 +64,9 @@ class RenderPublic(BaseModel):
     elapsed_s: float
     rel_error: float | None
     achieved: Achieved | None
+    photon_maps_built: int = Field(description="photon maps built for this render, summed over workers (pm)")
+    photon_maps_per_pass: float | None = Field(
+        description="photon_maps_built over the passes done (pm; 1 when each map was built once)")
 
 
 class JobPublic(BaseModel):
@@ -102,6 +106,8 @@ class WorkerPublic(BaseModel):
     tiles_done: int
     samples_per_s: float
     state: Literal["rendering", "idle", "lost"]
+    memory_budget_bytes: int = Field(description="what the worker's caches may hold (0: not reported)")
+    rss_bytes: int = Field(description="the worker's resident set size at its last call")
 
 
 class WorkersPublic(BaseModel):
