@@ -23,7 +23,7 @@ constexpr auto kMaxBackoff = 2s;  // a restarted coordinator is found within 2 s
 // UNKNOWN / INTERNAL (an exception in the coordinator, e.g. while Redis is
 // down): retried for about a minute, since a coordinator bug may not be transient.
 constexpr int kUnknownErrorTries = 30;
-constexpr size_t kMaxFailMessage = 16 << 10;
+constexpr size_t kMaxFailMessage = 32 << 10;
 
 // Message limits per RPC, in bytes: what the largest legitimate message of
 // each needs, so that no coordinator can make a worker take in more.
@@ -32,14 +32,17 @@ struct MethodLimit {
   int request, response;
 };
 constexpr MethodLimit kLimits[] = {
-    {"Lease", 1 << 20, 4 << 20},        // worker info and held passes; a batch of tasks of a few hundred bytes each
-    {"GetScene", 64 << 10, 320 << 20},  // a scene with inline meshes: the coordinator accepts uploads up to 256 MB
-    {"GetBlob", 64 << 10, 8 << 20},     // one chunk (the coordinator sends 1 MB)
-    {"Heartbeat", 1 << 20, 1 << 20},    // a lease id and state per held lease
-    {"Report", 16 << 20, 64 << 10},     // a 256x256 tile (the largest) is 3.4 MB of sums
-    {"Release", 64 << 10, 64 << 10},
-    {"Fail", 64 << 10, 64 << 10},
+    {"Lease", 64 << 10, 4 << 20},       // worker info and held passes; a batch of tasks of a few hundred bytes each
+    {"GetScene", 4 << 10, 320 << 20},   // a scene with inline meshes: the coordinator accepts uploads up to 256 MB
+    {"GetBlob", 4 << 10, 4 << 20},      // one chunk (the coordinator sends 1 MB)
+    {"Heartbeat", 256 << 10, 1 << 20},  // a lease id and attempt per held lease, and a state each back
+    {"Report", 4 << 20, 64 << 10},      // a 256x256 tile (the largest) is 3.4 MB of sums
+    {"Release", 16 << 10, 16 << 10},
+    {"Fail", 64 << 10, 16 << 10},
 };
+// The coordinator takes at most this many held passes in a Lease (pass affinity needs the recent ones).
+constexpr size_t kMaxPhotonMaps = 256;
+constexpr size_t kMaxFieldPath = 1024;
 
 std::string service_config() {
   std::ostringstream json;
@@ -82,26 +85,34 @@ std::shared_ptr<grpc::Channel> make_channel(const std::string& target, const Cli
   return grpc::CreateCustomChannel(target, credentials(o), args);
 }
 
-enum class Kind { Retry, FailOver, Unauthenticated, Unknown, Final };
+}  // namespace
 
-// What a status means for the call (proto/queue.proto, "status codes").
-Kind classify(const grpc::Status& s) {
-  switch (s.error_code()) {
+Reaction reaction_to(grpc::StatusCode code) {
+  switch (code) {
+    case grpc::StatusCode::OK:
+      return Reaction::Done;
     case grpc::StatusCode::UNAVAILABLE:
     case grpc::StatusCode::DEADLINE_EXCEEDED:  // a coordinator that hangs is as good as gone
-      return Kind::FailOver;
+      return Reaction::FailOver;
     case grpc::StatusCode::CANCELLED:  // a coordinator cancels calls in flight when it stops
     case grpc::StatusCode::ABORTED:
-      return Kind::Retry;
+      return Reaction::Retry;
     case grpc::StatusCode::UNAUTHENTICATED:
-      return Kind::Unauthenticated;
+      return Reaction::Reauthenticate;
     case grpc::StatusCode::UNKNOWN:
     case grpc::StatusCode::INTERNAL:
-      return Kind::Unknown;
-    default:  // PERMISSION_DENIED, NOT_FOUND, INVALID_ARGUMENT, RESOURCE_EXHAUSTED, ...
-      return Kind::Final;
+      return Reaction::RetryAWhile;
+    case grpc::StatusCode::PERMISSION_DENIED:
+    case grpc::StatusCode::NOT_FOUND:
+      return Reaction::DropTask;
+    default:  // INVALID_ARGUMENT, RESOURCE_EXHAUSTED, UNIMPLEMENTED, ...
+      return Reaction::Refused;
   }
 }
+
+namespace {
+
+bool final(Reaction r) { return r == Reaction::Done || r == Reaction::DropTask || r == Reaction::Refused; }
 
 void set_deadline(grpc::ClientContext& ctx, std::chrono::milliseconds d) {
   ctx.set_deadline(std::chrono::system_clock::now() + d);
@@ -112,9 +123,7 @@ void set_deadline(grpc::ClientContext& ctx, std::chrono::milliseconds d) {
 CallFailed::CallFailed(const std::string& call, const grpc::Status& status)
     : std::runtime_error(call + ": " + status.error_message()), code_(status.error_code()) {}
 
-bool CallFailed::drops_task() const {
-  return code_ == grpc::StatusCode::PERMISSION_DENIED || code_ == grpc::StatusCode::NOT_FOUND;
-}
+bool CallFailed::drops_task() const { return reaction_to(code_) == Reaction::DropTask; }
 
 Client::Client(ClientOptions options, v1::WorkerInfo me, Stop& stop)
     : options_(std::move(options)), me_(std::move(me)), stop_(stop) {
@@ -128,11 +137,29 @@ Client::Client(ClientOptions options, v1::WorkerInfo me, Stop& stop)
   }
 }
 
-v1::WorkerInfo Client::me() const { return me_; }
+v1::WorkerInfo Client::me() const {
+  v1::WorkerInfo me = me_;
+  me.set_memory_budget_bytes(options_.memory_budget_bytes);
+  me.set_rss_bytes(resident_bytes());
+  return me;
+}
 
-void Client::prepare(grpc::ClientContext& ctx, std::chrono::milliseconds deadline) const {
+void Client::prepare(grpc::ClientContext& ctx, std::chrono::milliseconds deadline) {
   set_deadline(ctx, deadline);
+  std::lock_guard lock(mutex_);
   if (!options_.token.empty()) ctx.AddMetadata("authorization", "Bearer " + options_.token);
+}
+
+void Client::reread_token() {
+  if (options_.token_file.empty()) return;
+  try {
+    std::string token = read_worker_token(options_.token_file);
+    if (token == options_.token) return;
+    options_.token = std::move(token);
+    log("read a new worker token from ", options_.token_file);
+  } catch (const std::exception& e) {
+    log(e.what());
+  }
 }
 
 std::function<bool()> Client::after_stop(double grace_s) const {
@@ -150,11 +177,12 @@ grpc::Status Client::with_retry(Call call, const std::function<bool()>& give_up,
     prepare(ctx, deadline);
     const grpc::Status status = call(*endpoints_[i].stub, ctx);
     if (!note(i, status)) return status;
-    if (classify(status) == Kind::Unknown && ++unknown >= kUnknownErrorTries) return status;
+    const Reaction reaction = reaction_to(status.error_code());
+    if (reaction == Reaction::RetryAWhile && ++unknown >= kUnknownErrorTries) return status;
     if (give_up()) return status;
     // Every coordinator once, without waiting, before backing off.
-    if (++failed_in_a_row % endpoints_.size() != 0 && classify(status) == Kind::FailOver) continue;
-    if (classify(status) != Kind::FailOver && classify(status) != Kind::Unauthenticated)
+    if (reaction == Reaction::FailOver && ++failed_in_a_row % endpoints_.size() != 0) continue;
+    if (reaction == Reaction::Retry || reaction == Reaction::RetryAWhile)  // the others are logged by note()
       log("coordinator call failed (", status.error_message(), "); retrying");
     stop_.wait_for(backoff);
     backoff = std::min<std::chrono::milliseconds>(backoff * 2, kMaxBackoff);
@@ -163,26 +191,27 @@ grpc::Status Client::with_retry(Call call, const std::function<bool()>& give_up,
 
 bool Client::note(size_t i, const grpc::Status& status) {
   Endpoint& e = endpoints_[i];
-  const Kind kind = status.ok() ? Kind::Final : classify(status);
+  const Reaction reaction = reaction_to(status.error_code());
   std::lock_guard lock(mutex_);
-  if (status.ok() || kind == Kind::Final) {  // an answer: reachable, and we got past authentication
+  if (final(reaction)) {  // an answer: reachable, and past authentication
     if (!e.reachable) log("coordinator ", e.target, " reachable again");
     if (!e.authenticated) log("coordinator ", e.target, " accepts the worker's credentials again");
     e.reachable = e.authenticated = true;
     return false;
   }
-  if (kind == Kind::FailOver && status.error_code() == grpc::StatusCode::UNAVAILABLE) {
+  if (status.error_code() == grpc::StatusCode::UNAVAILABLE) {
     if (e.reachable) log("coordinator ", e.target, " unreachable (", status.error_message(), "); retrying with backoff");
     e.reachable = false;
   }
-  if (kind == Kind::Unauthenticated) {
+  if (reaction == Reaction::Reauthenticate) {
     // An operator may be rotating tokens or certificates: never fatal.
     if (e.authenticated)
       log("coordinator ", e.target, " refused the worker's credentials (", status.error_message(),
           "); check --token-file / $SNELL_WORKER_TOKEN or the client certificate; retrying with backoff");
     e.authenticated = false;
+    reread_token();
   }
-  if (kind == Kind::FailOver && endpoints_.size() > 1) {
+  if (reaction == Reaction::FailOver && endpoints_.size() > 1) {
     const size_t next = (i + 1) % endpoints_.size();
     size_t expected = i;
     // Said once per move to a coordinator believed up, not on every round while all are down.
@@ -196,6 +225,14 @@ std::vector<v1::TileTask> Client::lease(uint32_t wait_ms, uint32_t max_tasks, co
   v1::LeaseRequest request;
   *request.mutable_worker() = me();
   request.set_wait_ms(wait_ms);
+  request.set_max_tasks(max_tasks);
+  // The most recent passes, if there are more than the coordinator takes.
+  for (size_t i = held.size() > kMaxPhotonMaps ? held.size() - kMaxPhotonMaps : 0; i < held.size(); ++i) {
+    auto* ref = request.add_photon_maps();
+    ref->set_job_id(held[i].job_id);
+    ref->set_render_name(held[i].render_name);
+    ref->set_pass(held[i].pass);
+  }
   v1::LeaseReply reply;
   const auto status = with_retry(
       [&](v1::TileQueue::Stub& stub, grpc::ClientContext& ctx) {
@@ -214,8 +251,7 @@ std::vector<v1::TileTask> Client::lease(uint32_t wait_ms, uint32_t max_tasks, co
     if (!stop_.requested()) log("lease failed: ", status.error_message());
     return {};
   }
-  if (!reply.has_task()) return {};
-  return {reply.task()};
+  return {reply.tasks().begin(), reply.tasks().end()};
 }
 
 void Client::cancel_lease() {
@@ -226,6 +262,7 @@ void Client::cancel_lease() {
 v1::GetSceneReply Client::scene(const v1::TileTask& task) {
   v1::GetSceneRequest request;
   request.set_scene_id(task.scene_id());
+  request.set_lease_id(task.lease_id());
   v1::GetSceneReply reply;
   const auto status = with_retry(
       [&](v1::TileQueue::Stub& stub, grpc::ClientContext& ctx) { return stub.GetScene(&ctx, request, &reply); },
@@ -238,6 +275,7 @@ std::string Client::blob(const std::string& sha256, const v1::TileTask& task, ui
                          const std::atomic<bool>& cancel) {
   v1::GetBlobRequest request;
   request.set_sha256(sha256);
+  request.set_lease_id(task.lease_id());
   std::string data;
   bool too_large = false;
   const auto status = with_retry(
@@ -272,23 +310,38 @@ std::string Client::blob(const std::string& sha256, const v1::TileTask& task, ui
 }
 
 std::optional<std::vector<LeaseVerdict>> Client::heartbeat(const std::vector<v1::TileTask>& tasks) {
-  std::vector<LeaseVerdict> verdicts;
+  v1::HeartbeatRequest request;
+  *request.mutable_worker() = me();
+  uint32_t interval_ms = UINT32_MAX;
   for (const auto& task : tasks) {
-    v1::HeartbeatRequest request;
-    request.set_lease_id(task.lease_id());
-    request.set_attempt(task.attempt());
-    *request.mutable_worker() = me();
-    v1::HeartbeatReply reply;
-    const size_t i = active_.load() % endpoints_.size();
-    grpc::ClientContext ctx;
-    prepare(ctx, std::chrono::milliseconds(std::max<uint32_t>(task.heartbeat_ms(), 1000)));
-    const auto status = endpoints_[i].stub->Heartbeat(&ctx, request, &reply);
-    note(i, status);
-    if (status.ok()) verdicts.push_back({reply.keep_going(), reply.reason()});
-    else if (CallFailed("", status).drops_task()) verdicts.push_back({false, "lease lost: " + status.error_message()});
-    else return std::nullopt;
+    auto* ref = request.add_leases();
+    ref->set_lease_id(task.lease_id());
+    ref->set_attempt(task.attempt());
+    interval_ms = std::min(interval_ms, task.heartbeat_ms());
   }
-  return verdicts;
+  v1::HeartbeatReply reply;
+  const size_t i = active_.load() % endpoints_.size();
+  grpc::ClientContext ctx;
+  prepare(ctx, std::chrono::milliseconds(std::max<uint32_t>(interval_ms, 1000)));
+  const auto status = endpoints_[i].stub->Heartbeat(&ctx, request, &reply);
+  note(i, status);
+  std::vector<LeaseVerdict> verdicts;
+  if (status.ok() && reply.leases_size() == int(tasks.size())) {
+    for (int k = 0; k < reply.leases_size(); ++k) {
+      const v1::LeaseState& state = reply.leases(k);
+      if (state.lease_id() != tasks[k].lease_id()) return std::nullopt;  // not an answer to what we asked
+      verdicts.push_back({state.keep_going(), state.reason()});
+    }
+    return verdicts;
+  }
+  if (status.ok()) {
+    log("heartbeat answered ", reply.leases_size(), " leases of ", tasks.size(), "; ignored");
+    return std::nullopt;
+  }
+  // Not this worker's leases (or its identity is wrong): none of them is worth finishing.
+  if (CallFailed("", status).drops_task())
+    return std::vector<LeaseVerdict>(tasks.size(), LeaseVerdict{false, "lease lost: " + status.error_message()});
+  return std::nullopt;
 }
 
 Client::Reported Client::report(const v1::TileResult& result, const std::function<bool()>& give_up) {
@@ -303,7 +356,8 @@ Client::Reported Client::report(const v1::TileResult& result, const std::functio
   out.reason = status.ok() ? reply.reason() : status.error_message();
   if (status.ok()) out.delivery = reply.accepted() ? Delivery::Accepted : Delivery::Stale;
   else if (CallFailed("", status).drops_task()) out.delivery = Delivery::Dropped;
-  else if (classify(status) == Kind::Final || classify(status) == Kind::Unknown) out.delivery = Delivery::Refused;
+  else if (final(reaction_to(status.error_code())) || reaction_to(status.error_code()) == Reaction::RetryAWhile)
+    out.delivery = Delivery::Refused;
   return out;
 }
 
@@ -323,7 +377,7 @@ void Client::fail(const v1::TileTask& task, const std::string& field, const std:
   request.set_lease_id(task.lease_id());
   request.set_attempt(task.attempt());
   request.set_job_id(task.job_id());
-  request.set_field(field.substr(0, 1024));
+  request.set_field(field.substr(0, kMaxFieldPath));
   request.set_message(message.substr(0, kMaxFailMessage));
   request.set_transient(transient);
   *request.mutable_worker() = me();

@@ -25,9 +25,22 @@
 
 namespace snell::worker {
 
+// What a call's status means for the worker (proto/queue.proto, "status codes").
+enum class Reaction {
+  Done,            // OK
+  FailOver,        // UNAVAILABLE, DEADLINE_EXCEEDED: this coordinator is down or hung: the next one, with backoff
+  Retry,           // CANCELLED, ABORTED: cut short (a coordinator stopping): again, with backoff
+  Reauthenticate,  // UNAUTHENTICATED: log it, re-read the token file, retry with backoff; never fatal
+  RetryAWhile,     // UNKNOWN, INTERNAL: an error inside the coordinator: retried for about a minute
+  DropTask,        // PERMISSION_DENIED, NOT_FOUND: not this worker's lease, or its job is gone
+  Refused,         // INVALID_ARGUMENT, RESOURCE_EXHAUSTED and the rest: not retried
+};
+Reaction reaction_to(grpc::StatusCode code);
+
 struct ClientOptions {
   std::vector<std::string> coordinators;  // HOST:PORT, tried in order
   std::string token;                      // sent as `authorization: Bearer <token>` (empty: none)
+  std::string token_file;                 // where the token came from: re-read when the coordinator refuses it
   // TLS: the coordinator is verified against tls_ca (PEM; empty: the system's
   // roots); with a certificate and key the worker presents them (mTLS).
   bool tls = false;
@@ -107,11 +120,13 @@ class Client final : public Source {
   // Log changes of reachability and authentication; move on to the next
   // coordinator when this one does not answer. True when worth retrying.
   bool note(size_t endpoint, const grpc::Status& status);
-  void prepare(grpc::ClientContext& ctx, std::chrono::milliseconds deadline) const;
+  void prepare(grpc::ClientContext& ctx, std::chrono::milliseconds deadline);
+  // An operator may have rotated the token: read the file again (mutex_ held).
+  void reread_token();
   // Give up once stop was requested for longer than grace_s.
   std::function<bool()> after_stop(double grace_s) const;
 
-  ClientOptions options_;
+  ClientOptions options_;  // options_.token guarded by mutex_
   v1::WorkerInfo me_;
   Stop& stop_;
   std::vector<Endpoint> endpoints_;

@@ -24,6 +24,7 @@ ClientOptions client_options(const Flags& f, uint64_t budget) {
   ClientOptions o;
   o.coordinators = split_addresses(f.coordinators);
   o.token = read_worker_token(f.token_file);
+  o.token_file = f.token_file;
   o.tls = !f.tls_ca.empty() || !f.tls_cert.empty();
   if (!f.tls_ca.empty()) o.tls_ca = read_file(f.tls_ca);
   if (!f.tls_cert.empty()) o.tls_cert = read_file(f.tls_cert);

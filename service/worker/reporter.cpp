@@ -57,7 +57,11 @@ void Reporter::deliver(const Waiting& w) {
       if (tries > 1) log("result of ", lease.lease_id(), " delivered after ", tries, " tries");
       break;
     case Delivery::Stale:
-      log("result of ", lease.lease_id(), " dropped by the coordinator: ", reason);
+      if (tries > 1 && reason.rfind("done", 0) == 0) {  // an earlier try got through (its answer did not), or another attempt
+        log("result of ", lease.lease_id(), " found its task committed after ", tries, " tries");
+      } else {
+        log("result of ", lease.lease_id(), " dropped by the coordinator: ", reason);
+      }
       break;
     case Delivery::Dropped:
       log("result of ", lease.lease_id(), " refused, the lease is not this worker's: ", reason);

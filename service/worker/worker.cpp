@@ -1,5 +1,6 @@
 #include "worker.h"
 
+#include <bit>
 #include <chrono>
 #include <exception>
 
@@ -7,6 +8,18 @@
 #include "memory.h"
 
 namespace snell::worker {
+namespace {
+
+// The queue protocol's sums are little-endian bytes: on this (little-endian)
+// machine, one copy of the array's memory, with no per-element conversion.
+static_assert(std::endian::native == std::endian::little, "TileResult bytes are little-endian");
+
+template <typename T>
+void set_little_endian(std::string& out, const std::vector<T>& values) {
+  out.assign(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(T));
+}
+
+}  // namespace
 
 Worker::Worker(Client& client, Stop& stop, Options options)
     : client_(client),
@@ -113,9 +126,9 @@ v1::TileResult Worker::result_of(const v1::TileTask& task, const Rendered& rende
   result.set_pass(task.pass());
   result.set_attempt(task.attempt());
   result.set_worker_id(client_.worker_id());
-  result.mutable_sum()->Add(rendered.buffer.sum().begin(), rendered.buffer.sum().end());
-  result.mutable_sum_sq()->Add(rendered.buffer.sum_sq().begin(), rendered.buffer.sum_sq().end());
-  result.mutable_samples()->Add(rendered.buffer.samples().begin(), rendered.buffer.samples().end());
+  set_little_endian(*result.mutable_sum(), rendered.buffer.sum());
+  set_little_endian(*result.mutable_sum_sq(), rendered.buffer.sum_sq());
+  set_little_endian(*result.mutable_samples(), rendered.buffer.samples());
   *result.mutable_stats() = rendered.stats;
   return result;
 }

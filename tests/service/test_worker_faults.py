@@ -5,12 +5,14 @@ that bounds photon maps, and failover between coordinators. Images are compared
 with the CLI's (image_compare.py gives the tolerance: at most 1 ulp)."""
 import json
 import signal
+import time
 
 import httpx
 import pytest
 from cluster import CLI_BIN, SCENES, WORKER_BIN, cli_render, exr_from_bytes, free_port, scene_at, wait_until
 from image_compare import compare
-from test_end_to_end import freeze_holding_a_lease
+
+from snell_service.queue import keys
 
 pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
                                 reason="snell-worker and snell are not built (make build)")
@@ -48,6 +50,30 @@ def progress(cluster, job_id: str, url=None) -> int:
                for r in cluster.job(job_id, url)["renders"])
 
 
+def leases_of(cluster, worker) -> list[str]:
+    """The task ids whose current attempt the worker holds, as Redis has it."""
+    r, held = cluster.redis.client(), []
+    for task_id in r.zrange(keys.LEASES, 0, -1):
+        task = r.hgetall(keys.task(task_id.decode()))
+        attempt = task.get(b"attempt")
+        if attempt and task.get(b"w:" + attempt, b"").endswith(b"|" + worker.name.encode()):
+            held.append(task_id.decode())
+    return held
+
+
+def freeze_holding_a_lease(cluster, worker, timeout: float = 60) -> list[str]:
+    """SIGSTOP the worker at a moment it holds a lease; returns the leases it holds."""
+    def frozen_with_lease():
+        worker.proc.popen.send_signal(signal.SIGSTOP)
+        time.sleep(0.15)  # let an RPC already sent finish on the coordinator
+        held = leases_of(cluster, worker)
+        if not held:
+            worker.proc.popen.send_signal(signal.SIGCONT)
+            time.sleep(0.05)
+        return held
+    return wait_until(frozen_with_lease, timeout, f"{worker.name} to hold a lease", interval=0)
+
+
 def hold_a_finished_result(cluster, worker, outage):
     """Freeze the worker while it holds a lease, start the outage, let the worker
     go on: it finishes that tile with nobody to take the result, and keeps it."""
@@ -55,6 +81,16 @@ def hold_a_finished_result(cluster, worker, outage):
     outage()
     worker.proc.popen.send_signal(signal.SIGCONT)
     wait_until(lambda: "keeping the result" in worker.proc.log_text(), 120, "the worker to keep its result")
+
+
+def assert_kept_results_delivered(worker) -> None:
+    """Every result the worker kept was delivered in the end: accepted on a retry, or
+    found committed (a try before the outage got through, but not its answer)."""
+    log = worker.proc.log_text()
+    kept = [line.split("keeping the result of ")[1].split()[0] for line in log.splitlines() if "keeping the result" in line]
+    assert kept
+    for lease in kept:
+        assert f"{lease} delivered after" in log or f"{lease} found its task committed" in log, log
 
 
 # Leases outlive the outages here, so the result kept is the one delivered (a
@@ -72,7 +108,7 @@ def test_a_result_finished_while_the_coordinator_is_down_is_delivered_after_its_
     done = cluster.wait_job(job["id"], 120)
     assert done["status"] == "done", done["error"]
     compare(cluster.exr(job["id"], "pt"), reference("pt", 64, 11))
-    assert "delivered after" in worker.proc.log_text()
+    assert_kept_results_delivered(worker)
     assert cluster.metrics()["snell_tasks_reclaimed_total"] == 0  # the lease was never lost, nothing rendered twice
 
 
@@ -88,7 +124,8 @@ def test_a_result_finished_while_redis_is_down_is_delivered_after_its_restart(ma
     done = cluster.wait_job(job["id"], 120)
     assert done["status"] == "done", done["error"]
     compare(cluster.exr(job["id"], "pm"), reference("pm", 6, 12, {"photons_per_pass": 20000}))
-    assert "delivered after" in worker.proc.log_text()
+    assert_kept_results_delivered(worker)
+    assert cluster.metrics()["snell_tasks_reclaimed_total"] == 0
     assert worker.proc.alive()
 
 
@@ -121,17 +158,18 @@ def test_a_scene_build_longer_than_the_lease_timeout_keeps_its_lease(make_cluste
 
 def test_cancel_stops_photon_tracing(make_cluster):
     cluster = make_cluster()
-    # A photon map this large takes minutes to trace on one thread, and more
-    # than the worker's budget: it ends by the cancel, or it ends over budget.
-    worker = cluster.add_worker(extra=["--memory-budget", "2G"])
+    worker = cluster.add_worker()
+    # 2e7 photons make a map of about 1.2 GB on this scene, tens of seconds of
+    # tracing on one thread: a cancel that photon tracing heeded leaves the
+    # worker far smaller than that.
     job = submit(cluster, job_body([{"name": "pm", "integrator": "pm", "passes": 2,
-                                     "params": {"photons_per_pass": 100_000_000}}], tile_size=32))
-    wait_until(lambda: cluster.job(job["id"])["status"] == "running", 60, "the pm job to start")
+                                     "params": {"photons_per_pass": 20_000_000}}], tile_size=32))
+    wait_until(lambda: leases_of(cluster, worker), 60, "the pm task to be leased")
     r = httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}", headers=cluster.headers())
     assert r.json()["status"] == "cancelled"
-    wait_until(lambda: "job cancelled" in worker.proc.log_text(), 60, "the worker to stop tracing")
-    log = worker.proc.log_text()
-    assert "over the memory budget" not in log and "built scene" in log
+    wait_until(lambda: "cancelled" in worker.proc.log_text().split("built scene", 1)[-1], 120,
+               "the worker to stop tracing")
+    assert peak_rss(worker) < 512 << 20, f"peak RSS {peak_rss(worker) / 1e6:.0f} MB"
     other = submit(cluster, job_body([{"name": "pt", "integrator": "pt", "spp": 2}], size=16))
     assert cluster.wait_job(other["id"], 60)["status"] == "done"  # the worker moved on
 
@@ -145,26 +183,27 @@ def peak_rss(worker) -> int:
 
 
 def test_a_photon_map_over_the_memory_budget_fails_its_job_by_name_without_growing_the_worker(make_cluster):
+    # The coordinator refuses at submit a photon map that no registered worker's
+    # budget fits; this job comes before its worker, which must refuse it itself.
     cluster = make_cluster()
+    job = submit(cluster, job_body([{"name": "pm", "integrator": "pm", "passes": 1,
+                                     "params": {"photons_per_pass": 10_000_000}}], size=16))  # a map of ~300 MB
     budget = 8 << 20
     worker = cluster.add_worker(extra=["--memory-budget", str(budget)])
-    warm = submit(cluster, job_body([{"name": "pm", "integrator": "pm", "passes": 1,
-                                      "params": {"photons_per_pass": 20000}}], size=16))
-    assert cluster.wait_job(warm["id"], 60)["status"] == "done"
-    before = peak_rss(worker)
-    # 10^7 photons make a map of about 300 MB on this scene.
-    job = submit(cluster, job_body([{"name": "pm", "integrator": "pm", "passes": 1,
-                                     "params": {"photons_per_pass": 10_000_000}}], size=16))
     failed = cluster.wait_job(job["id"], 60)
     assert failed["status"] == "failed", failed
     assert failed["error"]["field"] == "renders[0].params.photons_per_pass", failed["error"]
     assert "memory budget" in failed["error"]["message"] and "photon map" in failed["error"]["message"]
     # Tracing stopped at the budget: what it stored is bounded by it (plus the
-    # chunks in flight, 4096 photons each), far below the 300 MB map.
-    grown = peak_rss(worker) - before
-    assert grown < budget + (16 << 20), f"peak RSS grew by {grown / 1e6:.0f} MB"
+    # chunks in flight, 4096 photons each), far below the 300 MB map. The
+    # worker's peak RSS includes its start-up (gRPC, Embree, TBB: about 40 MB).
+    assert peak_rss(worker) < (64 << 20) + budget, f"peak RSS {peak_rss(worker) / 1e6:.0f} MB"
     after = submit(cluster, job_body([{"name": "pt", "integrator": "pt", "spp": 2}], size=16))
     assert cluster.wait_job(after["id"], 60)["status"] == "done" and worker.proc.alive()
+    seen = {w["worker_id"]: w for w in httpx.get(f"{cluster.url}/api/v1/workers", timeout=10,
+                                                 headers=cluster.headers("admin")).json()["workers"]}
+    assert seen[worker.name]["memory_budget_bytes"] == budget
+    assert 0 < seen[worker.name]["rss_bytes"] < (64 << 20) + budget
 
 
 def test_a_worker_skips_an_unreachable_coordinator_address(make_cluster, reference):
