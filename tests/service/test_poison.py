@@ -4,6 +4,7 @@ redis-server, coordinator and snell-worker processes; the poison is played by
 killing (SIGKILL) whichever worker holds a lease of the poison job, as a scene
 that crashes or hangs its worker would."""
 import json
+import signal
 
 import pytest
 from cluster import CLI_BIN, SCENES, WORKER_BIN, wait_until
@@ -28,27 +29,29 @@ def test_a_task_lost_max_tries_times_fails_its_job_and_the_job_beside_it_goes_on
     for _ in range(2):
         cluster.add_worker()
     r = cluster.redis.client()
-    poison = cluster.submit(cornell(64, 100000, 64)).json()  # one tile, long passes: always in flight
+    # The poison: photon-mapping passes of 2e6 photons (each a few seconds of tracing), so
+    # a task of it is in flight long enough to be caught, again and again.
+    poison = cluster.submit({**cornell(32, 8, 32), "renders": [
+        {"name": "pm", "integrator": "pm", "passes": 8, "params": {"photons_per_pass": 2_000_000}}]}).json()
     normal = cluster.submit(cornell(32, 16, 16)).json()
-    kills, lost = 0, []  # lost: the normal job's tasks a killed worker held
-    while cluster.job(poison["id"])["status"] == "running" or kills == 0:
+    lost, task = [], None  # the normal job's tasks a killed worker held; the poison task followed
+    for _ in range(MAX_TRIES):  # its lease is lost MAX_TRIES times: the next reclaim fails the job
         def holder():
             for w in cluster.workers:
-                if w.proc.alive() and any(t.job_id == poison["id"] for t in held_leases(r, w.name)):
-                    return w
+                held = [t for t in held_leases(r, w.name) if t.job_id == poison["id"]]
+                if w.proc.alive() and held and (task is None or task in held):
+                    return w, held[0] if task is None else task
             return None
-        victim = wait_until(holder, 60, "a worker to hold the poison job's lease")
-        victim.proc.popen.send_signal(9)
+        victim, task = wait_until(holder, 60, "a worker to hold the poison task's lease")
+        victim.proc.popen.send_signal(signal.SIGKILL)
         victim.proc.popen.wait(10)
         lost += [t.id for t in held_leases(r, victim.name) if t.job_id == normal["id"]]
         victim.kill()
-        kills += 1
         cluster.add_worker()
-        if kills > MAX_TRIES + 2:
-            break
     failed = cluster.wait_job(poison["id"], 60)
-    assert failed["status"] == "failed" and kills == MAX_TRIES
-    assert failed["error"]["field"] == "renders[0]" and f"lost {MAX_TRIES} times" in failed["error"]["message"]
+    assert failed["status"] == "failed"
+    assert failed["error"]["field"] == "renders[0]", failed
+    assert f"tile 0 of render 'pm' pass {task.pass_index} was lost {MAX_TRIES} times" in failed["error"]["message"]
     done = cluster.wait_job(normal["id"], 120)
     assert done["status"] == "done", done["error"]
     # The normal job was delayed by at most one lease timeout per tile: its only
