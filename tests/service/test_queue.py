@@ -490,3 +490,20 @@ def test_commits_of_one_tile_through_two_coordinators_merge_every_pass(make_clus
     assert set(image["samples"].ravel()) == {15.0} and set(image["rgb"].ravel()) == {0.5}
     a.close()
     b.close()
+
+
+def test_a_batch_is_at_most_a_fair_share_of_what_is_left(make_cluster):
+    """At the end of a job a worker must not sit on tasks another could render: with
+    two live workers and 4 tasks queued, each gets 2 however many it asks for."""
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, lease_batch_max=16)
+    a, b = worker(cluster, "fair-a"), worker(cluster, "fair-b")
+    a.lease_many(1, wait_ms=10), b.lease_many(1, wait_ms=10)  # both live
+    job = submit(cluster, {**job_body(spp=1)})  # 4 tiles, one pass
+    first = a.lease_many(16)
+    second = b.lease_many(16)
+    assert (len(first), len(second)) == (2, 2)
+    for c, tasks in ((a, first), (b, second)):
+        assert all(c.report(t).accepted for t in tasks)
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    a.close()
+    b.close()

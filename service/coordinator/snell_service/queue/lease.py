@@ -27,7 +27,7 @@ from redis.asyncio import Redis
 
 from ..core.config import Settings
 from ..proto import queue_pb2, scene_pb2
-from . import keys, lua
+from . import keys, lua, workers
 from .records import tile_rect
 from .schedule import FIXED, Schedule
 
@@ -61,7 +61,8 @@ async def lease(r: Redis, blocking: Redis, s: Settings, caller: Caller, request:
     while True:
         secrets_ = [keys.new_secret() for _ in range(n)]
         granted, bell = await lua.lease(r, s, caller.key, *worker_args(caller, request.worker), n, len(held), *held,
-                                        *[keys.secret_hash(x) for x in secrets_])
+                                        *[keys.secret_hash(x) for x in secrets_],
+                                        repr(workers.live_after(s, time.time())))
         if granted:
             return [build_task(s, row, secrets_) for row in granted]
         remaining_ms = int((deadline - time.monotonic()) * 1000)

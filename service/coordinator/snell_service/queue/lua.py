@@ -174,8 +174,11 @@ end
 # oldest pass nobody builds (and every pt pass, in queue order), and only then
 # stealing from a pass another worker builds. One batch holds tasks of one job,
 # so a bad job cannot hold a good job's tiles hostage in a worker's queue.
-# ARGV[5] caller, [6..12] worker, [13] n, [14] number of held maps m, then m pass
-# refs, then n secret hashes. Returns {tasks, doorbell id}; a task is {task id,
+# A batch is also at most the job's fair share of what is left queued (queued tasks
+# over live workers, rounded up), so that at the end of a job no worker sits on
+# tasks another worker could be rendering. ARGV[5] caller, [6..12] worker, [13] n,
+# [14] number of held maps m, then m pass refs, then n secret hashes, then the time
+# after which a worker counts as live. Returns {tasks, doorbell id}; a task is {task id,
 # attempt, slot, width, height, tile_size, seed, scene_id, config, cap, budget
 # kind, budget value, total units}.
 LEASE = r"""
@@ -186,6 +189,7 @@ local nmaps = tonumber(ARGV[14])
 local held = {}
 for i = 1, nmaps do held[ARGV[14 + i]] = true end
 local hashes = 14 + nmaps
+local live_after = ARGV[hashes + n + 1]
 local now, nows, now_ms = clock()
 local wk = seen(6, nows, now)
 local out = {}
@@ -297,9 +301,19 @@ if #out < n then
     if a[1] ~= b[1] then return a[1] < b[1] end
     return a[2] < b[2]
   end)
+  local live = math.max(1, redis.call('ZCOUNT', K_WORKERS, live_after, '+inf'))
+  local shared = false
   for _, c in ipairs(candidates) do
     if #out >= n then break end
-    if batch_job == nil or parse_pass_ref(c[3]) == batch_job then take(c[3], n - #out, c[4]) end
+    local job = parse_pass_ref(c[3])
+    if batch_job == nil or job == batch_job then
+      if not shared then
+        local queued = num(redis.call('HGET', K_job(job), 'tasks_queued'), 0)
+        n = math.min(n, #out + math.max(1, math.ceil(queued / live)))
+        shared = true
+      end
+      take(c[3], n - #out, c[4])
+    end
   end
 end
 
