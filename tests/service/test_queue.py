@@ -493,14 +493,15 @@ def test_commits_of_one_tile_through_two_coordinators_merge_every_pass(make_clus
 
 
 def test_a_batch_is_at_most_a_fair_share_of_what_is_left(make_cluster):
-    """At the end of a job a worker must not sit on tasks another could render: with
-    two live workers and 4 tasks queued, each gets 2 however many it asks for."""
+    """At the end of a job a worker must not sit on tasks another could render: a batch
+    is at most ceil(queued / live workers), however many the worker asks for."""
     cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, lease_batch_max=16)
     a, b = worker(cluster, "fair-a"), worker(cluster, "fair-b")
     a.lease_many(1, wait_ms=10), b.lease_many(1, wait_ms=10)  # both live
     job = submit(cluster, {**job_body(spp=1)})  # 4 tiles, one pass
-    first = a.lease_many(16)
-    second = b.lease_many(16)
+    first = a.lease_many(16)    # 4 queued, 2 live: 2
+    second = b.lease_many(16)   # 2 queued: 1
+    second += b.lease_many(16)  # 1 queued: 1
     assert (len(first), len(second)) == (2, 2)
     for c, tasks in ((a, first), (b, second)):
         assert all(c.report(t).accepted for t in tasks)
