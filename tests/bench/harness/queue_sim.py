@@ -131,7 +131,8 @@ def scaling(env: Env) -> dict:
                             f"ms/task, redis {row['redis_cpu_ms_per_task']:.3f} ms/task")
     rate = thread_rate(env)
     return {"rows": rows, "capacity": capacity(rows), "batch": BATCH, "image": cfg["image"],
-            "thread_paths_per_s": rate, "feed": feed(capacity(rows), rate), "map_share": map_share(env)}
+            "thread_paths_per_s": rate, "feed": feed(capacity(rows), rate), "map_share": map_share(env),
+            "cancel": cancel_latency(env)}
 
 
 # The job the service bench runs (Cornell 256^2, 64 spp): what a worker's tasks cost in it.
@@ -191,6 +192,13 @@ def report_section(q: dict) -> list[str]:
                    q["feed"][t]["avg_task_thread_s"], q["feed"][t]["threads_per_coordinator_core"],
                    q["feed"][t]["threads_per_redis_core"], q["feed"][t]["threads_per_coordinator_core_full_tasks"]]
                   for t, c in q["capacity"].items()]), ""]
+    cancel = q.get("cancel")
+    if cancel:
+        out += [f"Cancel of a {cancel['size']}^2 job of {cancel['renders']} renders with {cancel['tasks_queued']} "
+                f"tasks queued: DELETE answered in {cancel['cancel_s']:.3f} s (client side), and the next "
+                f"heartbeat of its leases in {cancel['heartbeat_after_cancel_s']:.3f} s said "
+                f"\"{cancel['heartbeat_says']}\". Submitting it (queueing those tasks) took {cancel['submit_s']:.2f} s.",
+                ""]
     share = q.get("map_share")
     if share:
         out += ["Shipping a built photon map instead of building it again: its build time (`snell info --integrator "
@@ -375,3 +383,38 @@ def map_share(env: Env) -> dict:
         r["share_s_1gbit"] = 2 * r["map_bytes"] / 125e6
         r["share_over_rebuild_1gbit_2_threads"] = r["share_s_1gbit"] / r["build_s_2_threads"]
     return {"rows": rows, "transfer_s": transfer}
+
+
+# --- cancel of a big job ------------------------------------------------------------------------------------
+
+def cancel_latency(env: Env) -> dict:
+    """DELETE of a 4096^2 job of 8 renders (65536 tasks queued, a few leased), client side,
+    and the submit that queued them."""
+    import httpx
+    cluster = _cluster_module()
+    sys.path.insert(0, str(cluster.GEN_PYTHON))
+    sys.path.insert(0, str(REPO / "tests" / "service"))
+    from queue_client import QueueClient
+    size, renders = (512, 2) if env.smoke else (4096, 8)
+    logs = env.work / "cancel"
+    logs.mkdir(parents=True, exist_ok=True)
+    with cluster.Cluster(logs, log_level="warning") as c:
+        job = {"scene": {"camera": {"width": size, "height": size}, "shapes": [{"sphere": {"radius": 1}}]},
+               "tile_size": 64, "renders": [{"name": f"r{i}", "integrator": "pt", "spp": 1000} for i in range(renders)]}
+        t0 = time.perf_counter()
+        resp = c.submit(job)
+        submit_s = time.perf_counter() - t0
+        resp.raise_for_status()
+        w = QueueClient(c.coordinator.grpc_address, "cancel", token=c.tokens["worker"])
+        held = w.lease_many(4, wait_ms=1000)
+        queued = c.metrics()["snell_tasks_queued"]
+        t0 = time.perf_counter()
+        httpx.delete(f"{c.url}/api/v1/jobs/{resp.json()['id']}", headers=c.headers(), timeout=60).raise_for_status()
+        cancel_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        states = w.heartbeat_all(held)
+        heartbeat_s = time.perf_counter() - t0
+        w.close()
+    return {"size": size, "renders": renders, "tasks_queued": int(queued), "submit_s": submit_s,
+            "cancel_s": cancel_s, "heartbeat_after_cancel_s": heartbeat_s,
+            "heartbeat_says": states[0].reason if states else None}
