@@ -130,7 +130,7 @@ def scaling(env: Env) -> dict:
                             f"p99 {row['lease_p99_ms']:.1f} ms, coordinator {row['coordinator_cpu_ms_per_task']:.3f} "
                             f"ms/task, redis {row['redis_cpu_ms_per_task']:.3f} ms/task")
     rate = thread_rate(env)
-    return {"rows": rows, "capacity": capacity(rows), "batch": BATCH, "image": cfg["image"],
+    return {"rows": rows, "capacity": capacity(rows), "batch": BATCH, "image_size": cfg["image"],
             "thread_paths_per_s": rate, "feed": feed(capacity(rows), rate), "map_share": map_share(env),
             "cancel": cancel_latency(env)}
 
@@ -175,7 +175,7 @@ def report_section(q: dict) -> list[str]:
     out = ["## 6. Queue scaling, simulated", "",
            f"Simulated workers (asyncio gRPC clients in two processes, leasing {q['batch']} tasks at a time, "
            "heartbeating every 2 s and reporting real-sized synthetic results, no rendering) against one and two "
-           f"coordinators on one Redis, {q['image']}^2 pt job, on this machine's 2 shared cores (simulators, "
+           f"coordinators on one Redis, {q['image_size']}^2 pt job, on this machine's 2 shared cores (simulators, "
            "coordinators and Redis compete for them, so tasks/s is what 2 cores gave; CPU per task is the figure "
            "that carries over).", "",
            table(["coordinators", "workers", "tile", "tasks/s", "lease p50 ms", "lease p99 ms",
@@ -210,11 +210,16 @@ def report_section(q: dict) -> list[str]:
                       [[r["scene"], r["map_bytes"] / 1e6, r["build_s_1_thread"], r["build_s_2_threads"],
                         r["share_s_loopback"], r["share_s_1gbit"], r["share_over_rebuild_1gbit_2_threads"]]
                        for r in share["rows"]]), "",
-                "Rebuilding wins, so it is what the service does: with pass affinity each map is built about once "
-                "(section 4), so sharing could save only the extra builds of stolen tiles (<= 0.2 per pass), but it "
-                "would cost an upload of every map (nobody knows in advance which pass will be stolen from), Redis "
-                "memory for the passes in flight (6-9 MB each), and a download per steal. An upload alone costs "
-                "about what a build does here, and builds get faster with more threads while transfers do not.", ""]
+                "Sharing pays only when the extra builds it saves exceed its transfers: with m maps built per "
+                "pass, build time b and transfer time t, when (m - 1)(b - t) > t, i.e. m > 1 + t / (b - t) (every "
+                "map must be uploaded, since nobody knows in advance which pass will be stolen from, and each steal "
+                "still downloads it). Break-even m for these rows: "
+                + ", ".join(f"{r['scene']} {break_even(r):.2f} at 1 Gbit/s" for r in share["rows"])
+                + ". Pass affinity keeps m at about 1 (the target is <= 1.2 with 2 workers; the tests see 1.0), "
+                "at or below those break-evens even as measured here, where every build ran several times slower "
+                "than on an idle machine (compare section 2's photon build rates); builds also get faster with more "
+                "threads while transfers do not, and shared maps would hold 6-9 MB of Redis memory per pass in "
+                "flight. So workers rebuild a map when they steal, which is what the service does.", ""]
     return out
 
 
@@ -367,6 +372,12 @@ def map_transfer_seconds(env: Env, size: int, repeats: int = 5) -> float:
             times.append(time.perf_counter() - t0)
         w.close()
     return sorted(times)[len(times) // 2]
+
+
+def break_even(row: dict) -> float:
+    """Maps built per pass above which sharing a map beats rebuilding it (1 Gbit/s, 2 threads)."""
+    t, b = row["share_s_1gbit"] / 2, row["build_s_2_threads"]
+    return float("inf") if b <= t else 1 + t / (b - t)
 
 
 def map_share(env: Env) -> dict:
