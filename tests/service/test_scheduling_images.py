@@ -29,7 +29,7 @@ def references(tmp_path_factory):
 
 
 @pytest.mark.parametrize("workers", [1, 3])
-def test_images_equal_the_cli_whoever_renders_which_tiles(make_cluster, references, workers):
+def test_images_equal_the_cli_whoever_renders_which_tiles(make_cluster, references, workers, capsys):
     cluster = make_cluster(workers=workers)
     scene = json.loads((SCENES / "cornell.json").read_text())
     scene["camera"].update(width=SIZE, height=SIZE)
@@ -43,3 +43,5 @@ def test_images_equal_the_cli_whoever_renders_which_tiles(make_cluster, referenc
     assert pm["colour_bit_identical"] == 1.0 and pm["variance_bit_identical"] == 1.0, pm
     maps = next(x for x in done["renders"] if x["name"] == "pm")["photon_maps_per_pass"]
     assert 1.0 <= maps <= workers  # each pass's map built at least once, at most once per worker
+    with capsys.disabled():
+        print(f"\n  cornell {SIZE}x{SIZE}, {workers} worker(s): photon maps built per pass {maps:.2f}")
