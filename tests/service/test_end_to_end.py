@@ -206,8 +206,9 @@ def test_sigterm_hands_back_a_long_tile_and_exits_cleanly(make_cluster, referenc
     wait_until(lambda: leased_pass(cluster, worker) >= 6, 60, "the long last pass (37 spp) to start")
     worker.proc.popen.send_signal(signal.SIGTERM)  # it has just begun: it cannot end within the grace
     assert worker.proc.popen.wait(10) == 0
-    assert "handing back" in worker.proc.log_text()
-    assert cluster.metrics()["snell_tasks_released_total"] == 1
+    handed_back = worker.proc.log_text().count("handing back")  # every lease it held: the long tile, and any
+    assert handed_back >= 1                                        # batched with it (the next pass of that tile)
+    assert cluster.metrics()["snell_tasks_released_total"] == handed_back
     cluster.add_worker()
     done = cluster.wait_job(job["id"], 120)
     assert done["status"] == "done", done["error"]
