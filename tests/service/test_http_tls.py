@@ -40,7 +40,8 @@ def run_job(cluster, verify=True) -> dict:
 
 
 def test_https_with_a_test_ca_and_plaintext_refused(make_cluster, pki):
-    cluster = make_cluster(workers=1, tls_cert_file=pki["cert"], tls_key_file=pki["key"], http_ca=pki["ca"])
+    cluster = make_cluster(tls_cert_file=pki["cert"], tls_key_file=pki["key"], http_ca=pki["ca"])
+    cluster.add_worker(extra=["--tls-ca", str(pki["ca"])])  # the coordinator's gRPC port speaks TLS too
     assert cluster.url.startswith("https://")
     assert run_job(cluster, verify=ssl.create_default_context(cafile=str(pki["ca"])))["status"] == "done"
     with pytest.raises(httpx.ConnectError):  # a client that does not trust the CA
