@@ -26,6 +26,7 @@ find_package(gRPC CONFIG REQUIRED)
 find_package(GTest REQUIRED CONFIG)
 find_package(assimp REQUIRED CONFIG)
 find_package(CLI11 REQUIRED CONFIG)
+find_package(nlohmann_json 3.11 REQUIRED CONFIG)
 find_package(nanoflann REQUIRED CONFIG PATHS /usr/share/nanoflann/cmake)
 
 # OpenImageIO's exported config names /usr/include/opencv4, which Debian does not ship

@@ -34,7 +34,7 @@ target_include_directories(snell_renderer
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(snell_renderer
   PUBLIC snell_proto TBB::tbb
-  PRIVATE embree OpenImageIO::OpenImageIO assimp::assimp nanoflann::nanoflann)
+  PRIVATE embree OpenImageIO::OpenImageIO assimp::assimp nanoflann::nanoflann nlohmann_json::nlohmann_json)
 
 # Tests reach internals (materials, sampler, split budget) through this target.
 add_library(snell_renderer_internal INTERFACE)

@@ -1,9 +1,11 @@
 // Bad input is rejected with the path of the offending field, and the CLI
 // exits with code 2. The cases are shared with the coordinator's validator
 // (tests/data/bad_scenes/cases.json).
+#include <google/protobuf/struct.pb.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "schema/json.h"
 #include "support.h"
 
 namespace snell::test {
@@ -49,6 +51,55 @@ INSTANTIATE_TEST_SUITE_P(Cases, BadScene, ::testing::ValuesIn(bad_cases()), [](c
   return name;
 });
 
+// NaN and Infinity, as strings (which protobuf's JSON mapping accepts) or
+// bare (which JSON does not), and a number that overflows a double: `snell
+// render` names the field and exits 2.
+TEST(Cli, NonFiniteValuesNameTheirField) {
+  struct Bad {
+    std::string file, expected;
+  };
+  for (const Bad& b : std::vector<Bad>{{"nan_position.json", "camera.position[1]: must be finite"},
+                                       {"infinity_string.json", "shapes[0].emission.radiance[2]: must be finite"},
+                                       {"nan_literal.json", "camera.fov_deg: must be finite (NaN is not a JSON number)"},
+                                       {"infinity_literal.json", "camera.position[1]: must be finite (-Infinity"},
+                                       {"double_overflow.json", "shapes[0].sphere.radius: must be finite (1e400 overflows"}}) {
+    std::string output;
+    EXPECT_EQ(run_cli("render " + source_path(kBadDir + "/" + b.file) + " -q -o /tmp/snell-nan-test.exr", &output), 2)
+        << b.file << "\n" << output;
+    EXPECT_NE(output.find(b.expected), std::string::npos) << b.file << "\n" << output;
+  }
+}
+
+// kMaxJsonDepth at its size. google.protobuf.Value nests arrays freely, so
+// only the bound stops it; the scene's own messages refuse an array in an array.
+TEST(StrictJson, NestingIsBoundedAt32Levels) {
+  const auto nested = [](int n) { return std::string(size_t(n), '[') + std::string(size_t(n), ']'); };
+  google::protobuf::Value value;
+  EXPECT_NO_THROW(parse_json_strict(nested(kMaxJsonDepth), value));
+  try {
+    parse_json_strict(nested(kMaxJsonDepth + 1), value, "params");
+    FAIL() << "33 levels were accepted";
+  } catch (const InputError& e) {
+    std::string path = "params";
+    for (int i = 0; i < kMaxJsonDepth; ++i) path += "[0]";
+    EXPECT_EQ(e.field(), path);
+    EXPECT_EQ(e.message(), "nested deeper than 32 levels of objects and arrays");
+  }
+  v1::Scene scene;
+  EXPECT_THROW(parse_json_strict(R"({"shapes": [[]]})", scene), InputError);
+}
+
+TEST(StrictJson, MalformedJsonSaysWhere) {
+  v1::Scene scene;
+  try {
+    parse_json_strict("{\n  \"shapes\": [}", scene);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.field(), "");
+    EXPECT_NE(e.message().find("malformed JSON at line 2, column 14"), std::string::npos) << e.message();
+  }
+}
+
 TEST(GoodScenes, ExamplesLoad) {
   for (const char* name : {"cornell", "underwater", "underwater_reverse", "glass"}) {
     std::string output;
@@ -90,6 +141,9 @@ TEST(Cli, BadParametersExitTwoWithTheirName) {
                                        {"--param eta_scaling=maybe", "params.eta_scaling"},
                                        {"--integrator bdpt", "integrator: unknown integrator 'bdpt'"},
                                        {"--integrator pm --param alpha=0", "params.alpha: must be > 0"},
+                                       {"--integrator pm --param alpha=NaN", "params.alpha: must be finite"},
+                                       {"--integrator pm --param alpha=inf", "params.alpha: must be finite"},
+                                       {"--integrator pm --param radius=1e999", "params.radius: must be finite"},
                                        {"--param split", "params: expected name=value"},
                                        {"--spp 0", "--spp"},
                                        {"-o /tmp/snell-test-out.tiff", "output: unsupported image type"}}) {
