@@ -1,12 +1,19 @@
 # The renderer library (libsnell) and the `snell` CLI.
+
+# The input layer on its own, position independent so that the Python module
+# links it too.
+include(input_sources.cmake)
+add_library(snell_input STATIC ${SNELL_INPUT_SOURCES})
+target_include_directories(snell_input
+  PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(snell_input PUBLIC snell_proto PRIVATE assimp::assimp nlohmann_json::nlohmann_json)
+set_target_properties(snell_input PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
 add_library(snell_renderer STATIC
   src/core/sampler.cpp
   src/core/sampling.cpp
   src/core/parallel.cpp
-  src/schema/rules.cpp
-  src/schema/json.cpp
-  src/scene/parse.cpp
-  src/scene/mesh_io.cpp
   src/scene/build.cpp
   src/scene/scene.cpp
   src/scene/lights.cpp
@@ -33,8 +40,8 @@ target_include_directories(snell_renderer
   PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(snell_renderer
-  PUBLIC snell_proto TBB::tbb
-  PRIVATE embree OpenImageIO::OpenImageIO assimp::assimp nanoflann::nanoflann nlohmann_json::nlohmann_json)
+  PUBLIC snell_input snell_proto TBB::tbb
+  PRIVATE embree OpenImageIO::OpenImageIO assimp::assimp nanoflann::nanoflann)
 
 # Tests reach internals (materials, sampler, split budget) through this target.
 add_library(snell_renderer_internal INTERFACE)

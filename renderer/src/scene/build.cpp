@@ -5,6 +5,7 @@
 #include <set>
 
 #include "materials/registry.h"
+#include "scene/budget.h"
 #include "scene/mesh_io.h"
 #include "scene/scene.h"
 
@@ -52,6 +53,19 @@ Affine make_affine(const v1::Shape& shape) {
   return a;
 }
 
+// What Embree's BVH takes per primitive, an upper bound on BuildReport.bvh_bytes
+// divided by the primitive count (test_build_limits measures it), so the
+// memory budget is checked before the BVH is built.
+constexpr uint64_t kBvhBytesPerPrimitive = 256;
+
+// How many triangles of a mesh are copied between checks of the budget.
+constexpr size_t kTrianglesPerCheck = size_t(1) << 16;
+
+template <typename T>
+uint64_t bytes_of(const std::vector<T>& v) {
+  return uint64_t(v.capacity()) * sizeof(T);
+}
+
 struct Bounds {
   Vec3 lo{kInf, kInf, kInf}, hi{-kInf, -kInf, -kInf};
   void add(Vec3 p) {
@@ -65,18 +79,26 @@ struct Bounds {
 
 class SceneBuilder {
  public:
-  SceneBuilder(std::shared_ptr<Device> device, const v1::Scene& desc, const MeshReader& meshes)
-      : desc_(desc), meshes_(meshes), scene_(std::make_shared<Scene>()) {
+  SceneBuilder(std::shared_ptr<Device> device, const v1::Scene& desc, const MeshReader& meshes,
+               const BuildOptions& options)
+      : desc_(desc), meshes_(meshes), budget_(options), scene_(std::make_shared<Scene>()) {
     scene_->device_ = std::move(device);
   }
 
   std::shared_ptr<const Scene> build() {
     const auto t0 = Clock::now();
-    for (int i = 0; i < desc_.shapes_size(); ++i) add_shape(desc_.shapes(i), "shapes[" + std::to_string(i) + "]");
+    for (int i = 0; i < desc_.shapes_size(); ++i) {
+      const std::string path = "shapes[" + std::to_string(i) + "]";
+      budget_.check(path);
+      add_shape(desc_.shapes(i), path);
+      budget_.check_bytes(held_bytes(), path);
+    }
     pad_for_embree();
     set_bounds_and_camera();
     report_.set_load_seconds(seconds_since(t0));
     const auto t1 = Clock::now();
+    budget_.check("shapes");
+    budget_.check_bytes(held_bytes() + bvh_estimate(), "shapes");
     build_bvh();
     build_lights();
     report_.set_build_seconds(seconds_since(t1));
@@ -118,12 +140,15 @@ class SceneBuilder {
       return m;
     }
     // An uploaded mesh keeps the `file` its author wrote; errors name that field.
-    return read_mesh(meshes_(mesh, path), mesh.file().empty() ? mesh.blob() : mesh.file(),
-                     path + (mesh.file().empty() ? ".blob" : ".file"));
+    const std::string field = path + (mesh.file().empty() ? ".blob" : ".file");
+    return read_mesh(meshes_(mesh, path), mesh.file().empty() ? mesh.blob() : mesh.file(), field,
+                     budget_.mesh_limits(), &budget_);
   }
 
   void add_mesh(const v1::Mesh& mesh, const Affine& xf, const std::string& path, ShapeData& data) {
     MeshData m = mesh_data(mesh, path);
+    // The imported copy and the scene's arrays are held together while it is copied in.
+    budget_.check_bytes(held_bytes() + bytes_of(m.positions) + bytes_of(m.indices) + bytes_of(m.normals), path);
     const bool normals = mesh.shading_normals() && !m.normals.empty();
     auto& s = *scene_;
     data.type = GeometryType::Triangles;
@@ -145,6 +170,7 @@ class SceneBuilder {
       report_.set_shading_normal_vertices(report_.shading_normal_vertices() + nv);
     }
     for (size_t t = 0; t + 2 < m.indices.size(); t += 3) {
+      if (t % (3 * kTrianglesPerCheck) == 0) budget_.check(path);
       const uint32_t i0 = m.indices[t], i1 = m.indices[t + 1], i2 = m.indices[t + 2];
       if (i0 >= nv || i1 >= nv || i2 >= nv)
         throw InputError(path, "triangle " + std::to_string(t / 3) + " refers to a vertex that does not exist");
@@ -198,6 +224,19 @@ class SceneBuilder {
     bounds_.add(c - Vec3{r, r, r});
     bounds_.add(c + Vec3{r, r, r});
     data.prim_count = 1;
+  }
+
+  // The scene's arrays as they are now.
+  uint64_t held_bytes() const {
+    const auto& s = *scene_;
+    return bytes_of(s.vertices_) + bytes_of(s.indices_) + bytes_of(s.normals_) + bytes_of(s.quads_) +
+           bytes_of(s.quad_vertices_) + bytes_of(s.quad_indices_) + bytes_of(s.sphere_data_) + bytes_of(s.spheres_) +
+           bytes_of(s.shapes_);
+  }
+
+  uint64_t bvh_estimate() const {
+    const auto& s = *scene_;
+    return kBvhBytesPerPrimitive * (s.indices_.size() / 3 + s.quads_.size() + s.sphere_data_.size());
   }
 
   // Embree reads vertex buffers with 16-byte loads: keep the last one readable.
@@ -283,16 +322,13 @@ class SceneBuilder {
     report_.set_environment(s.lights_.environment() != nullptr);
     for (const auto& kind : material_kinds_) report_.add_materials(kind);
     report_.set_light_distribution(s.lights_.has_selection_table());
-    const size_t bytes = s.vertices_.capacity() * 4 + s.indices_.capacity() * 4 + s.normals_.capacity() * 4 +
-                         s.quads_.capacity() * sizeof(QuadData) + s.quad_vertices_.capacity() * 4 +
-                         s.quad_indices_.capacity() * 4 + s.sphere_data_.capacity() * sizeof(SphereData) +
-                         s.spheres_.capacity() * 4 + s.shapes_.capacity() * sizeof(ShapeData) + s.lights_.bytes();
-    report_.set_scene_bytes(bytes);
+    report_.set_scene_bytes(held_bytes() + s.lights_.bytes());
     s.report_ = report_;
   }
 
   const v1::Scene& desc_;
   const MeshReader& meshes_;
+  BuildBudget budget_;
   std::shared_ptr<Scene> scene_;
   Bounds bounds_;
   std::set<std::string> material_kinds_;
@@ -301,8 +337,8 @@ class SceneBuilder {
 };
 
 std::shared_ptr<const Scene> build_scene(std::shared_ptr<Device> device, const v1::Scene& scene,
-                                         const MeshReader& meshes) {
-  return SceneBuilder(std::move(device), scene, meshes).build();
+                                         const MeshReader& meshes, const BuildOptions& options) {
+  return SceneBuilder(std::move(device), scene, meshes, options).build();
 }
 
 const v1::BuildReport& build_report(const Scene& scene) { return scene.report(); }
