@@ -22,8 +22,11 @@ std::string scene_key(const std::string& scene_id) { return "scene/" + scene_id;
 
 }  // namespace
 
-Caches::Caches(Source& source, uint64_t budget_bytes)
-    : source_(source), device_(make_device()), memory_(std::make_shared<MemoryCache>(budget_bytes)) {}
+Caches::Caches(Source& source, uint64_t budget_bytes, double max_build_s)
+    : source_(source),
+      max_build_s_(max_build_s),
+      device_(make_device()),
+      memory_(std::make_shared<MemoryCache>(budget_bytes)) {}
 
 Caches::~Caches() { memory_->clear(); }
 
@@ -62,7 +65,16 @@ std::shared_ptr<SceneEntry> Caches::scene_entry(const v1::TileTask& task, const 
     return *it->second;
   };
   auto entry = std::make_shared<SceneEntry>();
-  entry->scene = build_scene(device_, description, reader);
+  BuildOptions options;
+  options.cancel = &cancel;
+  options.max_bytes = std::max<uint64_t>(memory_->room(), 1);  // what can be freed beside its meshes (0: no limit)
+  options.max_seconds = max_build_s_;
+  try {
+    entry->scene = build_scene(device_, description, reader, options);
+  } catch (const BuildAborted& e) {
+    if (e.reason() == BuildAborted::Reason::kCancelled) return nullptr;
+    throw;
+  }
   const auto& report = build_report(*entry->scene);
   const uint64_t bytes = report.bvh_bytes() + report.scene_bytes();
   log("built scene ", task.scene_id().substr(0, 12), ": ", report.triangles(), " triangles, ", report.shapes(),

@@ -57,13 +57,16 @@ struct Prepared {
 
 class Caches {
  public:
-  Caches(Source& source, uint64_t budget_bytes);
+  // max_build_s bounds one scene build (0: no limit).
+  Caches(Source& source, uint64_t budget_bytes, double max_build_s = 0);
   ~Caches();  // renderers hold the cache as their store: break the cycle
 
   // The renderer for a task's scene and integrator: from the cache, or
   // fetched, validated, built and created. Nullopt when cancel was set on the
-  // way. Throws InputError when the renderer rejects the scene or parameters,
-  // OverBudget (with the field) when the scene cannot fit the budget.
+  // way (the scene build stops on it too). Throws InputError when the renderer
+  // rejects the scene or parameters, OverBudget (with the field) when the
+  // scene cannot fit the budget, BuildAborted when its build outgrows the
+  // budget or max_build_s.
   std::optional<Prepared> prepare(const v1::TileTask& task, const std::atomic<bool>& cancel);
   // Every pass whose photon map is held now, for pass affinity.
   std::vector<HeldPass> held_passes();
@@ -78,6 +81,7 @@ class Caches {
                                           const v1::TileTask& task, const std::atomic<bool>& cancel);
 
   Source& source_;
+  const double max_build_s_;
   std::shared_ptr<Device> device_;
   std::shared_ptr<MemoryCache> memory_;
   std::mutex mutex_;

@@ -58,6 +58,9 @@ int main(int argc, char** argv) {
   app.add_option("--memory-budget", f.memory_budget,
                  "bytes the worker's caches (scenes, meshes, photon maps) may hold, e.g. 4G (default: half of the "
                  "machine's RAM, or of the container's memory limit when lower)");
+  app.add_option("--max-build-s", options.max_build_s,
+                 "a scene build (mesh import included) taking longer fails its task, which then costs a try")
+      ->capture_default_str();
   app.add_option("--max-tasks", options.max_tasks, "tasks asked for per Lease (the coordinator caps it)")
       ->check(CLI::Range(1, 64));
   app.add_option("--id", f.id, "worker id (default: host-pid-random, unique per process)");

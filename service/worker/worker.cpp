@@ -25,7 +25,7 @@ Worker::Worker(Client& client, Stop& stop, Options options)
     : client_(client),
       stop_(stop),
       options_(options),
-      caches_(client, options.memory_budget_bytes),
+      caches_(client, options.memory_budget_bytes, options.max_build_s),
       heartbeat_([&client](const std::vector<v1::TileTask>& tasks) { return client.heartbeat(tasks); }, stop,
                  options.grace_s),
       reporter_(client, heartbeat_, stop, options.grace_s, options.max_tasks) {
@@ -61,6 +61,13 @@ void Worker::process(const std::shared_ptr<Held>& lease) {
     if (!e.drops_task()) return fail(*lease, "", e.what(), true);
     log("dropping ", task.lease_id(), ": ", e.what());  // not ours, or its job is gone
     heartbeat_.drop(*lease);
+  } catch (const BuildAborted& e) {
+    // Over this worker's time or memory budget for a build: maybe not on another
+    // worker, so it costs a try; a scene that keeps failing fails its job with this.
+    log("scene of ", task.lease_id(), " not built: ", e.what());
+    std::string message = e.what();
+    if (!e.field().empty() && message.rfind(e.field() + ": ", 0) == 0) message.erase(0, e.field().size() + 2);
+    fail(*lease, e.field(), message, true);
   } catch (const OverBudget& e) {
     // Beyond the whole budget it never fits this worker; otherwise another try may find room.
     log("task ", task.lease_id(), " over the memory budget: ", e.what());

@@ -22,6 +22,7 @@ struct Options {
   double grace_s = 2.0;    // on SIGTERM, finish a tile that ends within this, else hand it back
   uint32_t max_tasks = 4;  // tasks asked for per Lease (the coordinator may give fewer)
   uint64_t memory_budget_bytes = 0;
+  double max_build_s = 300;  // one scene build, import included, at most this long
 };
 
 class Worker {

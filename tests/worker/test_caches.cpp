@@ -142,17 +142,16 @@ TEST(Caches, AMeshOverTheBudgetNamesItsField) {
   }
 }
 
-TEST(Caches, ASceneOverTheBudgetIsRefusedAndNotKept) {
+TEST(Caches, ASceneOverTheBudgetStopsItsBuildAndIsNotKept) {
   TestSource source(kObj);
   Caches caches(source, 4096);  // the mesh fits, the built scene does not
   std::atomic<bool> cancel{false};
   try {
     caches.prepare(task("pt"), cancel);
-    FAIL() << "expected OverBudget";
-  } catch (const OverBudget& e) {
+    FAIL() << "expected BuildAborted";
+  } catch (const BuildAborted& e) {
+    EXPECT_EQ(e.reason(), BuildAborted::Reason::kOverMemory) << e.what();
     EXPECT_EQ(e.field(), "shapes");
-    EXPECT_NE(e.message().find("the built scene"), std::string::npos) << e.what();
-    EXPECT_FALSE(e.ever_fits());
   }
   EXPECT_LE(caches.memory().bytes(), 4096u);
   EXPECT_EQ(caches.memory().keys(), (std::vector<std::string>{"blob/" + source.sha}));
@@ -228,6 +227,18 @@ TEST(Caches, AMapThatCannotFitBesideMapsInUseMayFitLater) {
   render(caches, task("pm", 1));  // now pass 0's map can go
   ASSERT_EQ(caches.held_passes().size(), 1u);
   EXPECT_EQ(caches.held_passes()[0].pass, 1u);
+}
+
+TEST(Caches, ASceneBuildStopsAtItsTimeBudget) {
+  std::atomic<bool> cancel{false};
+  TestSource source(kObj);
+  Caches caches(source, uint64_t(1) << 30, 1e-9);  // no build is that quick
+  try {
+    caches.prepare(task("pt"), cancel);
+    FAIL() << "expected BuildAborted";
+  } catch (const BuildAborted& e) {
+    EXPECT_EQ(e.reason(), BuildAborted::Reason::kOverTime);
+  }
 }
 
 TEST(Caches, ACancelledTaskFetchesAndBuildsNothing) {
