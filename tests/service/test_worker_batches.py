@@ -2,12 +2,12 @@
 image_compare.py's 1 ulp) for pt and pm with 1, 2 and 3 workers, each leasing
 up to 4 tasks at once and reporting the photon maps it holds, and under a
 SIGKILL of a worker that holds a batch."""
-import json
 import signal
 
 import pytest
-from cluster import CLI_BIN, SCENES, WORKER_BIN, cli_render, scene_at, wait_until
+from cluster import CLI_BIN, WORKER_BIN, cli_render, scene_at, wait_until
 from image_compare import compare
+from test_end_to_end import job_body
 from test_worker_faults import freeze_holding_a_lease, leases_of, progress
 
 pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
@@ -26,9 +26,7 @@ def references(tmp_path_factory):
 
 
 def body(renders, seed=21, tile_size=16, size=SIZE) -> dict:
-    scene = json.loads((SCENES / "cornell.json").read_text())
-    scene["camera"].update(width=size, height=size)
-    return {"scene": scene, "renders": renders, "tile_size": tile_size, "seed": seed}
+    return job_body("cornell", renders, seed=seed, tile_size=tile_size, size=size)
 
 
 @pytest.mark.parametrize("workers", [1, 2, 3])

@@ -9,8 +9,10 @@ import time
 
 import httpx
 import pytest
-from cluster import CLI_BIN, SCENES, WORKER_BIN, cli_render, exr_from_bytes, free_port, scene_at, wait_until
+from cluster import CLI_BIN, WORKER_BIN, cli_render, exr_from_bytes, free_port, scene_at, wait_until
+import test_end_to_end as end_to_end
 from image_compare import compare
+from test_end_to_end import submit
 
 from snell_service.queue import keys
 
@@ -20,16 +22,8 @@ pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
 SIZE = 32
 
 
-def job_body(renders: list[dict], seed: int = 0, tile_size: int = 16, size: int = SIZE, name: str = "cornell") -> dict:
-    scene = json.loads((SCENES / f"{name}.json").read_text())
-    scene.setdefault("camera", {}).update(width=size, height=size)
-    return {"scene": scene, "renders": renders, "tile_size": tile_size, "seed": seed}
-
-
-def submit(cluster, body, files=None, url=None) -> dict:
-    r = cluster.submit(body, files, url)
-    assert r.status_code == 201, r.text
-    return r.json()
+def job_body(renders: list[dict], seed: int = 0, tile_size: int = 16, size: int = SIZE) -> dict:
+    return end_to_end.job_body("cornell", renders, seed=seed, tile_size=tile_size, size=size)
 
 
 @pytest.fixture(scope="module")
