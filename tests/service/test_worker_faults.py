@@ -5,16 +5,14 @@ that bounds photon maps, and failover between coordinators. Images are compared
 with the CLI's (image_compare.py gives the tolerance: at most 1 ulp)."""
 import json
 import signal
-import time
 
 import httpx
 import pytest
 from cluster import CLI_BIN, WORKER_BIN, cli_render, exr_from_bytes, free_port, scene_at, wait_until
 import test_end_to_end as end_to_end
 from image_compare import compare
-from test_end_to_end import submit
+from test_end_to_end import freeze_holding_a_lease, held_leases, submit
 
-from snell_service.queue import keys
 
 pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
                                 reason="snell-worker and snell are not built (make build)")
@@ -44,28 +42,8 @@ def progress(cluster, job_id: str, url=None) -> int:
                for r in cluster.job(job_id, url)["renders"])
 
 
-def leases_of(cluster, worker) -> list[str]:
-    """The task ids whose current attempt the worker holds, as Redis has it."""
-    r, held = cluster.redis.client(), []
-    for task_id in r.zrange(keys.LEASES, 0, -1):
-        task = r.hgetall(keys.task(task_id.decode()))
-        attempt = task.get(b"attempt")
-        if attempt and task.get(b"w:" + attempt, b"").endswith(b"|" + worker.name.encode()):
-            held.append(task_id.decode())
-    return held
-
-
-def freeze_holding_a_lease(cluster, worker, timeout: float = 60) -> list[str]:
-    """SIGSTOP the worker at a moment it holds a lease; returns the leases it holds."""
-    def frozen_with_lease():
-        worker.proc.popen.send_signal(signal.SIGSTOP)
-        time.sleep(0.15)  # let an RPC already sent finish on the coordinator
-        held = leases_of(cluster, worker)
-        if not held:
-            worker.proc.popen.send_signal(signal.SIGCONT)
-            time.sleep(0.05)
-        return held
-    return wait_until(frozen_with_lease, timeout, f"{worker.name} to hold a lease", interval=0)
+def leases_of(cluster, worker) -> list:
+    return held_leases(cluster.redis.client(), worker.name)
 
 
 def hold_a_finished_result(cluster, worker, outage):
