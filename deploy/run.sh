@@ -63,8 +63,10 @@ pids+=($!)
 wait_for coordinator "import httpx; httpx.get('$url/healthz').raise_for_status()"
 
 workers=$(nproc)
+# The workers share this machine: half its RAM for their caches, split between them.
+budget=$(( $(awk '/MemTotal/ {print $2}' /proc/meminfo) * 1024 / 2 / workers ))
 for i in $(seq "$workers"); do
-  "$WORKER" --coordinator "127.0.0.1:$grpc_port" --threads 1 > "$tmp/worker-$i.log" 2>&1 &
+  "$WORKER" --coordinator "127.0.0.1:$grpc_port" --threads 1 --memory-budget "$budget" > "$tmp/worker-$i.log" 2>&1 &
   pids+=($!)
 done
 

@@ -200,7 +200,8 @@ def test_scenes_the_renderer_rejects_fail_only_their_own_jobs(make_cluster):
 
 def test_sigterm_hands_back_a_long_tile_and_exits_cleanly(make_cluster, references):
     cluster = make_cluster(task_paths=1 << 20)  # one 64x64 tile, passes doubling up to 256 spp
-    worker = cluster.add_worker(extra=["--grace-s", "0.3"])
+    # One task per lease, so the worker holds the long pass alone (a batch would hand back both).
+    worker = cluster.add_worker(extra=["--grace-s", "0.3", "--max-tasks", "1"])
     job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 100}], seed=4,
                                    tile_size=64))
     wait_until(lambda: leased_pass(cluster, worker) >= 6, 60, "the long last pass (37 spp) to start")
