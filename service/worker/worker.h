@@ -20,7 +20,10 @@ struct Options {
   int threads = 0;  // render threads (0: all cores)
   uint32_t lease_wait_ms = 2000;
   double grace_s = 2.0;    // on SIGTERM, finish a tile that ends within this, else hand it back
-  uint32_t max_tasks = 4;  // tasks asked for per Lease (the coordinator may give fewer)
+  // Tasks asked for per Lease (the coordinator caps it at the job's fair share):
+  // a quarter of the Lease round trips, while a job's last tiles still spread
+  // over the workers and a killed worker's batch is a few tiles.
+  uint32_t max_tasks = 4;
   uint64_t memory_budget_bytes = 0;
   double max_build_s = 300;  // one scene build, import included, at most this long
 };
