@@ -10,6 +10,7 @@ APT_PACKAGES=(
   libembree-dev libtbb-dev libopenimageio-dev openimageio-tools
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
   libgtest-dev nlohmann-json3-dev libassimp-dev libcli11-dev libnanoflann-dev libssl-dev
+  pybind11-dev python3-dev
   redis-server chromium python3-venv
 )
 

@@ -50,3 +50,21 @@ target_link_libraries(snell_renderer_internal INTERFACE snell_renderer embree)
 
 add_executable(snell cli/main.cpp cli/progress.cpp)
 target_link_libraries(snell PRIVATE snell_renderer CLI11::CLI11)
+
+# snell_renderer, the Python module the coordinator imports (renderer/python),
+# built for the venv's interpreter into build/gen/python, which
+# deploy/gen_python.sh puts on the venv's path.
+option(SNELL_BUILD_PYTHON "build the snell_renderer Python module" ON)
+if(SNELL_BUILD_PYTHON)
+  if(NOT Python_EXECUTABLE AND EXISTS ${PROJECT_SOURCE_DIR}/.venv/bin/python)
+    set(Python_EXECUTABLE ${PROJECT_SOURCE_DIR}/.venv/bin/python)
+  endif()
+  find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
+  set(PYBIND11_FINDPYTHON ON)
+  find_package(pybind11 2.10 REQUIRED CONFIG)
+  pybind11_add_module(snell_renderer_python NO_EXTRAS python/module.cpp)
+  target_link_libraries(snell_renderer_python PRIVATE snell_input)
+  set_target_properties(snell_renderer_python PROPERTIES
+    OUTPUT_NAME snell_renderer
+    LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/gen/python)
+endif()
