@@ -5,7 +5,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 PYTEST := .venv/bin/python -m pytest
 
-.PHONY: all setup build test test-cpp test-py run bench clean
+.PHONY: all setup build test test-cpp test-py test-fuzz run bench clean
 
 all: build
 
@@ -18,13 +18,17 @@ build: setup
 	@deploy/gen_python.sh
 
 test: build
-	@$(MAKE) --no-print-directory test-cpp test-py
+	@$(MAKE) --no-print-directory test-cpp test-py test-fuzz
 
 test-cpp:
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
 
 test-py:
 	$(PYTEST) tests -q
+
+# libFuzzer targets of the parsers of untrusted bytes, each for FUZZ_SECONDS (tests/fuzz/run.sh).
+test-fuzz:
+	@BUILD=$(BUILD) JOBS=$(JOBS) tests/fuzz/run.sh
 
 run: build
 	@deploy/run.sh
