@@ -143,13 +143,40 @@ TEST(MeshFormats, ContentOfAnotherFormatIsNotSniffedIntoItsImporter) {
   // An ASCII STL named .obj: Assimp's STL importer would read this triangle.
   const std::string stl =
       "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid t\n";
-  EXPECT_TRUE(message_has(inspect_error(stl, "model.obj"), "cannot read mesh: OBJ")) ;
+  const InputError e = inspect_error(stl, "model.obj");
+  EXPECT_TRUE(message_has(e, "OBJ")) << e.what();
 }
 
 TEST(MeshFormats, EmptyUploadIsAnInputErrorNamingTheField) {
   const InputError e = inspect_error("", "glass_blob.obj");
   EXPECT_EQ(e.field(), "scene.shapes[0].mesh.file");
   EXPECT_TRUE(message_has(e, "is empty")) << e.what();
+}
+
+// Assimp leaks the mesh it was building when a face names an element past the
+// end (found by fuzz_mesh_obj; tests/fuzz/regressions/fuzz_mesh_obj).
+TEST(MeshFormats, ObjIndicesMustNameWhatTheFileDefines) {
+  const std::string tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\n";
+  EXPECT_TRUE(message_has(inspect_error(tri + "f 1 2 35\n", "m.obj"), "line 4 refers to vertex 35, but the file has 3"));
+  EXPECT_TRUE(message_has(inspect_error(tri + "f -4 -3 -2\n", "m.obj"), "vertex -4 before the 3 defined so far"));
+  EXPECT_TRUE(message_has(inspect_error(tri + "vn 0 0 1\nf 1//2 2//1 3//1\n", "m.obj"), "normal 2, but the file has 1"));
+  EXPECT_TRUE(message_has(inspect_error(tri + "f 1/1 2/1 3/1\n", "m.obj"), "texture coordinate 1, but the file has 0"));
+  // Indices may refer forward, and relative ones back.
+  EXPECT_EQ(inspect_mesh("f 1 2 3\n" + tri + "f -3 -2 -1\n", "m.obj", "f").triangles, 2u);
+}
+
+// Assimp takes the encoding from the second line only, and leaks its mesh when
+// a body it misreads throws (found by fuzz_mesh_ply; tests/fuzz/regressions).
+TEST(MeshFormats, PlyHeaderIsReadAsAssimpReadsIt) {
+  const std::string ply = mesh_file("triangle_binary.ply");
+  const std::string after_magic = ply.substr(4);
+  EXPECT_TRUE(message_has(inspect_error("ply\ncomment first\n" + after_magic, "t.ply"), "line after 'ply' must be the format"));
+  EXPECT_TRUE(message_has(inspect_error("ply\nformat ascii 1.0\n" + after_magic, "t.ply"), "unknown keyword 'format'"));
+  EXPECT_TRUE(message_has(
+      inspect_error("ply\nformat ascii 1.0\nelement face 0\nproperty list uchar int vertex_indices\n"
+                    "element vertex 0\nproperty float x\nend_header\n",
+                    "t.ply"),
+      "faces must come after the vertices"));
 }
 
 TEST(MeshFormats, NonFiniteVerticesAreRefused) {

@@ -117,10 +117,15 @@ class PlyCheck {
     return line;
   }
 
+  // Assimp takes the encoding from the line after "ply" and from nowhere else,
+  // so that is where the format line must be, once.
   void read_header() {
     next_line();  // "ply", checked by mesh_format
-    bool format_seen = false;
-    for (int n = 1;; ++n) {
+    const auto format = next_line();
+    if (!format || split_words(*format).empty() || split_words(*format)[0] != "format")
+      fail("header: the line after 'ply' must be the format line");
+    read_format(split_words(*format));
+    for (int n = 3;; ++n) {
       const auto line = next_line();
       if (!line) fail("header has no end_header line");
       const auto w = split_words(*line);
@@ -128,12 +133,10 @@ class PlyCheck {
       const std::string_view key = w[0];
       if (key == "end_header") break;
       if (key == "comment" || key == "obj_info") continue;
-      if (key == "format") read_format(w), format_seen = true;
-      else if (key == "element") read_element(w);
+      if (key == "element") read_element(w);
       else if (key == "property") read_property(w);
-      else fail("header line " + std::to_string(n + 1) + ": unknown keyword '" + std::string(key) + "'");
+      else fail("header line " + std::to_string(n) + ": unknown keyword '" + std::string(key) + "'");
     }
-    if (!format_seen) fail("header has no format line");
   }
 
   void read_format(const std::vector<std::string_view>& w) {
@@ -148,6 +151,11 @@ class PlyCheck {
     if (w.size() != 3) fail("header: element needs a name and a count");
     const auto count = parse_count(w[2]);
     if (!count) fail("header: element '" + std::string(w[1]) + "' has no valid count");
+    // Assimp builds faces onto the mesh its vertices made.
+    if (w[1] == "face" && std::none_of(elements_.begin(), elements_.end(), [](const PlyElement& e) {
+          return e.name == "vertex";
+        }))
+      fail("header: faces must come after the vertices");
     elements_.push_back({std::string(w[1]), *count, {}});
   }
 
@@ -301,6 +309,86 @@ class PlyCheck {
   size_t pos_ = 0;
   PlyEncoding encoding_ = PlyEncoding::kAscii;
   std::vector<PlyElement> elements_;
+};
+
+// ---------------------------------------------------------------------------
+// OBJ: Assimp resolves a face's indices only after reading the whole file, and
+// an index out of range then throws out of a half-built mesh, which it leaks.
+// So every index of a face, line or point must name a vertex, texture
+// coordinate or normal the file defines, counted as Assimp counts them.
+
+class ObjCheck {
+ public:
+  ObjCheck(const std::string& bytes, const std::string& field) : bytes_(bytes), field_(field) {}
+
+  void run() {
+    size_t pos = 0;
+    for (uint64_t line = 1; pos < bytes_.size(); ++line) {
+      const size_t end = std::min(bytes_.find('\n', pos), bytes_.size());
+      read_line(std::string_view(bytes_).substr(pos, end - pos), line);
+      pos = end + 1;
+    }
+    for (int k = 0; k < 3; ++k)
+      if (max_[k].index > count_[k])
+        fail(max_[k].line, "refers to " + std::string(kKinds[k]) + " " + std::to_string(max_[k].index) +
+                               ", but the file has " + std::to_string(count_[k]));
+  }
+
+ private:
+  static constexpr const char* kKinds[3] = {"vertex", "texture coordinate", "normal"};
+  struct Max {
+    uint64_t index = 0, line = 0;
+  };
+
+  [[noreturn]] void fail(uint64_t line, const std::string& message) const {
+    throw InputError(field_, "OBJ line " + std::to_string(line) + " " + message);
+  }
+
+  void read_line(std::string_view text, uint64_t line) {
+    if (text.empty()) return;
+    const auto words = split_words(text.substr(1));
+    switch (text[0]) {
+      case 'v':
+        if (text.size() > 1 && (text[1] == ' ' || text[1] == '\t')) {
+          // A vertex has 3, 4 (homogeneous) or 6 (with a colour) numbers; Assimp skips others.
+          if (words.size() == 3 || words.size() == 4 || words.size() == 6) ++count_[0];
+        } else if (text.size() > 1 && text[1] == 't') {
+          ++count_[1];
+        } else if (text.size() > 1 && text[1] == 'n') {
+          ++count_[2];
+        }
+        return;
+      case 'f':
+      case 'l':
+      case 'p':
+        for (const auto& word : words) read_indices(word, line);
+        return;
+      default: return;
+    }
+  }
+
+  // "v", "v/t", "v//n" or "v/t/n", each an integer as atoi reads it.
+  void read_indices(std::string_view word, uint64_t line) {
+    for (int k = 0; k < 3 && !word.empty(); ++k) {
+      const size_t slash = word.find('/');
+      const std::string_view part = word.substr(0, slash);
+      word = slash == std::string_view::npos ? std::string_view() : word.substr(slash + 1);
+      const bool negative = !part.empty() && part[0] == '-';
+      uint64_t v = 0;
+      for (size_t i = negative || (!part.empty() && part[0] == '+'); i < part.size() && std::isdigit(uint8_t(part[i])); ++i)
+        v = std::min<uint64_t>(v * 10 + uint64_t(part[i] - '0'), uint64_t(1) << 40);
+      if (v == 0) continue;  // empty, or 0, which Assimp refuses without leaking
+      if (negative && v > count_[k])
+        fail(line, "refers to " + std::string(kKinds[k]) + " -" + std::to_string(v) + " before the " +
+                       std::to_string(count_[k]) + " defined so far");
+      if (!negative && v > max_[k].index) max_[k] = {v, line};
+    }
+  }
+
+  const std::string& bytes_;
+  const std::string& field_;
+  uint64_t count_[3] = {0, 0, 0};
+  Max max_[3];
 };
 
 // ---------------------------------------------------------------------------
@@ -519,7 +607,7 @@ MeshFormat mesh_format(const std::string& bytes, const std::string& name, const 
 void check_mesh_structure(const std::string& bytes, MeshFormat format, const std::string& field,
                           const MeshLimits& limits) {
   switch (format) {
-    case MeshFormat::kObj: return;  // line-based text; Assimp's reader needs no checks before it
+    case MeshFormat::kObj: ObjCheck(bytes, field).run(); return;
     case MeshFormat::kPly: PlyCheck(bytes, field, limits).run(); return;
     case MeshFormat::kGlb: GlbCheck(bytes, field, limits).run(); return;
   }

@@ -32,10 +32,10 @@ const char* format_name(MeshFormat format);
 MeshFormat mesh_format(const std::string& bytes, const std::string& name, const std::string& field);
 
 // Checks of what Assimp's importer for the format would trust or recurse
-// over: a PLY header's counts and every list length in its body, a glTF's
-// chunks, the depth of its JSON, buffers that live in other files, the node
-// hierarchy and the data its primitives refer to. Throws InputError naming
-// `field`.
+// over: an OBJ's face indices, a PLY header's counts and every list length in
+// its body, a glTF's chunks, the depth of its JSON, buffers that live in other
+// files, the node hierarchy and the data its primitives refer to. Throws
+// InputError naming `field`.
 void check_mesh_structure(const std::string& bytes, MeshFormat format, const std::string& field,
                           const MeshLimits& limits);
 
