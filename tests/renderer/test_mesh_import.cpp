@@ -406,6 +406,21 @@ TEST(MeshLimits, GltfPrimitivesSharingOneAccessor) {
   EXPECT_TRUE(message_has(inspect_error(glb(doc, triangle_bin()), "p.glb", limits), "more than 5 vertices in all"));
 }
 
+// All the attribute data primitives refer to is bounded at 8 values per vertex
+// of the limit: a position, a normal and six more.
+TEST(MeshLimits, GltfAttributeValues) {
+  const auto with_attributes = [](int n) {
+    nlohmann::json doc = triangle_doc();
+    auto& attributes = doc["meshes"][0]["primitives"][0]["attributes"];
+    for (int i = 1; i < n; ++i) attributes["_EXTRA" + std::to_string(i)] = 0;
+    return glb(doc, triangle_bin());
+  };
+  MeshLimits limits;
+  limits.max_vertices = 3;
+  EXPECT_EQ(inspect_mesh(with_attributes(8), "a.glb", "f", limits).triangles, 1u);
+  EXPECT_TRUE(message_has(inspect_error(with_attributes(9), "a.glb", limits), "more than 24 attribute values"));
+}
+
 TEST(MeshLimits, MalformedStructureIsAnInputError) {
   const std::string tri = mesh_file("triangle_binary.ply");
   EXPECT_TRUE(message_has(inspect_error(tri.substr(0, tri.size() - 2), "t.ply"), "runs past the end of the file"));
