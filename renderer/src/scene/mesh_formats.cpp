@@ -149,6 +149,9 @@ class PlyCheck {
 
   void read_element(const std::vector<std::string_view>& w) {
     if (w.size() != 3) fail("header: element needs a name and a count");
+    // Assimp reads the count of any other element from its name ("element 1e9x 3" holds 1e9).
+    if (!(w[1] == "vertex" || w[1] == "face" || w[1] == "tristrips" || w[1] == "edge" || w[1] == "material"))
+      fail("header: element '" + std::string(w[1]) + "' is not one of vertex, face, tristrips, edge, material");
     const auto count = parse_count(w[2]);
     if (!count) fail("header: element '" + std::string(w[1]) + "' has no valid count");
     // Assimp builds faces onto the mesh its vertices made.
