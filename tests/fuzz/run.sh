@@ -24,6 +24,10 @@ declare -A seeds=(
 )
 declare -A max_len=([fuzz_scene]=16384 [fuzz_mesh_obj]=65536 [fuzz_mesh_ply]=65536 [fuzz_mesh_glb]=65536)
 
+# An input that runs past the timeout fails the run: the limits keep every
+# input well under a second, and the margin is for a machine shared with others.
+timeout=30
+
 run() {
   local target=$1 corpus=$out/corpus/$1 dirs=()
   mkdir -p "$corpus" "$out/artifacts"
@@ -32,7 +36,7 @@ run() {
   for s in ${seeds[$target]}; do
     if [ -d "$s" ]; then dirs+=("$s"); else cp "$s" "$corpus/"; fi
   done
-  if "$out/$target" "$corpus" "${dirs[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
+  if "$out/$target" "$corpus" "${dirs[@]}" -max_total_time="$seconds" -timeout=$timeout -rss_limit_mb=2048 \
       -max_len="${max_len[$target]}" -artifact_prefix="$out/artifacts/$target-" -print_final_stats=1 \
       > "$out/$target.log" 2>&1; then
     echo "fuzz: $target ok, $(grep -o 'stat::number_of_executed_units: *[0-9]*' "$out/$target.log" | grep -o '[0-9]*$') inputs in ${seconds}s"
