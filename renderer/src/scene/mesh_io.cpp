@@ -183,6 +183,17 @@ void append_mesh(const aiMesh& mesh, MeshData& out, bool want_normals, const std
   throw InputError(field, std::string("cannot read mesh: ") + importer.GetErrorString());
 }
 
+// The imported scene's triangles, in world space, as one mesh.
+MeshData collect_triangles(const aiScene& scene, const std::string& field, bool* normals) {
+  MeshData out;
+  // Normals only when every part of the file has them, so they line up with positions.
+  *normals = scene.mNumMeshes > 0;
+  for (unsigned m = 0; m < scene.mNumMeshes; ++m) *normals &= scene.mMeshes[m]->HasNormals();
+  for (unsigned m = 0; m < scene.mNumMeshes; ++m) append_mesh(*scene.mMeshes[m], out, *normals, field);
+  if (out.indices.empty()) throw InputError(field, "mesh has no triangles");
+  return out;
+}
+
 }  // namespace
 
 MeshData import_mesh(const std::string& bytes, MeshFormat format, const std::string& field, const MeshLimits& limits,
@@ -209,21 +220,10 @@ MeshData import_mesh(const std::string& bytes, MeshFormat format, const std::str
                                    aiProcess_Triangulate | aiProcess_SortByPType | aiProcess_JoinIdenticalVertices);
   if (!scene || aborted) import_failed(importer, aborted, field);
 
-  MeshData out;
-  // Normals only when every part of the file has them, so they line up with positions.
-  bool all_have_normals = scene->mNumMeshes > 0;
-  for (unsigned m = 0; m < scene->mNumMeshes; ++m) all_have_normals &= scene->mMeshes[m]->HasNormals();
-  for (unsigned m = 0; m < scene->mNumMeshes; ++m) append_mesh(*scene->mMeshes[m], out, all_have_normals, field);
-  if (out.indices.empty()) throw InputError(field, "mesh has no triangles");
-  if (info) {
-    info->format = format_name(format);
-    info->bytes = bytes.size();
-    info->vertices = out.positions.size() / 3;
-    info->triangles = out.indices.size() / 3;
-    info->polygons = counts.polygons;
-    info->max_polygon_vertices = counts.max_polygon;
-    info->normals = all_have_normals;
-  }
+  bool normals = false;
+  MeshData out = collect_triangles(*scene, field, &normals);
+  if (info) *info = {format_name(format), bytes.size(), out.positions.size() / 3, out.indices.size() / 3,
+                     counts.polygons, counts.max_polygon, normals};
   return out;
 }
 
