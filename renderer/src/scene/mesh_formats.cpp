@@ -344,7 +344,7 @@ class ObjCheck {
   };
 
   [[noreturn]] void fail(uint64_t line, const std::string& message) const {
-    throw InputError(field_, "OBJ line " + std::to_string(line) + " " + message);
+    throw InputError(field_, "cannot read mesh: OBJ line " + std::to_string(line) + " " + message);
   }
 
   void read_line(std::string_view text, uint64_t line) {
