@@ -47,6 +47,7 @@ class JobSpec:
     renders: list[RenderSpec]
     blobs: dict[str, bytes] = field(default_factory=dict)     # uploads to store, by sha256
     blob_refs: list[tuple[str, str]] = field(default_factory=list)  # (field path, sha256) to exist
+    name: str = ""                                               # the job's label (JobCreate.name)
 
 
 def loads(text: str | bytes, path: str) -> Any:
@@ -63,7 +64,7 @@ def parse_job(body: Any, uploads: dict[str, bytes], settings: Settings) -> JobSp
     scene = _scene(job.scene)
     width, height = _resolution(scene, settings)
     renders = _renders(job.renders, settings)
-    spec = JobSpec(scene, width, height, job.tile_size, job.seed, renders)
+    spec = JobSpec(scene, width, height, job.tile_size, job.seed, renders, name=job.name)
     _attach_meshes(spec, uploads)
     return spec
 

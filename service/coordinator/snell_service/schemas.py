@@ -33,6 +33,7 @@ class JobCreate(BaseModel):
     # is over 5% of a task's render time (tests/bench/results/summary.md).
     tile_size: int = Field(64, ge=8, le=256)
     seed: int = Field(0, ge=0, le=2**64 - 1)
+    name: str = Field("", max_length=64, description="a label for job lists, such as the scene's file name")
 
 
 class ErrorDetail(BaseModel):
@@ -67,6 +68,7 @@ class RenderPublic(BaseModel):
 
 class JobPublic(BaseModel):
     id: str
+    name: str
     owner: str
     status: JobStatus
     error: ErrorDetail | None

@@ -164,7 +164,8 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as e:
         raise BadInput(f"scene: {e}") from None
     renders = [parse_render(s, args.spp, args.passes) for s in args.render or ["pt:pt"]]
-    job = {"scene": scene, "renders": renders, "tile_size": args.tile_size, "seed": args.seed}
+    job = {"scene": scene, "renders": renders, "tile_size": args.tile_size, "seed": args.seed,
+           "name": args.scene.stem[:64]}
     with httpx.Client(base_url=args.server.rstrip("/"), timeout=60) as client:
         job = submit(client, job, mesh_uploads(scene, args.scene.resolve().parent))
         print(f"job {job['id']}: {args.server.rstrip('/')}/api/v1/jobs/{job['id']}")

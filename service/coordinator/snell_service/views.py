@@ -9,7 +9,7 @@ from .queue.records import Job, Render
 def job_public(job: Job, renders: list[Render], now: float | None = None) -> dict:
     now = time.time() if now is None else now
     error = {"field": job.error_field, "message": job.error_message} if job.status == "failed" else None
-    return {"id": job.id, "owner": job.owner, "status": job.status, "error": error, "created_at": job.created_at,
+    return {"id": job.id, "name": job.name, "owner": job.owner, "status": job.status, "error": error, "created_at": job.created_at,
             "width": job.width, "height": job.height, "tile_size": job.tile_size, "tiles_x": job.tiles_x,
             "tiles_y": job.tiles_y, "seed": job.seed, "renders": [render_public(r, now) for r in renders]}
 

@@ -37,6 +37,7 @@ class Job:
     error_message: str = ""
     leases: int = 0
     owner: str = ""  # the principal that submitted the job (core/auth.py)
+    name: str = ""   # the submitter's label (JobCreate.name)
 
     @property
     def tiles_x(self) -> int:
@@ -64,14 +65,15 @@ class Job:
         return {"id": self.id, "status": self.status, "created_at": repr(self.created_at), "width": self.width,
                 "height": self.height, "tile_size": self.tile_size, "seed": self.seed, "scene_id": self.scene_id,
                 "renders": json.dumps(self.renders), "error_field": self.error_field,
-                "error_message": self.error_message, "leases": self.leases, "owner": self.owner}
+                "error_message": self.error_message, "leases": self.leases, "owner": self.owner,
+                "name": self.name}
 
     @classmethod
     def from_redis(cls, f: dict) -> "Job":
         return cls(text(f, "id"), text(f, "status"), number(f, "created_at"), int(number(f, "width")),
                    int(number(f, "height")), int(number(f, "tile_size")), int(number(f, "seed")),
                    text(f, "scene_id"), json.loads(text(f, "renders", "[]")), text(f, "error_field"),
-                   text(f, "error_message"), int(number(f, "leases")), text(f, "owner"))
+                   text(f, "error_message"), int(number(f, "leases")), text(f, "owner"), text(f, "name"))
 
 
 @dataclass

@@ -14,5 +14,12 @@ class JobStatus(str, enum.Enum):
     def final(self) -> bool:
         return self in FINAL
 
+    @classmethod
+    def __get_pydantic_json_schema__(cls, core_schema, handler):
+        """The schema names the final statuses too (`x-final`), so clients need not."""
+        schema = handler.resolve_ref_schema(handler(core_schema))
+        schema["x-final"] = [s.value for s in cls if s.final]
+        return schema
+
 
 FINAL = frozenset({JobStatus.DONE, JobStatus.FAILED, JobStatus.CANCELLED})
