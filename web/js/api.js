@@ -1,5 +1,8 @@
-// The one module that knows the service's URLs. Every call returns parsed JSON
-// or an ArrayBuffer, or throws an ApiError carrying the API's field path.
+// The one module that knows the service's URLs. Every call sends the token
+// (auth.js), returns parsed JSON or an ArrayBuffer, or throws an ApiError
+// carrying the API's field path. A 401 asks for a token and tries again.
+import { authHeaders, askToken } from './auth.js';
+import { EventStreamParser, readEventStream } from './sse.js';
 
 const API_ROOT = 'api/v1/';
 
@@ -11,6 +14,7 @@ export function apiUrl(path, base = globalThis.document?.baseURI ?? 'http://127.
 const enc = encodeURIComponent;
 
 export const urls = Object.freeze({
+  openapi: (base = globalThis.document?.baseURI ?? 'http://127.0.0.1/') => new URL('openapi.json', base).href,
   params: () => apiUrl('params'),
   examples: () => apiUrl('scenes/examples'),
   example: (name) => apiUrl(`scenes/examples/${enc(name)}`),
@@ -54,28 +58,47 @@ export function parseErrorBody(status, body) {
   return new ApiError(status, '', `HTTP ${status}`);
 }
 
-async function request(url, init = {}, as = 'json') {
-  let res;
+async function errorOf(res) {
+  const text = await res.text();
+  let body = text;
   try {
-    res = await fetch(url, init);
-  } catch (err) {
-    throw new ApiError(0, '', `cannot reach the service (${err.message})`);
+    body = JSON.parse(text);
+  } catch {
+    /* not JSON: keep the text */
   }
-  if (!res.ok) {
-    const text = await res.text();
-    let body = text;
+  return parseErrorBody(res.status, body || `HTTP ${res.status} ${res.statusText}`);
+}
+
+/** fetch with the token; on 401, ask for a token and try again until the user gives up. */
+export async function authorizedFetch(url, init = {}) {
+  for (;;) {
+    let res;
     try {
-      body = JSON.parse(text);
-    } catch {
-      /* not JSON: keep the text */
+      res = await fetch(url, { ...init, headers: authHeaders(init.headers) });
+    } catch (err) {
+      if (err?.name === 'AbortError') throw err;
+      throw new ApiError(0, '', `cannot reach the service (${err.message})`);
     }
-    throw parseErrorBody(res.status, body || `HTTP ${res.status} ${res.statusText}`);
+    if (res.status !== 401) return res;
+    const err = await errorOf(res);
+    try {
+      await askToken(err.message);
+    } catch {
+      throw err;
+    }
   }
+}
+
+async function request(url, init = {}, as = 'json') {
+  const res = await authorizedFetch(url, init);
+  if (!res.ok) throw await errorOf(res);
   if (as === 'buffer') return res.arrayBuffer();
+  if (as === 'blob') return res.blob();
   if (res.status === 204) return null;
   return res.json();
 }
 
+export const getOpenApi = () => request(urls.openapi());
 export const getParams = () => request(urls.params());
 export const listExamples = () => request(urls.examples());
 export const getExample = (name) => request(urls.example(name));
@@ -85,15 +108,17 @@ export const cancelJob = (id) => request(urls.job(id), { method: 'DELETE' });
 export const getHistory = (id, name) => request(urls.history(id, name));
 export const listWorkers = () => request(urls.workers());
 export const fetchRenderExr = (id, name, signal) => request(urls.renderExr(id, name), { signal }, 'buffer');
+export const fetchRenderBlob = (id, name) => request(urls.renderExr(id, name), {}, 'blob');
 export const fetchTileExr = (id, name, index, signal) => request(urls.tileExr(id, name, index), { signal }, 'buffer');
 
 /**
- * Submit a job. body: {scene, renders, tile_size, seed}. With mesh files it
- * goes as multipart: a `job` part with the JSON text, and one file part per
- * mesh, named by the file's name.
+ * Submit a job. body: {scene, renders, tile_size, seed, name}. With mesh files
+ * it goes as multipart: a `job` part with the JSON text, and one file part per
+ * mesh, each named by the path the scene gives it (upload.js matches them).
+ * files: [{name, blob}].
  */
-export function submitJob(body, meshFiles = []) {
-  if (!meshFiles.length) {
+export function submitJob(body, files = []) {
+  if (!files.length) {
     return request(urls.jobs(), {
       method: 'POST',
       headers: { 'Content-Type': 'application/json' },
@@ -102,38 +127,63 @@ export function submitJob(body, meshFiles = []) {
   }
   const form = new FormData();
   form.append('job', JSON.stringify(body));
-  for (const f of meshFiles) form.append('files', f, f.name);
+  for (const f of files) form.append('files', f.blob, f.name);
   return request(urls.jobs(), { method: 'POST', body: form });
 }
 
+const RETRY_MS = [500, 1000, 2000, 5000, 10000];
+
 /**
- * Follow a job's event stream. handlers: {tile, status, end, open, error}.
- * The browser reconnects by itself after a drop; `open` after a drop lets the
+ * Follow a job's event stream (fetch streaming, with the token). handlers:
+ * {tile, status, end, open(reconnected), error(err)}. After a drop it
+ * reconnects with Last-Event-ID, backing off; `open` after a drop lets the
  * caller fetch what it missed. Returns a function that closes the stream.
  */
 export function followEvents(id, handlers) {
-  const es = new EventSource(urls.events(id));
-  let dropped = false;
-  const parse = (e) => {
+  const controller = new AbortController();
+  let lastId = '';
+  let ended = false;
+  const dispatch = (ev) => {
+    lastId = ev.id || lastId;
+    let data = null;
     try {
-      return JSON.parse(e.data);
+      data = JSON.parse(ev.data);
     } catch {
-      return null;
+      /* keep null */
     }
+    if (ev.type === 'end') {
+      ended = true;
+      controller.abort();
+    }
+    handlers[ev.type]?.(data);
   };
-  es.addEventListener('open', () => {
-    handlers.open?.(dropped);
-    dropped = false;
-  });
-  es.addEventListener('tile', (e) => handlers.tile?.(parse(e)));
-  es.addEventListener('status', (e) => handlers.status?.(parse(e)));
-  es.addEventListener('end', (e) => {
-    es.close();
-    handlers.end?.(parse(e));
-  });
-  es.addEventListener('error', () => {
-    dropped = true;
-    handlers.error?.(es.readyState === EventSource.CLOSED);
-  });
-  return () => es.close();
+  (async () => {
+    let failures = 0;
+    let connected = false;
+    while (!ended && !controller.signal.aborted) {
+      try {
+        const headers = { Accept: 'text/event-stream' };
+        if (lastId) headers['Last-Event-ID'] = lastId;
+        const res = await authorizedFetch(urls.events(id), { headers, signal: controller.signal, cache: 'no-store' });
+        if (!res.ok) {
+          const err = await errorOf(res);
+          if (res.status >= 400 && res.status < 500) {
+            handlers.error?.(err, true);
+            return; // the job is gone or not ours: retrying cannot help
+          }
+          throw err;
+        }
+        handlers.open?.(connected);
+        connected = true;
+        failures = 0;
+        await readEventStream(res, new EventStreamParser(dispatch));
+      } catch (err) {
+        if (controller.signal.aborted) return;
+        handlers.error?.(err, false);
+      }
+      if (ended || controller.signal.aborted) return;
+      await new Promise((r) => setTimeout(r, RETRY_MS[Math.min(failures++, RETRY_MS.length - 1)]));
+    }
+  })();
+  return () => controller.abort();
 }

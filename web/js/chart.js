@@ -1,58 +1,102 @@
-// Convergence chart: every render's estimated relative error against elapsed
-// time, both axes logarithmic (uPlot). Points come from the render's history
-// and then from tile events; redraws are batched to a few per second.
-import uPlot from 'uplot';
+// Convergence chart: every render's estimated relMSE (the service's
+// rel_error) and, with an external reference loaded, the relMSE measured
+// against it, over elapsed time or samples per pixel, both axes logarithmic
+// (uPlot). The y axis spans the data, not whole decades, with 1-2-5 ticks so
+// that the curves' slope is visible. Redraws are batched to a few per second.
+import uPlot from '../node_modules/uplot/dist/uPlot.esm.js';
 
 const COLORS = ['#4cc9f0', '#f77f00', '#90be6d', '#f94144', '#b5179e', '#f9c74f'];
 const REDRAW_MS = 250;
+export const X_AXES = Object.freeze({ elapsed_s: 'elapsed (s)', samples: 'samples per pixel' });
 
-/** Keep only points a log-log chart can place, sorted by time, one per time. */
-export function cleanPoints(points) {
+/** Keep only points a log-log chart can place (x and y > 0), sorted by x, one per x. */
+export function cleanPoints(points, x = 'elapsed_s', y = 'rel_error') {
   const ok = points
-    .filter((p) => p.elapsed_s > 0 && p.rel_error > 0 && Number.isFinite(p.elapsed_s) && Number.isFinite(p.rel_error))
-    .sort((a, b) => a.elapsed_s - b.elapsed_s);
+    .filter((p) => p[x] > 0 && p[y] > 0 && Number.isFinite(p[x]) && Number.isFinite(p[y]))
+    .sort((a, b) => a[x] - b[x]);
   const out = [];
   for (const p of ok) {
-    if (out.length && out[out.length - 1].elapsed_s === p.elapsed_s) out[out.length - 1] = p;
+    if (out.length && out[out.length - 1][x] === p[x]) out[out.length - 1] = p;
     else out.push(p);
   }
   return out;
 }
 
+/** Ticks of a log axis over [min, max]: 1-2-5 per decade, or 1..9 when that gives fewer than 4, or decades. */
+export function logTicks(min, max) {
+  if (!(min > 0) || !(max > min)) return [];
+  const within = (mults) => {
+    const out = [];
+    for (let e = Math.floor(Math.log10(min)); e <= Math.ceil(Math.log10(max)); e++) {
+      for (const m of mults) {
+        const v = Number((m * Math.pow(10, e)).toPrecision(12));
+        if (v >= min * (1 - 1e-9) && v <= max * (1 + 1e-9)) out.push(v);
+      }
+    }
+    return out;
+  };
+  const decades = within([1]);
+  if (decades.length >= 8) return decades;
+  const t125 = within([1, 2, 5]);
+  if (t125.length >= 4 && t125.length <= 12) return t125;
+  if (t125.length > 12) return decades;
+  return within([1, 2, 3, 4, 5, 6, 7, 8, 9]);
+}
+
+const fmt = (v) => (v == null ? '–' : Number(v.toPrecision(3)).toString());
+
 export class ConvergenceChart {
   constructor(container) {
     this.container = container;
-    this.series = new Map(); // render -> points [{elapsed_s, rel_error, samples}]
+    this.estimates = new Map(); // render -> points [{elapsed_s, samples, rel_error}]
+    this.measured = new Map(); // render -> points [{elapsed_s, samples, measured}]
+    this.x = 'elapsed_s';
     this.plot = null;
+    this.shape = '';
     this.timer = null;
+    this.yTicks = [];
     this.resizeObserver = new ResizeObserver(() => this.resize());
     this.resizeObserver.observe(container);
   }
 
-  /** Start over with these renders (names), each with its history points. */
+  /** Start over with these renders (names). */
   reset(renders) {
-    this.series = new Map(renders.map((name) => [name, []]));
+    this.estimates = new Map(renders.map((name) => [name, []]));
+    this.measured = new Map();
+    this.build();
+  }
+
+  setXAxis(x) {
+    this.x = x;
     this.build();
   }
 
   setHistory(render, points) {
-    this.series.set(render, cleanPoints(points));
+    this.estimates.set(render, cleanPoints(points, 'elapsed_s', 'rel_error'));
     this.schedule();
   }
 
+  /** An estimate point of a tile event: {elapsed_s, samples, rel_error}. */
   add(render, point) {
-    const pts = this.series.get(render);
+    const pts = this.estimates.get(render);
     if (!pts || !(point.elapsed_s > 0 && point.rel_error > 0)) return;
     const last = pts[pts.length - 1];
-    // Tile events repeat the render's estimate until a pass completes: keep changes only.
-    if (last && point.rel_error === last.rel_error) return;
-    if (last && point.elapsed_s < last.elapsed_s) {
-      this.series.set(render, cleanPoints([...pts, point]));
-    } else if (last && point.elapsed_s === last.elapsed_s) {
-      pts[pts.length - 1] = point;
-    } else {
-      pts.push(point);
-    }
+    if (last && point.rel_error === last.rel_error) return; // keep changes only
+    if (last && point.elapsed_s <= last.elapsed_s) this.estimates.set(render, cleanPoints([...pts, point]));
+    else pts.push(point);
+    this.schedule();
+  }
+
+  /** A measured point: {elapsed_s, samples, measured} (relMSE against the reference). */
+  addMeasured(render, point) {
+    if (!(point.measured > 0)) return;
+    const pts = this.measured.get(render) ?? [];
+    this.measured.set(render, cleanPoints([...pts, point], 'elapsed_s', 'measured'));
+    this.schedule();
+  }
+
+  clearMeasured() {
+    this.measured = new Map();
     this.schedule();
   }
 
@@ -64,75 +108,106 @@ export class ConvergenceChart {
     }, REDRAW_MS);
   }
 
+  /** The plotted series: [{render, kind, label, points, y}]. */
+  seriesList() {
+    const list = [];
+    for (const [render, points] of this.estimates) {
+      list.push({ render, kind: 'estimate', label: `${render} estimate`, points, y: 'rel_error' });
+      const m = this.measured.get(render);
+      if (m?.length) list.push({ render, kind: 'measured', label: `${render} measured`, points: m, y: 'measured' });
+    }
+    return list;
+  }
+
   build() {
     this.plot?.destroy();
-    const names = [...this.series.keys()];
+    const list = this.seriesList();
+    const renders = [...this.estimates.keys()];
+    this.shape = list.map((s) => s.label).join('|') + this.x;
     const { width, height } = this.size();
+    const axis = { stroke: '#aab', grid: { stroke: '#333a' }, ticks: { stroke: '#333a' } };
     const opts = {
       width,
       height,
-      title: 'Estimated relative error vs elapsed time',
+      title: `relMSE vs ${X_AXES[this.x]}: the service's estimate, and measured against the reference when one is loaded`,
       scales: {
         x: { time: false, distr: 3, log: 10 },
-        y: { distr: 3, log: 10 },
+        y: { distr: 3, log: 10, range: (u, min, max) => padRange(min, max) },
       },
       axes: [
-        { label: 'elapsed (s)', stroke: '#aab', grid: { stroke: '#333a' }, ticks: { stroke: '#333a' } },
-        { label: 'rel. error', stroke: '#aab', grid: { stroke: '#333a' }, ticks: { stroke: '#333a' }, size: 60 },
+        { ...axis, label: X_AXES[this.x] },
+        {
+          ...axis, label: 'relMSE', size: 64,
+          splits: (u, i, min, max) => (this.yTicks = logTicks(min, max)),
+          filter: (u, splits) => splits, // uPlot's log filter would keep decades only
+          values: (u, ticks) => ticks.map(fmt),
+        },
       ],
       series: [
-        { label: 'elapsed (s)', value: (u, v) => (v == null ? '–' : v.toPrecision(3)) },
-        ...names.map((name, i) => ({
-          label: name,
-          stroke: COLORS[i % COLORS.length],
-          width: 2,
-          spanGaps: true,
-          points: { show: true, size: 4 },
-          value: (u, v) => (v == null ? '–' : v.toPrecision(3)),
-        })),
+        { label: X_AXES[this.x], value: (u, v) => fmt(v) },
+        ...list.map((s) => {
+          const color = COLORS[renders.indexOf(s.render) % COLORS.length];
+          return {
+            label: s.label, stroke: color, width: 2, spanGaps: true, dash: s.kind === 'measured' ? [6, 4] : undefined,
+            points: { show: true, size: s.kind === 'measured' ? 6 : 4 }, value: (u, v) => fmt(v),
+          };
+        }),
       ],
       legend: { show: true },
     };
-    this.plot = new uPlot(opts, this.data(), this.container);
-    this.publish();
+    this.plot = new uPlot(opts, this.data(list), this.container);
+    this.publish(list);
   }
 
-  data() {
-    const names = [...this.series.keys()];
-    const tables = names.map((n) => {
-      const pts = this.series.get(n);
-      return [pts.map((p) => p.elapsed_s), pts.map((p) => p.rel_error)];
-    });
-    if (!tables.length) return [[]];
-    return uPlot.join(tables);
+  data(list) {
+    if (!list.length) return [[]];
+    return uPlot.join(list.map((s) => {
+      const pts = cleanPoints(s.points, this.x, s.y);
+      return [pts.map((p) => p[this.x]), pts.map((p) => p[s.y])];
+    }));
   }
 
   update() {
     if (!this.plot) return;
-    this.plot.setData(this.data());
-    this.publish();
+    const list = this.seriesList();
+    if (list.map((s) => s.label).join('|') + this.x !== this.shape) {
+      this.build();
+      return;
+    }
+    this.plot.setData(this.data(list));
+    this.publish(list);
   }
 
   // Test and tooling hook: the curves' shape in data attributes.
-  publish() {
-    const summary = [...this.series].map(([name, pts]) => ({
-      render: name,
-      points: pts.length,
-      first: pts.length ? pts[0].rel_error : null,
-      last: pts.length ? pts[pts.length - 1].rel_error : null,
-      first_s: pts.length ? pts[0].elapsed_s : null,
-      last_s: pts.length ? pts[pts.length - 1].elapsed_s : null,
-    }));
+  publish(list) {
+    const summary = list.map((s) => {
+      const pts = cleanPoints(s.points, this.x, s.y);
+      return {
+        render: s.render, kind: s.kind, points: pts.length,
+        first: pts.length ? pts[0][s.y] : null, last: pts.length ? pts[pts.length - 1][s.y] : null,
+        first_x: pts.length ? pts[0][this.x] : null, last_x: pts.length ? pts[pts.length - 1][this.x] : null,
+      };
+    });
     this.container.dataset.series = JSON.stringify(summary);
+    this.container.dataset.x = this.x;
     this.container.dataset.curves = String(summary.filter((s) => s.points > 0).length);
+    requestAnimationFrame(() => (this.container.dataset.yTicks = JSON.stringify(this.yTicks)));
   }
 
   size() {
     const r = this.container.getBoundingClientRect();
-    return { width: Math.max(200, Math.floor(r.width)), height: 220 };
+    return { width: Math.max(200, Math.floor(r.width)), height: 240 };
   }
 
   resize() {
     if (this.plot) this.plot.setSize(this.size());
   }
+}
+
+/** The data's range with a little room, on a log scale. */
+function padRange(min, max) {
+  if (!(min > 0) || !(max > 0)) return [0.01, 1];
+  if (min === max) return [min / 2, max * 2];
+  const f = Math.pow(max / min, 0.06);
+  return [min / f, max * f];
 }

@@ -1,45 +1,21 @@
-// Decode worker: turns EXR bytes into planar float RGB off the main thread.
-// The page sends {init: {three, exrLoader}} with URLs it resolved through its
-// import map, then {id, buffer} messages; each answer transfers its arrays.
-import { makeDecoder, rewriteImports } from './exr.js';
+// The decode worker's message loop. decode.js starts each worker from a
+// blob: module made of three's EXRLoader source (imports rewritten to
+// same-origin URLs) followed by a call of startWorker(EXRLoader, FloatType):
+// the page's CSP lets a blob: worker run, and its imports are all 'self'.
+// Messages: {id, buffer, extras}; each answer transfers its arrays.
+import { makeDecoder } from './exr.js';
 
-let decode = null;
-let failed = null;
-
-async function init({ three, exrLoader }) {
-  const source = await (await fetch(exrLoader)).text();
-  const blob = new Blob([rewriteImports(source, exrLoader, { three })], { type: 'text/javascript' });
-  const blobUrl = URL.createObjectURL(blob);
-  try {
-    const [{ EXRLoader }, { FloatType }] = await Promise.all([import(blobUrl), import(three)]);
-    decode = makeDecoder(EXRLoader, FloatType);
-  } finally {
-    URL.revokeObjectURL(blobUrl);
-  }
+export function startWorker(EXRLoader, FloatType) {
+  const decode = makeDecoder(EXRLoader, FloatType);
+  self.onmessage = ({ data }) => {
+    try {
+      const u = decode(data.buffer, { extras: data.extras });
+      const transfer = [u.channels.R.buffer, u.channels.G.buffer, u.channels.B.buffer];
+      if (u.extra) transfer.push(...Object.values(u.extra).map((a) => a.buffer));
+      self.postMessage({ id: data.id, update: u }, transfer);
+    } catch (err) {
+      self.postMessage({ id: data.id, error: String(err?.message ?? err) });
+    }
+  };
+  self.postMessage({ ready: true });
 }
-
-let ready = null;
-self.onmessage = async ({ data }) => {
-  if (data.init) {
-    ready = init(data.init).then(
-      () => self.postMessage({ ready: true }),
-      (err) => {
-        failed = String(err?.message ?? err);
-        self.postMessage({ ready: false, error: failed });
-      },
-    );
-    return;
-  }
-  await ready;
-  if (!decode) {
-    self.postMessage({ id: data.id, error: failed ?? 'decoder not initialised' });
-    return;
-  }
-  try {
-    const u = decode(data.buffer);
-    const { R, G, B } = u.channels;
-    self.postMessage({ id: data.id, update: u }, [R.buffer, G.buffer, B.buffer]);
-  } catch (err) {
-    self.postMessage({ id: data.id, error: String(err?.message ?? err) });
-  }
-};

@@ -1,32 +1,47 @@
-// Drawing: 2D canvases. Each render's float image is tone-mapped (tonemap.js,
-// the one place that does it) into a byte image at native resolution, only
-// where tiles changed; panels then draw those byte images with one shared
-// pan/zoom, so every panel shows the same part of the image. Redraws are
-// batched: any number of tile updates cost one pass per animation frame.
+// Drawing: 2D canvases. Each image's float values (a channel of it,
+// channels.js) are tone-mapped (tonemap.js, the one place that does it) into
+// a byte image at native resolution, only where tiles changed; panels then
+// draw those byte images with one shared pan/zoom, so every panel shows the
+// same part of the image. Redraws are batched: any number of tile updates
+// cost one pass per animation frame. Tiles without data yet show a
+// checkerboard, never black.
 //
-// Layouts: 'side' (every render side by side), 'split' (A left of the split
-// line, B right of it, in one panel) and 'diff' (A, the reference, and the
-// false-colour difference of A against the reference).
+// Layouts: 'single' (A alone), 'side' (every render side by side), 'split'
+// (A left of the split line, B right of it, in one panel) and 'diff' (A, the
+// reference, and the false-colour difference of A against the reference).
 import { toneMapRect, colorScalarRect } from './tonemap.js';
 import { METRICS, differenceRect, summarize, meanRelativeError } from './metrics.js';
+import { CHANNELS, channelRect, channelPixel } from './channels.js';
+import { formatLinear } from './format.js';
 
 const DIFF_STATS_INTERVAL_MS = 250;
+const MIN_ZOOM = 1 / 64;
+const MAX_ZOOM = 256;
+/** From this zoom (screen pixels per image pixel) on, values are printed inside the pixels. */
+export const LABEL_ZOOM = 32;
+const CHECKER = [[40, 40, 46], [58, 58, 64]];
+const CHECKER_PX = 8;
 
 export class Viewer {
   /**
    * @param {HTMLElement} container where the panels go
-   * @param {object} [hooks] {onHover(x, y | null), onDiffStats(stats), onFrame(ms)}
+   * @param {object} [hooks] {onHover(px | null), onDiffStats(stats), onFrame(ms), onSplit(v), onView(view)}
    */
   constructor(container, hooks = {}) {
     this.container = container;
     this.hooks = hooks;
     this.images = null;
-    this.layers = new Map(); // render -> {canvas, ctx, pixels: ImageData}
-    this.diff = null; // {a, ref, metric, values, canvas, ctx, pixels, stats, statsAt}
+    this.layers = new Map(); // image name -> {canvas, ctx, pixels: ImageData, values: Float32Array | null}
+    this.diff = null;
     this.panels = [];
-    this.opts = { exposure: 0, tonemap: 'srgb', layout: 'side', a: null, b: null, ref: null, metric: 'relative', split: 0.5 };
+    this.opts = {
+      exposure: 0, offset: 0, gamma: 2.2, tonemap: 'srgb', range: [-10, 6], channel: 'rgb',
+      layout: 'side', a: null, b: null, ref: null, metric: 'relative', split: 0.5,
+    };
+    this.notes = new Map(); // image name -> text shown while it has no data
     this.view = null; // {zoom, cx, cy}
     this.hover = null;
+    this.labels = []; // pixel values printed in the last frame: [{panel, render, x, y, lines}]
     this.frameRequested = false;
     this.stats = { frames: 0, lastMs: 0, maxMs: 0, totalMs: 0 };
     this.resizeObserver = new ResizeObserver(() => this.resizePanels());
@@ -39,40 +54,62 @@ export class Viewer {
     this.diff = null;
     this.view = null;
     if (images) {
-      for (const name of images.names()) {
-        const canvas = document.createElement('canvas');
-        canvas.width = images.width;
-        canvas.height = images.height;
-        const ctx = canvas.getContext('2d');
-        const pixels = ctx.createImageData(images.width, images.height);
-        this.layers.set(name, { canvas, ctx, pixels });
-        images.get(name).markAllDirty();
-      }
-      const names = images.names();
+      const names = images.renderNames();
       this.opts.a = names[0] ?? null;
       this.opts.b = names[1] ?? names[0] ?? null;
       this.opts.ref = names[1] ?? names[0] ?? null;
+      this.syncLayers();
     }
     this.layout();
   }
 
-  /** Change display options: exposure, tonemap, layout, a, b, ref, metric, split. */
+  /** A layer per image: after an image was added (the reference) or removed. */
+  syncLayers() {
+    const names = new Set(this.images?.names() ?? []);
+    for (const name of this.layers.keys()) if (!names.has(name)) this.layers.delete(name);
+    for (const name of names) {
+      if (this.layers.has(name)) continue;
+      const canvas = document.createElement('canvas');
+      canvas.width = this.images.width;
+      canvas.height = this.images.height;
+      const ctx = canvas.getContext('2d');
+      this.layers.set(name, { canvas, ctx, pixels: ctx.createImageData(this.images.width, this.images.height), values: null });
+      this.images.get(name).markAllDirty();
+    }
+    for (const k of ['a', 'b', 'ref']) if (!names.has(this.opts[k])) this.opts[k] = this.images?.renderNames()[0] ?? null;
+    this.layout(false);
+  }
+
+  /** Change display options (see this.opts). A new layout fits the image to the new panels. */
   set(opts) {
     const before = { ...this.opts };
     Object.assign(this.opts, opts);
     const o = this.opts;
-    if (o.exposure !== before.exposure || o.tonemap !== before.tonemap) {
-      if (this.images) for (const name of this.images.names()) this.images.get(name).markAllDirty();
-    }
-    const shown = ['layout', 'a', 'b', 'ref', 'metric'];
-    if (shown.some((k) => o[k] !== before[k])) this.layout();
+    const look = ['exposure', 'offset', 'gamma', 'tonemap', 'channel'];
+    if (look.some((k) => o[k] !== before[k]) || String(o.range) !== String(before.range)) this.markAllDirty();
+    if (o.channel !== before.channel) for (const l of this.layers.values()) l.values = null;
+    if (o.layout !== before.layout) this.layout(true);
+    else if (['a', 'b', 'ref', 'metric'].some((k) => o[k] !== before[k])) this.layout(false);
     else this.invalidate();
   }
 
-  /** The render names shown, panel by panel, for the current layout. */
+  markAllDirty() {
+    if (this.images) for (const name of this.images.names()) this.images.get(name).markAllDirty();
+  }
+
+  /** Text shown over an image's panel while it has no data (null: none). */
+  setNote(name, text) {
+    if ((this.notes.get(name) ?? null) === (text ?? null)) return;
+    if (text) this.notes.set(name, text);
+    else this.notes.delete(name);
+    this.updateNotes();
+  }
+
+  /** The images shown, panel by panel, for the current layout. */
   panelSpec() {
     if (!this.images) return [];
     const o = this.opts;
+    if (o.layout === 'single') return [{ kind: 'image', render: o.a }];
     if (o.layout === 'split') return [{ kind: 'split', a: o.a, b: o.b }];
     if (o.layout === 'diff') {
       return [
@@ -81,10 +118,15 @@ export class Viewer {
         { kind: 'diff', render: o.a, ref: o.ref },
       ];
     }
-    return this.images.names().map((render) => ({ kind: 'image', render }));
+    return this.images.renderNames().map((render) => ({ kind: 'image', render }));
   }
 
-  layout() {
+  label(name) {
+    return this.images?.reference?.name === name ? this.images.reference.label : name;
+  }
+
+  layout(refit = false) {
+    if (refit) this.view = null;
     this.resizeObserver.disconnect();
     this.container.replaceChildren();
     this.panels = [];
@@ -97,27 +139,43 @@ export class Viewer {
       canvas.className = 'panel-canvas';
       const label = document.createElement('div');
       label.className = 'panel-label';
+      const note = document.createElement('div');
+      note.className = 'panel-note';
+      note.hidden = true;
       if (spec.kind === 'image') {
         el.dataset.render = spec.render;
-        label.textContent = spec.render;
+        el.classList.toggle('is-a', this.opts.layout === 'side' && spec.render === this.opts.a);
+        label.textContent = this.label(spec.render);
       } else if (spec.kind === 'split') {
         el.dataset.render = `${spec.a}|${spec.b}`;
-        label.textContent = `${spec.a}  ◀ split ▶  ${spec.b}`;
+        label.textContent = `${this.label(spec.a)}  ◀ split ▶  ${this.label(spec.b)}`;
       } else {
         el.dataset.render = spec.render;
         el.dataset.ref = spec.ref;
-        label.textContent = `${METRICS[this.opts.metric].label}: ${spec.render} vs ${spec.ref}`;
+        label.textContent = `${METRICS[this.opts.metric].label}: ${this.label(spec.render)} vs ${this.label(spec.ref)}`;
         label.classList.add('diff-label');
         this.diff = this.makeDiff(spec.render, spec.ref);
       }
-      el.append(canvas, label);
+      el.append(canvas, label, note);
       this.container.append(el);
-      const panel = { el, canvas, ctx: canvas.getContext('2d'), spec, label };
+      const panel = { el, canvas, ctx: canvas.getContext('2d'), spec, label, note };
       this.attachInput(panel);
       this.panels.push(panel);
       this.resizeObserver.observe(el);
     }
+    this.updateNotes();
     this.resizePanels();
+  }
+
+  updateNotes() {
+    for (const p of this.panels) {
+      const names = p.spec.kind === 'split' ? [p.spec.a, p.spec.b] : p.spec.kind === 'image' ? [p.spec.render] : [];
+      const texts = names.filter((n) => !this.images?.get(n)?.hasData && this.notes.get(n))
+        .map((n) => `${this.label(n)}: ${this.notes.get(n)}`);
+      p.note.hidden = !texts.length;
+      p.note.textContent = texts.join(' · ');
+      p.el.dataset.waiting = String(texts.length > 0);
+    }
   }
 
   makeDiff(a, ref) {
@@ -127,17 +185,8 @@ export class Viewer {
     canvas.height = height;
     const ctx = canvas.getContext('2d');
     return {
-      a,
-      ref,
-      values: new Float32Array(width * height),
-      canvas,
-      ctx,
-      pixels: ctx.createImageData(width, height),
-      full: true,
-      rects: [],
-      stats: null,
-      statsAt: 0,
-      statsStale: true,
+      a, ref, values: new Float32Array(width * height), canvas, ctx, pixels: ctx.createImageData(width, height),
+      full: true, rects: [], stats: null, statsAt: 0, statsStale: true,
     };
   }
 
@@ -156,13 +205,35 @@ export class Viewer {
     this.invalidate();
   }
 
+  setView(view) {
+    this.view = view;
+    this.hooks.onView?.(view);
+    this.invalidate();
+  }
+
   /** Zoom so the whole image fits the panels, centred. */
   fit() {
     if (!this.images || !this.panels.length) return;
     const p = this.panels[0].canvas;
     const zoom = Math.min(p.width / this.images.width, p.height / this.images.height);
-    this.view = { zoom: zoom > 0 ? zoom : 1, cx: this.images.width / 2, cy: this.images.height / 2 };
-    this.invalidate();
+    this.setView({ zoom: zoom > 0 ? zoom : 1, cx: this.images.width / 2, cy: this.images.height / 2 });
+  }
+
+  /** One image pixel per screen pixel, around the current centre. */
+  oneToOne() {
+    if (!this.view) return;
+    this.setView({ ...this.view, zoom: window.devicePixelRatio || 1 });
+  }
+
+  /** Zoom by a factor around the panels' centre. */
+  zoomBy(f) {
+    if (!this.view) return;
+    this.setView({ ...this.view, zoom: clampZoom(this.view.zoom * f) });
+  }
+
+  /** Zoom level as screen (CSS) pixels per image pixel. */
+  get zoom() {
+    return this.view ? this.view.zoom / (window.devicePixelRatio || 1) : null;
   }
 
   /** Image pixel under a panel position (CSS pixels), or null. */
@@ -170,22 +241,10 @@ export class Viewer {
     if (!this.view || !this.images) return null;
     const dpr = window.devicePixelRatio || 1;
     const { zoom, cx, cy } = this.view;
-    const ix = (offsetX * dpr - panel.canvas.width / 2) / zoom + cx;
-    const iy = (offsetY * dpr - panel.canvas.height / 2) / zoom + cy;
-    const x = Math.floor(ix);
-    const y = Math.floor(iy);
+    const x = Math.floor((offsetX * dpr - panel.canvas.width / 2) / zoom + cx);
+    const y = Math.floor((offsetY * dpr - panel.canvas.height / 2) / zoom + cy);
     if (x < 0 || y < 0 || x >= this.images.width || y >= this.images.height) return null;
     return { x, y };
-  }
-
-  /** Panel position (CSS pixels) of an image pixel's centre. */
-  screenOf(panel, x, y) {
-    const dpr = window.devicePixelRatio || 1;
-    const { zoom, cx, cy } = this.view;
-    return {
-      left: ((x + 0.5 - cx) * zoom + panel.canvas.width / 2) / dpr,
-      top: ((y + 0.5 - cy) * zoom + panel.canvas.height / 2) / dpr,
-    };
   }
 
   attachInput(panel) {
@@ -195,21 +254,16 @@ export class Viewer {
       e.preventDefault();
       if (!this.view) return;
       const dpr = window.devicePixelRatio || 1;
-      const f = Math.pow(2, -e.deltaY / 300);
       const { zoom, cx, cy } = this.view;
-      const nz = Math.min(64, Math.max(1 / 64, zoom * f));
+      const nz = clampZoom(zoom * Math.pow(2, -e.deltaY / 300));
       // Keep the image point under the cursor where it is.
       const mx = e.offsetX * dpr - c.width / 2;
       const my = e.offsetY * dpr - c.height / 2;
-      const ix = mx / zoom + cx;
-      const iy = my / zoom + cy;
-      this.view = { zoom: nz, cx: ix - mx / nz, cy: iy - my / nz };
-      this.invalidate();
+      this.setView({ zoom: nz, cx: mx / zoom + cx - mx / nz, cy: my / zoom + cy - my / nz });
     }, { passive: false });
     c.addEventListener('pointerdown', (e) => {
       const dpr = window.devicePixelRatio || 1;
-      const splitX = this.opts.split * c.width;
-      const onSplit = panel.spec.kind === 'split' && Math.abs(e.offsetX * dpr - splitX) < 8 * dpr;
+      const onSplit = panel.spec.kind === 'split' && Math.abs(e.offsetX * dpr - this.opts.split * c.width) < 8 * dpr;
       drag = { x: e.clientX, y: e.clientY, split: onSplit };
       c.setPointerCapture(e.pointerId);
     });
@@ -219,13 +273,13 @@ export class Viewer {
         if (drag.split) {
           this.opts.split = Math.min(1, Math.max(0, (e.offsetX * dpr) / c.width));
           this.hooks.onSplit?.(this.opts.split);
+          this.invalidate();
         } else {
-          this.view.cx -= ((e.clientX - drag.x) * dpr) / this.view.zoom;
-          this.view.cy -= ((e.clientY - drag.y) * dpr) / this.view.zoom;
+          const { zoom, cx, cy } = this.view;
+          this.setView({ zoom, cx: cx - ((e.clientX - drag.x) * dpr) / zoom, cy: cy - ((e.clientY - drag.y) * dpr) / zoom });
           drag.x = e.clientX;
           drag.y = e.clientY;
         }
-        this.invalidate();
       }
       this.setHover(this.pixelAt(panel, e.offsetX, e.offsetY));
     });
@@ -239,6 +293,7 @@ export class Viewer {
     if (same || (!px && !this.hover)) return;
     this.hover = px;
     this.hooks.onHover?.(px);
+    this.invalidate();
   }
 
   /** Something changed: redraw on the next animation frame (once). */
@@ -257,7 +312,8 @@ export class Viewer {
       this.updateLayers();
       this.updateDiff();
     }
-    for (const p of this.panels) this.drawPanel(p);
+    this.labels = [];
+    this.panels.forEach((p, i) => this.drawPanel(p, i));
     const ms = performance.now() - t0;
     const s = this.stats;
     s.frames++;
@@ -267,19 +323,36 @@ export class Viewer {
     this.hooks.onFrame?.(ms);
   }
 
-  // Tone-map the dirty rectangles of every render into its byte image.
+  // Tone-map the dirty rectangles of every image into its byte image, tile by
+  // tile: a tile without data yet shows the checkerboard.
   updateLayers() {
-    const opts = { exposure: this.opts.exposure, tonemap: this.opts.tonemap };
+    const o = this.opts;
+    let noteChange = false;
     for (const [name, layer] of this.layers) {
       const img = this.images.get(name);
       const rects = img.takeDirty();
       if (!rects.length) continue;
+      let src = img.rgb;
+      if (o.channel !== 'rgb') {
+        layer.values ??= new Float32Array(img.width * img.height * 3);
+        src = layer.values;
+      }
       for (const r of rects) {
-        toneMapRect(img.rgb, img.width, layer.pixels.data, r, opts);
+        for (const t of img.tilesIn(r)) {
+          const tr = clip(img.tileRect(t), r);
+          if (!img.tileHasData(t)) {
+            paintChecker(layer.pixels.data, img.width, tr);
+            continue;
+          }
+          if (src !== img.rgb) channelRect(img, o.channel, src, tr);
+          toneMapRect(src, img.width, layer.pixels.data, tr, o);
+        }
         layer.ctx.putImageData(layer.pixels, 0, 0, r.x, r.y, r.width, r.height);
       }
       if (this.diff && (name === this.diff.a || name === this.diff.ref)) this.diff.rects.push(...rects);
+      noteChange ||= img.hasData && this.notes.has(name);
     }
+    if (noteChange) this.updateNotes();
   }
 
   updateDiff() {
@@ -305,14 +378,8 @@ export class Viewer {
       const s = summarize(sampleOf(d.values));
       const exact = summarizeExactMax(d.values);
       d.stats = {
-        metric,
-        a: d.a,
-        ref: d.ref,
-        signed: METRICS[metric].signed,
-        mean: exact.mean,
-        max: exact.max,
-        range: s.p99 > 0 ? s.p99 : exact.max,
-        meanRelativeError: meanRelativeError(A.rgb, R.rgb),
+        metric, a: d.a, ref: d.ref, signed: METRICS[metric].signed, mean: exact.mean, max: exact.max,
+        range: s.p99 > 0 ? s.p99 : exact.max, meanRelativeError: meanRelativeError(A.rgb, R.rgb),
       };
       d.statsAt = now;
       d.statsStale = false;
@@ -324,7 +391,7 @@ export class Viewer {
     }
   }
 
-  drawPanel(p) {
+  drawPanel(p, index) {
     const { ctx, canvas } = p;
     ctx.setTransform(1, 0, 0, 1, 0, 0);
     ctx.fillStyle = '#1b1d21';
@@ -336,6 +403,7 @@ export class Viewer {
       ctx.imageSmoothingEnabled = zoom < 1;
     };
     const spec = p.spec;
+    let sx = null;
     if (spec.kind === 'image') {
       const layer = this.layers.get(spec.render);
       if (!layer) return;
@@ -346,10 +414,8 @@ export class Viewer {
       place();
       ctx.drawImage(this.diff.canvas, 0, 0);
     } else if (spec.kind === 'split') {
-      const a = this.layers.get(spec.a);
-      const b = this.layers.get(spec.b);
-      const sx = Math.round(this.opts.split * canvas.width);
-      for (const [layer, x0, x1] of [[a, 0, sx], [b, sx, canvas.width]]) {
+      sx = Math.round(this.opts.split * canvas.width);
+      for (const [layer, x0, x1] of [[this.layers.get(spec.a), 0, sx], [this.layers.get(spec.b), sx, canvas.width]]) {
         if (!layer || x1 <= x0) continue;
         ctx.save();
         ctx.setTransform(1, 0, 0, 1, 0, 0);
@@ -360,13 +426,15 @@ export class Viewer {
         ctx.drawImage(layer.canvas, 0, 0);
         ctx.restore();
       }
-      ctx.setTransform(1, 0, 0, 1, 0, 0);
+    }
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    if (zoom >= LABEL_ZOOM * (window.devicePixelRatio || 1)) this.drawLabels(p, index, sx);
+    if (sx !== null) {
       ctx.fillStyle = 'rgba(255, 255, 255, 0.85)';
       ctx.fillRect(sx - 1, 0, 2, canvas.height);
     }
     // Outline the hovered pixel once it is big enough to see.
     if (this.hover && zoom >= 4) {
-      ctx.setTransform(1, 0, 0, 1, 0, 0);
       ctx.strokeStyle = 'rgba(255, 80, 80, 0.9)';
       ctx.lineWidth = 1;
       const x = (this.hover.x - cx) * zoom + canvas.width / 2;
@@ -375,7 +443,37 @@ export class Viewer {
     }
   }
 
-  /** Display bytes [r, g, b] of a render's tone-mapped image at a pixel. */
+  // Each visible pixel's values, printed inside it (black on bright pixels,
+  // white on dark ones), the way tev does at high zoom.
+  drawLabels(p, index, splitX) {
+    const { ctx, canvas, spec } = p;
+    const { zoom, cx, cy } = this.view;
+    const x0 = Math.max(0, Math.floor(cx - canvas.width / 2 / zoom));
+    const x1 = Math.min(this.images.width, Math.ceil(cx + canvas.width / 2 / zoom));
+    const y0 = Math.max(0, Math.floor(cy - canvas.height / 2 / zoom));
+    const y1 = Math.min(this.images.height, Math.ceil(cy + canvas.height / 2 / zoom));
+    const size = Math.min(16, zoom / 4.5);
+    ctx.font = `${size}px ui-monospace, monospace`;
+    ctx.textAlign = 'center';
+    ctx.textBaseline = 'middle';
+    for (let y = y0; y < y1; y++) {
+      for (let x = x0; x < x1; x++) {
+        const left = (x - cx) * zoom + canvas.width / 2;
+        const top = (y - cy) * zoom + canvas.height / 2;
+        let render = spec.render;
+        if (spec.kind === 'split') render = left + zoom / 2 < splitX ? spec.a : spec.b;
+        const values = spec.kind === 'diff' ? [this.diff.values[y * this.images.width + x]] : this.channelValues(render, x, y);
+        if (!values) continue;
+        const lines = values.map(formatLinear);
+        const shown = spec.kind === 'diff' ? [128, 128, 128] : this.displayed(render, x, y);
+        ctx.fillStyle = shown[0] * 0.2126 + shown[1] * 0.7152 + shown[2] * 0.0722 > 128 ? '#000' : '#fff';
+        lines.forEach((t, k) => ctx.fillText(t, left + zoom / 2, top + zoom / 2 + (k - (lines.length - 1) / 2) * size * 1.15));
+        this.labels.push({ panel: index, render: spec.kind === 'diff' ? 'difference' : render, x, y, lines });
+      }
+    }
+  }
+
+  /** Display bytes [r, g, b] of an image's tone-mapped layer at a pixel. */
   displayed(render, x, y) {
     const layer = this.layers.get(render);
     if (!layer || !this.images) return null;
@@ -384,10 +482,42 @@ export class Viewer {
     return [d[i], d[i + 1], d[i + 2]];
   }
 
+  /** The shown channel's values of an image at a pixel (1 or 3 numbers), or null. */
+  channelValues(render, x, y) {
+    const img = this.images?.get(render);
+    return img ? channelPixel(img, this.opts.channel, x, y) : null;
+  }
+
+  channelNames() {
+    return CHANNELS[this.opts.channel].names;
+  }
+
   /** The difference map's value at a pixel (null outside the diff layout). */
   diffValue(x, y) {
     if (!this.diff || !this.images) return null;
     return this.diff.values[y * this.images.width + x];
+  }
+}
+
+function clampZoom(z) {
+  return Math.min(MAX_ZOOM, Math.max(MIN_ZOOM, z));
+}
+
+function clip(a, b) {
+  const x = Math.max(a.x, b.x);
+  const y = Math.max(a.y, b.y);
+  return { x, y, width: Math.min(a.x + a.width, b.x + b.width) - x, height: Math.min(a.y + a.height, b.y + b.height) - y };
+}
+
+function paintChecker(out, width, rect) {
+  for (let y = rect.y; y < rect.y + rect.height; y++) {
+    for (let x = rect.x, i = y * width + x; x < rect.x + rect.width; x++, i++) {
+      const c = CHECKER[((x / CHECKER_PX) ^ (y / CHECKER_PX)) & 1];
+      out[4 * i] = c[0];
+      out[4 * i + 1] = c[1];
+      out[4 * i + 2] = c[2];
+      out[4 * i + 3] = 255;
+    }
   }
 }
 

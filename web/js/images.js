@@ -1,5 +1,7 @@
-// Image data of the renders: one linear float RGB buffer per render, updated
-// by rectangles (x, y, width, height, channels), the way tev takes updates.
+// Image data of the renders: one linear float RGB buffer per render (and,
+// once an update brings them, the variance of the mean and the sample
+// count), updated by rectangles (x, y, width, height, channels), the way tev
+// takes updates.
 // Each update carries a stamp (when its fetch started); a tile keeps the
 // newest stamp applied to it, so a slow, older response never overwrites a
 // newer one. Pure: runs in Node for the unit tests.
@@ -21,6 +23,8 @@ export class RenderImage {
     this.tilesX = Math.ceil(width / tileSize);
     this.tilesY = Math.ceil(height / tileSize);
     this.rgb = new Float32Array(width * height * 3);
+    this.variance = null; // Float32Array, 3 per pixel, once an update has it
+    this.samples = null; // Float32Array, 1 per pixel, once an update has it
     this.tileStamps = new Float64Array(this.tilesX * this.tilesY).fill(-1);
     this.tileSamples = new Float64Array(this.tilesX * this.tilesY);
     this.hasData = false;
@@ -40,6 +44,11 @@ export class RenderImage {
     return { x, y, width: Math.min(this.tileSize, this.width - x), height: Math.min(this.tileSize, this.height - y) };
   }
 
+  /** Whether a tile has received any data. */
+  tileHasData(index) {
+    return this.tileStamps[index] >= 0;
+  }
+
   /** Tiles (indices) that a rectangle overlaps. */
   tilesIn(rect) {
     const out = [];
@@ -54,8 +63,9 @@ export class RenderImage {
   /**
    * Apply a rectangle of pixels. update: {x, y, width, height, channels:
    * {R, G, B}} with one Float32Array per channel, row-major, top row first;
-   * optional stamp and samples. Returns false when every tile the update
-   * covers already holds newer data (nothing changes).
+   * optional extra: {VR, VG, VB, S} (variance and samples, same layout),
+   * stamp and samples. Returns false when every tile the update covers
+   * already holds newer data (nothing changes).
    */
   applyTile(update) {
     const { x, y, width, height, channels } = update;
@@ -70,6 +80,11 @@ export class RenderImage {
     const tiles = this.tilesIn(rect).filter((t) => this.tileStamps[t] <= stamp);
     if (!tiles.length) return false;
     const { R, G, B } = channels;
+    const extra = update.extra ?? null;
+    if (extra) {
+      this.variance ??= new Float32Array(this.width * this.height * 3);
+      this.samples ??= new Float32Array(this.width * this.height);
+    }
     for (const t of tiles) {
       const tr = this.tileRect(t);
       const cx0 = Math.max(tr.x, x0);
@@ -83,6 +98,12 @@ export class RenderImage {
           this.rgb[dst] = R[src];
           this.rgb[dst + 1] = G[src];
           this.rgb[dst + 2] = B[src];
+          if (extra) {
+            this.variance[dst] = extra.VR[src];
+            this.variance[dst + 1] = extra.VG[src];
+            this.variance[dst + 2] = extra.VB[src];
+            this.samples[dst / 3] = extra.S[src];
+          }
         }
       }
       this.tileStamps[t] = stamp;
@@ -129,7 +150,7 @@ export function boundingRect(rects) {
   return { x: x0, y: y0, width: x1 - x0, height: y1 - y0 };
 }
 
-/** The images of one job, by render name. */
+/** The images of one job, by render name, and an external reference once one is loaded. */
 export class JobImages {
   constructor(job) {
     this.jobId = job.id;
@@ -138,13 +159,44 @@ export class JobImages {
     this.tileSize = job.tile_size;
     this.renders = new Map();
     for (const r of job.renders) this.renders.set(r.name, new RenderImage(r.name, job.width, job.height, job.tile_size));
+    this.reference = null; // {name, label, image}
   }
 
   get(name) {
-    return this.renders.get(name);
+    return this.renders.get(name) ?? (this.reference?.name === name ? this.reference.image : undefined);
   }
 
-  names() {
+  /** The renders' names (the job's order). */
+  renderNames() {
     return [...this.renders.keys()];
   }
+
+  /** Every image: the renders, then the reference. */
+  names() {
+    return this.reference ? [...this.renders.keys(), this.reference.name] : [...this.renders.keys()];
+  }
+
+  /**
+   * Set the external reference from a decoded EXR update; its display window
+   * must be the job's image size. Returns the reference's name.
+   */
+  setReference(update, label) {
+    const w = update.fullWidth ?? update.width;
+    const h = update.fullHeight ?? update.height;
+    if (w !== this.width || h !== this.height) {
+      throw new Error(`the reference is ${w}×${h} pixels; this job's images are ${this.width}×${this.height}`);
+    }
+    const image = new RenderImage(REFERENCE, this.width, this.height, this.tileSize);
+    image.tileStamps.fill(0); // known everywhere, outside its data window as zero
+    image.applyTile({ ...update, stamp: 0 });
+    this.reference = { name: REFERENCE, label, image };
+    return REFERENCE;
+  }
+
+  clearReference() {
+    this.reference = null;
+  }
 }
+
+/** The reference's name among the images: no render can have it (render names are [A-Za-z0-9_.-]). */
+export const REFERENCE = '@reference';

@@ -81,3 +81,22 @@ export function summarize(values) {
   const p99 = mags[Math.min(n - 1, Math.floor(0.99 * n))];
   return { mean: sum / n, max, p99 };
 }
+
+/** Same eps as the service's estimate (queue/estimate.py), so the two are comparable. */
+export const REL_MSE_EPSILON = 1e-2;
+
+/**
+ * Measured relMSE of an image against a reference on the per-pixel channel
+ * average: mean((a - r)^2 / (r^2 + eps)), the quantity the service's
+ * rel_error estimates from the variance channels.
+ */
+export function relMse(rgb, ref) {
+  const n = rgb.length / 3;
+  let sum = 0;
+  for (let i = 0; i < n; i++) {
+    const a = (finite(rgb[3 * i]) + finite(rgb[3 * i + 1]) + finite(rgb[3 * i + 2])) / 3;
+    const b = (finite(ref[3 * i]) + finite(ref[3 * i + 1]) + finite(ref[3 * i + 2])) / 3;
+    sum += ((a - b) * (a - b)) / (b * b + REL_MSE_EPSILON);
+  }
+  return n ? sum / n : 0;
+}
