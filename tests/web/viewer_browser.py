@@ -53,19 +53,35 @@ def png_to_array(png: bytes) -> np.ndarray:
         return np.asarray(px)[..., :3].copy()
 
 
-def exr_bytes(rgb: np.ndarray, x: int = 0, y: int = 0, full: tuple[int, int] | None = None) -> bytes:
-    """An EXR laid out as the service writes them (R, G, B, variance.*, samples),
+def exr_bytes(rgb: np.ndarray, x: int = 0, y: int = 0, full: tuple[int, int] | None = None,
+              variance: np.ndarray | None = None, samples: np.ndarray | None = None) -> bytes:
+    """An EXR laid out as the service writes them (R, G, B, variance.*, samples; zip),
     its data window at (x, y) of a full image of size `full`."""
     h, w, _ = rgb.shape
     spec = oiio.ImageSpec(w, h, 7, oiio.FLOAT)
     spec.channelnames = ("R", "G", "B", "variance.R", "variance.G", "variance.B", "samples")
     spec.x, spec.y = x, y
     spec.full_width, spec.full_height = full or (w, h)
+    spec.attribute("compression", "zip")
     pixels = np.zeros((h, w, 7), np.float32)
     pixels[..., :3] = rgb
-    pixels[..., 6] = 1
+    pixels[..., 3:6] = 0 if variance is None else variance
+    pixels[..., 6] = 1 if samples is None else samples
     with _temp_file(".exr") as path:
         out = oiio.ImageOutput.create(str(path))
         assert out.open(str(path), spec) and out.write_image(pixels), oiio.geterror()
+        out.close()
+        return path.read_bytes()
+
+
+def rgb_exr_bytes(rgb: np.ndarray) -> bytes:
+    """A plain RGB EXR (half floats, piz), as a reference rendered elsewhere might be."""
+    h, w, _ = rgb.shape
+    spec = oiio.ImageSpec(w, h, 3, oiio.HALF)
+    spec.channelnames = ("R", "G", "B")
+    spec.attribute("compression", "piz")
+    with _temp_file(".exr") as path:
+        out = oiio.ImageOutput.create(str(path))
+        assert out.open(str(path), spec) and out.write_image(rgb.astype(np.float32)), oiio.geterror()
         out.close()
         return path.read_bytes()

@@ -58,6 +58,7 @@ export function unzipEntries(bytes, limit = MAX_UNPACKED_BYTES) {
     failure ??= new Error(`not a readable zip (${err.message})`);
   }
   if (failure) throw failure;
+  if (!entries.length) throw new Error('no files in the zip (is it one?)');
   return entries;
 }
 

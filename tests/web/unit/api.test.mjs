@@ -41,3 +41,28 @@ test('chart points: only what a log-log chart can place, in time order', () => {
   ]);
   assert.deepEqual(pts.map((p) => [p.elapsed_s, p.rel_error]), [[1, 0.5], [2, 0.09]]);
 });
+
+test('chart ticks: 1-2-5 within the data, finer on a short range, decades on a long one', async () => {
+  const { logTicks } = await import('../../../web/js/chart.js');
+  assert.deepEqual(logTicks(0.0015, 0.012), [0.002, 0.003, 0.004, 0.005, 0.006, 0.007, 0.008, 0.009, 0.01]);
+  assert.deepEqual(logTicks(0.01, 1), [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1]);
+  assert.deepEqual(logTicks(1e-8, 1), [1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1]);
+  assert.deepEqual(logTicks(0, 1), []);
+});
+
+test('statuses come from the schema, with the final ones', async () => {
+  const { setStatuses, isFinal, statuses } = await import('../../../web/js/status.js');
+  assert.throws(() => setStatuses({ components: { schemas: {} } }), /JobStatus/);
+  setStatuses({ components: { schemas: { JobStatus: { enum: ['a', 'b', 'c'], 'x-final': ['c'] } } } });
+  assert.deepEqual(statuses(), ['a', 'b', 'c']);
+  assert.equal(isFinal('c'), true);
+  assert.equal(isFinal('a'), false);
+});
+
+test('measured relMSE is the service estimate\'s quantity: channel average, eps 1e-2', async () => {
+  const { relMse } = await import('../../../web/js/metrics.js');
+  const a = new Float32Array([1, 1, 1, 0.5, 0.5, 0.5]);
+  const r = new Float32Array([0.5, 0.5, 0.5, 0.5, 0.5, 0.5]);
+  assert.ok(Math.abs(relMse(a, r) - (0.25 / (0.25 + 0.01)) / 2) < 1e-12);
+  assert.equal(relMse(r, r), 0);
+});

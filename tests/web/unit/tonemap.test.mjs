@@ -76,3 +76,51 @@ test('scalar colouring: zero maps to the first colour, max to the last, and max 
   colorScalarRect(new Float32Array(4), 4, z, { x: 0, y: 0, width: 4, height: 1 }, { max: 0 });
   for (let i = 0; i < 4; i++) assert.deepEqual([...z.slice(4 * i, 4 * i + 3)], [...FALSE_COLOR.slice(0, 3)]);
 });
+
+test('offset is added after exposure; gamma and filmic follow their curves within one byte', async () => {
+  const { displayByte, filmicCurve, srgbEncode: enc } = await import('../../../web/js/tonemap.js');
+  const w = 256;
+  const rgb = new Float32Array(w * 3);
+  for (let i = 0; i < rgb.length; i++) rgb[i] = Math.pow(2, -12 + (20 * i) / rgb.length);
+  for (const opts of [
+    { exposure: 1, offset: 0.05 }, { exposure: -1, offset: -0.1 }, { tonemap: 'gamma', gamma: 1.6, offset: 0.02 },
+    { tonemap: 'gamma', gamma: 4 }, { tonemap: 'filmic', exposure: 2 }, { tonemap: 'filmic', exposure: -3, offset: 0.01 },
+  ]) {
+    const out = new Uint8ClampedArray(w * 4);
+    toneMapRect(rgb, w, out, { x: 0, y: 0, width: w, height: 1 }, opts);
+    for (let i = 0; i < w; i++) {
+      for (let c = 0; c < 3; c++) close(out[4 * i + c], displayByte(rgb[3 * i + c], opts), 1, `${JSON.stringify(opts)} pixel ${i}`);
+    }
+  }
+  assert.equal(displayByte(0.5, { offset: 0.25 }), Math.round(255 * enc(0.75)));
+  assert.equal(displayByte(0.25, { tonemap: 'gamma', gamma: 2 }), Math.round(255 * 0.5));
+  close(filmicCurve(1), 0.8038, 1e-3, 'ACES fit at 1');
+  assert.equal(filmicCurve(100), 1);
+});
+
+test('false colour takes its range; ticks are whole stops inside it', async () => {
+  const { log2Ticks } = await import('../../../web/js/tonemap.js');
+  assert.equal(falseColorPosition(1, [-2, 2]), 0.5);
+  assert.equal(falseColorPosition(4, [-2, 2]), 1);
+  const rgb = new Float32Array([1, 1, 1]);
+  const a = new Uint8ClampedArray(4);
+  toneMapRect(rgb, 1, a, { x: 0, y: 0, width: 1, height: 1 }, { tonemap: 'falsecolor', range: [-2, 2] });
+  assert.deepEqual([...a.slice(0, 3)], [...FALSE_COLOR.slice(3 * 128, 3 * 128 + 3)], 'the middle of the table');
+  assert.deepEqual(log2Ticks([-10, 6]).map((t) => t.stop), [-10, -8, -6, -4, -2, 0, 2, 4, 6]);
+  assert.deepEqual(log2Ticks([-2.5, 1]).map((t) => t.stop), [-2, -1, 0, 1]);
+  assert.equal(log2Ticks([-2, 2])[2].at, 0.5);
+});
+
+test('the display range: what sRGB shows between black and white, moved by exposure', async () => {
+  const { displayRange, srgbByte: byte } = await import('../../../web/js/tonemap.js');
+  const [lo, hi] = displayRange({});
+  assert.equal(byte(Math.pow(2, hi) * 1.001), 255, 'full white from the top of the range on');
+  assert.equal(byte(Math.pow(2, hi) * 0.999), 254);
+  assert.equal(byte(Math.pow(2, lo) * 1.001), 1);
+  assert.equal(byte(Math.pow(2, lo) * 0.999), 0);
+  const [lo2, hi2] = displayRange({ exposure: 3 });
+  close(lo2, lo - 3, 1e-9);
+  close(hi2, hi - 3, 1e-9);
+  assert.deepEqual(displayRange({ tonemap: 'falsecolor', range: [-4, 2], exposure: 1 }), [-5, 1]);
+  assert.equal(displayRange({ offset: 0.5 })[0], -Infinity, 'a positive offset shows every value');
+});
