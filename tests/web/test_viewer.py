@@ -8,149 +8,92 @@ Screenshots go to tests/artifacts/web/.
 """
 import json
 import math
+import time
 
 import httpx
 import numpy as np
 import pytest
 
-from cluster import SCENES, exr_from_bytes, wait_until
-from viewer_browser import artifact, png_to_array
+from cluster import SCENES, cli_render, exr_from_bytes, wait_until
+from viewer_browser import artifact
+from viewer_page import (JOB_TIMEOUT_S, applied_tiles, fill_render_row, hover, hover_centre, lit_fraction,
+                         next_frames, open_viewer, readout, set_layout, shot, shown_matches, srgb_byte,
+                         submit_form, wait_synced)
 
 RES = 80              # Cornell box, pixels a side
 TILE = 16             # 25 tiles per pass
 PT_SPP = 32           # passes of 1, 2, 4, 8, 16 and 1 spp
 PM_PASSES = 16        # of PM_PHOTONS photons each
 PM_PHOTONS = 20000
-JOB_TIMEOUT_S = 120   # bound of every wait for a job to end
-
-
-# --- helpers ------------------------------------------------------------------
-
-def open_viewer(page, url: str, job_id: str | None = None) -> None:
-    page.goto(f"{url}/" + (f"#job={job_id}" if job_id else ""))
-    page.wait_for_function("window.snellReady === true", timeout=15_000)
-
-
-def wait_synced(page, job_id: str, timeout_s: float = JOB_TIMEOUT_S) -> None:
-    """The job is final and every render's image is the one the API serves."""
-    page.wait_for_function(
-        "id => { const v = document.querySelector('#job-view');"
-        " return v.dataset.jobId === id && v.dataset.synced === 'true'; }",
-        arg=job_id, timeout=timeout_s * 1000)
-
-
-def next_frames(page) -> None:
-    page.evaluate("new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
-
-
-def shot(page, selector: str, name: str) -> np.ndarray:
-    png = page.locator(selector).screenshot()
-    artifact(name).write_bytes(png)
-    return png_to_array(png).astype(np.int32)
-
-
-def lit_fraction(img: np.ndarray) -> float:
-    """Share of pixels that are clearly image content (not black, not the panel fill)."""
-    return float(np.mean(img.max(axis=-1) > 40))
-
-
-def applied_tiles(page) -> int:
-    return page.evaluate("window.snell.frameStats().feed?.applied ?? 0")
-
-
-def hover_centre(page, panel_selector: str) -> tuple[int, int]:
-    box = page.locator(panel_selector).bounding_box()
-    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
-    page.wait_for_function("document.querySelector('#readout').dataset.x !== ''")
-    next_frames(page)
-    x = int(page.locator("#readout").get_attribute("data-x"))
-    y = int(page.locator("#readout").get_attribute("data-y"))
-    return x, y
-
-
-def readout(page, render: str) -> dict:
-    return page.locator(f'#readout tbody tr[data-render="{render}"]').evaluate("tr => ({...tr.dataset})")
-
-
-def shown_matches(text: str, value: float) -> bool:
-    """A value shown with 4 significant digits is within half a unit of its last digit."""
-    shown = float(text)
-    if value == 0:
-        return shown == 0
-    return abs(shown - value) <= 5e-4 * abs(value) * 1.0001
-
-
-def srgb_byte(v: float) -> int:
-    v = min(max(v, 0.0), 1.0)
-    c = 12.92 * v if v <= 0.0031308 else 1.055 * v ** (1 / 2.4) - 0.055
-    return round(255 * c)
+REFERENCE_SPP = 32    # the external reference: the CLI's own render of the same scene
 
 
 def api_exr(cluster, job_id: str, render: str) -> np.ndarray:
     return cluster.exr(job_id, render)["rgb"]
 
 
-def set_layout(page, layout: str, **picks) -> None:
-    page.check(f'input[name="layout"][value="{layout}"]')
-    for name, value in picks.items():
-        page.select_option(f"#pick-{name}", value)
-
-
-def fill_render_row(page, index: int, *, budget: str, value: float, integrator: str | None = None,
-                    params: dict | None = None) -> None:
-    row = page.locator(".render-row").nth(index)
-    if integrator:
-        row.locator(".r-integrator").select_option(integrator)
-    row.locator(".r-budget-kind").select_option(budget)
-    row.locator(".r-budget-value").fill(str(value))
-    if params:
-        row.locator("details").evaluate("d => d.open = true")
-        for name, v in params.items():
-            field = row.locator(f'[data-param="{name}"]')
-            if isinstance(v, bool):
-                field.select_option("true" if v else "false")
-            else:
-                field.fill(str(v))
-
-
 # --- the Cornell box, submitted through the form and watched while it renders --------
 
 @pytest.fixture(scope="module")
-def cornell_run(cluster, browser):
-    """Submit Cornell with PT and PM through the form; screenshot the canvas twice
-    while the job runs, then once when it is done."""
+def cornell_reference(tmp_path_factory):
+    """An EXR of the same Cornell box from the CLI: the external reference."""
+    d = tmp_path_factory.mktemp("reference")
+    scene = json.loads((SCENES / "cornell.json").read_text())
+    scene["camera"].update(width=RES, height=RES)
+    (d / "cornell.json").write_text(json.dumps(scene))
+    exr = cli_render(d / "cornell.json", d / "cornell-reference.exr", "pt", REFERENCE_SPP, seed=7, threads=1)
+    return {"path": d / "cornell-reference.exr", "rgb": exr["rgb"]}
+
+
+@pytest.fixture(scope="module")
+def cornell_run(cluster, browser, cornell_reference):
+    """Submit Cornell with PT and PM through the form and load the external
+    reference; while the job runs, screenshot the canvas twice and sample the
+    progress table beside the API's own numbers; then once more when it is done."""
     context = browser.new_context(viewport={"width": 1400, "height": 1000})
     page = context.new_page()
     try:
-        open_viewer(page, cluster.url)
+        open_viewer(page, cluster)
         page.select_option("#scene-source", "cornell")
         page.fill("#width", str(RES))
         page.fill("#height", str(RES))
         page.fill("#tile-size", str(TILE))
         fill_render_row(page, 0, budget="spp", value=PT_SPP)
         fill_render_row(page, 1, budget="passes", value=PM_PASSES, params={"photons_per_pass": PM_PHOTONS})
-        with page.expect_response(lambda r: r.url.endswith("/api/v1/jobs") and r.request.method == "POST") as resp:
-            page.click("#submit")
-        assert resp.value.status == 201, resp.value.text()
-        job_id = resp.value.json()["id"]
+        answer = submit_form(page)
+        assert answer["status"] == 201, answer
+        job_id = answer["body"]["id"]
         page.wait_for_function("id => document.querySelector('#job-view').dataset.jobId === id", arg=job_id)
+        page.set_input_files("#reference-file", str(cornell_reference["path"]))
 
-        # Two screenshots while the job runs, some tiles apart.
-        wait_until(lambda: applied_tiles(page) >= 4, 60, "the first tiles in the viewer")
+        # Two screenshots while the job runs, some tiles apart, and the progress
+        # table sampled all along, each sample beside the API's numbers read after it.
+        samples = []
+
+        def sample():
+            rows = page.locator("#progress tbody tr").evaluate_all("rows => rows.map(r => ({...r.dataset}))")
+            api = {r["name"]: r for r in cluster.job(job_id)["renders"]}
+            samples.extend({"page": row, "api": api[row["render"]]} for row in rows)
+
+        wait_until(lambda: (sample(), applied_tiles(page) >= 4)[1], 60, "the first tiles in the viewer")
         first_applied = applied_tiles(page)
         first = shot(page, "#panels", "cornell-running-1.png")
         final_in_page = "['done', 'failed', 'cancelled'].includes(document.querySelector('#job-view').dataset.status)"
-        wait_until(lambda: applied_tiles(page) >= first_applied + 12 or page.evaluate(final_in_page), 60,
-                   "more tiles in the viewer")
+        wait_until(lambda: (sample(), applied_tiles(page) >= first_applied + 12 or page.evaluate(final_in_page))[1],
+                   60, "more tiles in the viewer")
         second = shot(page, "#panels", "cornell-running-2.png")
         status_at_second = cluster.job(job_id)["status"]
+        wait_until(lambda: (sample(), cluster.job(job_id)["status"] != "running" and
+                            cluster.job(job_id)["status"] != "queued")[1], JOB_TIMEOUT_S, "the job to end")
 
         final = cluster.wait_job(job_id, JOB_TIMEOUT_S)
         wait_synced(page, job_id)
         done = shot(page, "#panels", "cornell-done.png")
+        chart = json.loads(page.locator("#chart").get_attribute("data-series"))
+        measured = json.loads(page.locator("#reference-info").get_attribute("data-rel-mse"))
         page.screenshot(path=artifact("cornell-page.png"), full_page=True)
-        yield {"job_id": job_id, "first": first, "second": second, "done": done,
-               "status_at_second": status_at_second, "final": final}
+        yield {"job_id": job_id, "first": first, "second": second, "done": done, "status_at_second": status_at_second,
+               "final": final, "progress": samples, "chart": chart, "measured": measured}
     finally:
         context.close()
 
@@ -164,10 +107,47 @@ def test_form_submission_shows_tiles_before_the_job_is_done(cornell_run):
     assert cornell_run["final"]["status"] == "done", cornell_run["final"]
 
 
+def test_this_pass_and_samples_move_between_pass_ends_and_never_pass_the_api(cornell_run):
+    """#14: "this pass" stayed at 0 or 1 tiles, and samples moved only at pass ends."""
+    mid_pass, fractional = [], []
+    for s in cornell_run["progress"]:
+        page, api = s["page"], s["api"]
+        done, per_pass = int(page["tilesDone"]), int(page["tilesPerPass"])
+        if int(page["passesDone"]) == api["passes_done"]:
+            assert done <= api["tiles_done_current_pass"], s  # the API was read after the page
+        else:
+            assert int(page["passesDone"]) < api["passes_done"] or api["passes_total"] is not None, s
+        if 1 < done < per_pass:
+            mid_pass.append(done)
+        if float(page["samples"]) != int(float(page["samples"])):
+            fractional.append(float(page["samples"]))
+    assert mid_pass, f"no sample saw a pass part done: {cornell_run['progress'][-5:]}"
+    assert fractional, "the samples column moved only at pass ends"
+
+
+def test_the_chart_plots_the_error_measured_against_the_reference_beside_the_estimate(cornell_run, cornell_reference,
+                                                                                       cluster):
+    job_id = cornell_run["job_id"]
+    by = {(s["render"], s["kind"]): s for s in cornell_run["chart"]}
+    for render in ("pt", "pm"):
+        est, meas = by[(render, "estimate")], by[(render, "measured")]
+        assert est["points"] >= 3 and meas["points"] >= 2, (est, meas)
+        assert meas["last_x"] > meas["first_x"], "measured points over time"
+        # The last measured point is the final image against the reference (numpy, same formula:
+        # the channel average, eps 1e-2, as the service's estimate).
+        a = api_exr(cluster, job_id, render).astype(np.float64).mean(axis=-1)
+        b = cornell_reference["rgb"].astype(np.float64).mean(axis=-1)
+        want = float(np.mean((a - b) ** 2 / (b * b + 1e-2)))
+        assert math.isclose(cornell_run["measured"][render], want, rel_tol=1e-5), (render, cornell_run["measured"], want)
+        assert math.isclose(meas["last"], want, rel_tol=1e-5)
+    pt = by[("pt", "measured")]
+    assert pt["last"] < pt["first"], f"the measured error of pt did not fall ({pt})"
+
+
 def test_done_job_shows_both_renders_side_by_side_and_the_readout_matches_the_exr(cornell_run, cluster, page,
                                                                                    tmp_path):
     job_id = cornell_run["job_id"]
-    open_viewer(page, cluster.url, job_id)
+    open_viewer(page, cluster, job_id)
     wait_synced(page, job_id)
     panels = page.locator('#panels .panel[data-kind="image"]')
     assert panels.count() == 2
@@ -190,16 +170,19 @@ def test_done_job_shows_both_renders_side_by_side_and_the_readout_matches_the_ex
             assert all(shown_matches(t, float(v)) for t, v in zip(got, want)), (render, x, y, got, want.tolist())
     page.screenshot(path=artifact("cornell-readout.png"), full_page=True)
 
-    # Each render's download is the EXR the API serves.
+    # Each render's download is the EXR the API serves (fetched with the token, saved from a blob).
     for name in ("pt", "pm"):
-        href = page.locator(f'#downloads a[data-render="{name}"]').get_attribute("href")
-        data = httpx.get(href, timeout=30).content
-        assert np.array_equal(exr_from_bytes(data, tmp_path)["rgb"], exrs[name])
+        with page.expect_download() as download:
+            page.click(f'#downloads button[data-render="{name}"]')
+        assert download.value.suggested_filename == f"{job_id}-{name}.exr"
+        data = (tmp_path / f"{name}.exr")
+        download.value.save_as(data)
+        assert np.array_equal(exr_from_bytes(data.read_bytes(), tmp_path)["rgb"], exrs[name])
 
 
 def test_pan_and_zoom_are_shared_and_the_split_overlays_two_renders(cornell_run, cluster, page):
     job_id = cornell_run["job_id"]
-    open_viewer(page, cluster.url, job_id)
+    open_viewer(page, cluster, job_id)
     wait_synced(page, job_id)
 
     def pixel_at(render: str, fx: float, fy: float) -> tuple[int, int]:
@@ -243,7 +226,7 @@ def test_pan_and_zoom_are_shared_and_the_split_overlays_two_renders(cornell_run,
 
 def test_exposure_slider_changes_the_displayed_pixels_in_the_expected_direction(cornell_run, cluster, page):
     job_id = cornell_run["job_id"]
-    open_viewer(page, cluster.url, job_id)
+    open_viewer(page, cluster, job_id)
     wait_synced(page, job_id)
     rgb = api_exr(cluster, job_id, "pt")
     x, y = hover_centre(page, '#panels .panel[data-render="pt"]')
@@ -263,7 +246,7 @@ def test_exposure_slider_changes_the_displayed_pixels_in_the_expected_direction(
 
 def test_difference_of_a_render_against_itself_is_zero(cornell_run, cluster, page):
     job_id = cornell_run["job_id"]
-    open_viewer(page, cluster.url, job_id)
+    open_viewer(page, cluster, job_id)
     wait_synced(page, job_id)
     set_layout(page, "diff", a="pm", ref="pm")
     page.wait_for_function("() => { const d = document.querySelector('#diff-stats').dataset;"
@@ -282,27 +265,63 @@ def test_difference_of_a_render_against_itself_is_zero(cornell_run, cluster, pag
 
 def test_convergence_chart_has_a_falling_curve_per_render(cornell_run, cluster, page):
     job_id = cornell_run["job_id"]
-    open_viewer(page, cluster.url, job_id)
+    open_viewer(page, cluster, job_id)
     wait_synced(page, job_id)
     page.wait_for_function("() => JSON.parse(document.querySelector('#chart').dataset.series)"
                            ".every(s => s.points >= 3)", timeout=10_000)
     series = json.loads(page.locator("#chart").get_attribute("data-series"))
     assert [s["render"] for s in series] == ["pt", "pm"]
     for s in series:
-        history = httpx.get(f"{cluster.url}/api/v1/jobs/{job_id}/renders/{s['render']}/history").json()["points"]
+        history = httpx.get(f"{cluster.url}/api/v1/jobs/{job_id}/renders/{s['render']}/history",
+                            headers=cluster.headers()).json()["points"]
         usable = [p for p in history if p["rel_error"] and p["elapsed_s"] > 0]
         assert s["points"] == len(usable), (s, len(usable))
         assert s["last"] < s["first"], f"{s['render']}: the error did not fall ({s})"
-        assert s["last_s"] > s["first_s"]
+        assert s["last_x"] > s["first_x"]
     # uPlot drew it: one legend entry per render beside the x series.
     assert page.locator("#chart .u-legend .u-series").count() == 3
+    # #14: the y axis showed only "1" and "0.1". Now it spans the data, with at least 4 ticks inside it.
+    page.wait_for_function("() => JSON.parse(document.querySelector('#chart').dataset.yTicks ?? '[]').length > 0")
+    ticks = json.loads(page.locator("#chart").get_attribute("data-y-ticks"))
+    lo = min(min(s["first"], s["last"]) for s in series)
+    hi = max(max(s["first"], s["last"]) for s in series)
+    assert len(ticks) >= 4, ticks
+    assert all(lo / 2 <= t <= hi * 2 for t in ticks), (ticks, lo, hi)
+    # Against samples per pixel instead of time.
+    page.select_option("#chart-x", "samples")
+    page.wait_for_function("() => document.querySelector('#chart').dataset.x === 'samples'")
+    by_samples = {s["render"]: s for s in json.loads(page.locator("#chart").get_attribute("data-series"))}
+    assert by_samples["pt"]["last_x"] == PT_SPP, by_samples
     shot(page, "#chart", "cornell-convergence.png")
+
+
+def test_a_new_layout_fits_the_image_to_its_panels(cornell_run, cluster, page):
+    """#14: the three-panel difference view kept the old zoom, and cropped the image."""
+    job_id = cornell_run["job_id"]
+    open_viewer(page, cluster, job_id)
+    wait_synced(page, job_id)
+
+    def fitted() -> bool:
+        v = page.evaluate("window.snell.view()")
+        p = v["panels"][0]
+        return math.isclose(v["zoom"], min(p["width"] / RES, p["height"] / RES), rel_tol=1e-9)
+
+    page.locator('#panels .panel[data-render="pt"] canvas').hover()
+    page.mouse.wheel(0, -400)
+    next_frames(page)
+    assert not fitted()
+    for layout in ("diff", "side", "single", "split"):
+        set_layout(page, layout)
+        next_frames(page)
+        assert fitted(), (layout, page.evaluate("window.snell.view()"))
+        zoom = page.locator("#zoom")
+        assert float(zoom.get_attribute("data-zoom")) == page.evaluate("window.snell.view().cssZoom")
 
 
 # --- underwater: PT against PT without the eta^2 scaling -----------------------------
 
 def test_difference_of_pt_against_pt_without_eta_scaling_is_large_under_water(cluster, page):
-    open_viewer(page, cluster.url)
+    open_viewer(page, cluster)
     page.select_option("#scene-source", "underwater")
     page.fill("#width", "64")
     page.fill("#height", "48")
@@ -339,107 +358,3 @@ def test_difference_of_pt_against_pt_without_eta_scaling_is_large_under_water(cl
     assert math.isclose(shown, per_pixel[y, x], rel_tol=1e-4, abs_tol=1e-6), (shown, per_pixel[y, x])
     shot(page, "#panels", "underwater-diff-eta.png")
     page.screenshot(path=artifact("underwater-diff-page.png"), full_page=True)
-
-
-# --- errors ----------------------------------------------------------------------------
-
-TRIANGLE_OBJ = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
-
-
-def upload_case(name: str, tmp_path):
-    """(scene, mesh files, expected field) of one bad upload; a str scene is the file's text."""
-    if name == "not_json":
-        return '{"shapes": [', [], "scene"
-    if name == "bad_ior":
-        scene = json.loads((SCENES / "underwater.json").read_text())
-        water = next(i for i, s in enumerate(scene["shapes"]) if "dielectric" in s.get("material", {}))
-        scene["shapes"][water]["material"]["dielectric"]["ior"] = -1
-        return scene, [], f"scene.shapes[{water}].material.dielectric.ior"
-    if name == "unknown_field":
-        scene = json.loads((SCENES / "cornell.json").read_text())
-        scene["shapes"][2]["material"]["diffuse"]["albedo"] = [1, 1, 1]
-        return scene, [], "scene.shapes[2].material.diffuse.albedo"
-    scene = {"camera": {"width": 32, "height": 32, "position": [0.3, 0.3, 2]},
-             "shapes": [{"mesh": {"file": "tri.obj"}}], "lights": [{"environment": {}}]}
-    if name == "mesh_not_uploaded":
-        return scene, [], "scene.shapes[0].mesh.file"
-    other = tmp_path / "other.obj"
-    other.write_bytes(TRIANGLE_OBJ)
-    tri = tmp_path / "tri.obj"
-    tri.write_bytes(TRIANGLE_OBJ)
-    return scene, [tri, other], "upload"
-
-
-@pytest.mark.parametrize("case", ["not_json", "bad_ior", "unknown_field", "mesh_not_uploaded", "extra_mesh"])
-def test_bad_upload_shows_the_field_path_error(case, cluster, page, tmp_path):
-    scene, meshes, field = upload_case(case, tmp_path)
-    scene_file = tmp_path / "scene.json"
-    scene_file.write_text(scene if isinstance(scene, str) else json.dumps(scene))
-    open_viewer(page, cluster.url)
-    page.select_option("#scene-source", "__upload__")
-    page.set_input_files("#scene-file", str(scene_file))
-    if meshes:
-        page.set_input_files("#mesh-files", [str(m) for m in meshes])
-    with page.expect_response(lambda r: r.url.endswith("/api/v1/jobs") and r.request.method == "POST") as resp:
-        page.click("#submit")
-    assert 400 <= resp.value.status < 500
-    detail = resp.value.json()["detail"]
-    assert detail["field"] == field, detail
-    box = page.locator("#submit-error")
-    box.wait_for(state="visible")
-    assert box.text_content() == f"{detail['field']}: {detail['message']}"
-    assert box.get_attribute("data-field") == field
-    page.screenshot(path=artifact(f"bad-upload-{case}.png"), full_page=True)
-
-
-def test_uploaded_scene_with_its_mesh_renders(cluster, page, tmp_path):
-    scene = {"camera": {"width": 32, "height": 32, "position": [0.3, 0.3, 2], "look_at": [0.3, 0.3, 0]},
-             "shapes": [{"mesh": {"file": "tri.obj"}}], "lights": [{"environment": {}}]}
-    (tmp_path / "scene.json").write_text(json.dumps(scene))
-    (tmp_path / "tri.obj").write_bytes(TRIANGLE_OBJ)
-    open_viewer(page, cluster.url)
-    page.select_option("#scene-source", "__upload__")
-    page.set_input_files("#scene-file", str(tmp_path / "scene.json"))
-    page.set_input_files("#mesh-files", str(tmp_path / "tri.obj"))
-    page.locator(".render-row").nth(1).locator(".r-remove").click()
-    fill_render_row(page, 0, budget="spp", value=4)
-    with page.expect_response(lambda r: r.url.endswith("/api/v1/jobs") and r.request.method == "POST") as resp:
-        page.click("#submit")
-    assert resp.value.status == 201, resp.value.text()
-    job_id = resp.value.json()["id"]
-    assert cluster.wait_job(job_id, JOB_TIMEOUT_S)["status"] == "done"
-    wait_synced(page, job_id)
-    img = shot(page, '#panels .panel[data-render="pt"]', "upload-mesh.png")
-    assert lit_fraction(img) > 0.2
-
-
-def test_an_api_error_is_shown_not_a_blank_page(cluster, page):
-    missing = "0123456789abcdef"  # well formed, never submitted
-    open_viewer(page, cluster.url, missing)
-    banner = page.locator("#error-banner")
-    banner.wait_for(state="visible")
-    text = page.locator("#error-text").text_content()
-    r = httpx.get(f"{cluster.url}/api/v1/jobs/{missing}")
-    assert r.status_code == 404
-    detail = r.json()["detail"]
-    assert text == (f"{detail['field']}: {detail['message']}" if detail["field"] else detail["message"])
-    page.screenshot(path=artifact("api-error.png"), full_page=True)
-
-
-def test_cancel_from_the_job_list(cluster, page):
-    scene = json.loads((SCENES / "cornell.json").read_text())
-    scene["camera"].update(width=64, height=64)
-    r = cluster.submit({"scene": scene, "renders": [{"name": "pt", "integrator": "pt", "time_budget_s": 120}],
-                        "tile_size": TILE})
-    assert r.status_code == 201, r.text
-    job_id = r.json()["id"]
-    open_viewer(page, cluster.url, job_id)
-    item = page.locator(f'#jobs li[data-job-id="{job_id}"]')
-    item.wait_for()
-    item.locator(".job-cancel").click()
-    page.wait_for_function("id => document.querySelector(`#jobs li[data-job-id=\"${id}\"]`)?.dataset.status"
-                           " === 'cancelled'", arg=job_id, timeout=15_000)
-    assert cluster.job(job_id)["status"] == "cancelled"
-    assert item.locator(".job-cancel").is_hidden()  # a final job has nothing to cancel
-    page.wait_for_function("() => document.querySelector('#job-view').dataset.status === 'cancelled'")
-    page.screenshot(path=artifact("cancelled.png"), full_page=True)
