@@ -14,7 +14,7 @@ import threading
 import numpy as np
 import pytest
 
-from viewer_browser import ROOT, artifact, chromium, exr_bytes
+from viewer_browser import ROOT, artifact, exr_bytes
 
 
 @pytest.fixture(scope="module")
@@ -31,16 +31,18 @@ def static_web():
         server.server_close()
 
 
-def test_two_renders_updating_decode_in_workers_and_apply_every_tile(static_web):
+def test_two_renders_updating_decode_in_workers_and_apply_every_tile(static_web, browser):
     rng = np.random.default_rng(1)
     tile = exr_bytes(rng.random((32, 32, 3), dtype=np.float32), full=(512, 512))
-    with chromium() as browser:
-        page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    try:
         page.route("**/bench-tile.exr", lambda route: route.fulfill(body=tile, content_type="image/x-exr"))
         page.goto(f"{static_web}/bench.html?size=512&tile=32&rate=400&seconds=2&exr=bench-tile.exr")
-        page.wait_for_function("document.querySelector('#result').dataset.result !== ''", timeout=60_000)
+        page.wait_for_function("() => document.querySelector('#result').dataset.result !== ''", timeout=60_000)
         result = json.loads(page.locator("#result").get_attribute("data-result"))
         page.screenshot(path=artifact("perf-512.png"))
+    finally:
+        page.close()
     artifact("perf.json").write_text(json.dumps(result, indent=1))
     assert "error" not in result, result
     assert result["decoder"] == "workers", "EXR decoding should run off the main thread"

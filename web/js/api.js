@@ -69,12 +69,17 @@ async function errorOf(res) {
   return parseErrorBody(res.status, body || `HTTP ${res.status} ${res.statusText}`);
 }
 
+// Writes carry this header too: no cross-site page can add it without a
+// preflight, which is the service's CSRF check when it runs without tokens.
+const WRITE_HEADERS = { 'X-Snell-Request': '1' };
+
 /** fetch with the token; on 401, ask for a token and try again until the user gives up. */
 export async function authorizedFetch(url, init = {}) {
+  const write = init.method && init.method !== 'GET' && init.method !== 'HEAD';
   for (;;) {
     let res;
     try {
-      res = await fetch(url, { ...init, headers: authHeaders(init.headers) });
+      res = await fetch(url, { ...init, headers: authHeaders(write ? { ...WRITE_HEADERS, ...init.headers } : init.headers) });
     } catch (err) {
       if (err?.name === 'AbortError') throw err;
       throw new ApiError(0, '', `cannot reach the service (${err.message})`);
