@@ -114,3 +114,38 @@ def test_the_viewer_runs_under_the_csp_of_contract_3d(idle_cluster, page):
     assert doc.value.headers["content-security-policy"].startswith("default-src 'self'")
     page.wait_for_function("() => window.snell.frameStats().decoder !== 'starting'")
     assert page.evaluate("window.snell.frameStats().decoder") == "workers"
+
+
+def test_a_rejected_token_is_asked_for_again(idle_cluster, page):
+    """A 401 from the API opens the token dialog with the service's reason; the
+    request it stopped is made again with the new token."""
+    job = submit(idle_cluster, "asked")
+    page.goto(f"{idle_cluster.url}/#token=not-a-token&job={job['id']}")
+    dialog = page.locator("#token-dialog")
+    dialog.wait_for(state="visible")
+    assert page.locator("#token-reason").text_content() != ""
+    page.fill("#token-input", idle_cluster.tokens["alice"])
+    page.click("#token-ok")
+    page.wait_for_function("() => window.snellReady === true")
+    page.wait_for_function("id => document.querySelector('#job-title').title === id", arg=job["id"])
+    assert page.evaluate("sessionStorage.getItem('snell.token')") == idle_cluster.tokens["alice"]
+    assert page.locator("#error-banner").is_hidden()
+
+
+def test_owners_show_for_an_admin_and_another_users_job_is_not_found(idle_cluster, page):
+    job = submit(idle_cluster, "alice's", who="alice")
+    open_viewer(page, idle_cluster, job["id"], who="admin")
+    entry = page.locator(f'#jobs li[data-job-id="{job["id"]}"]')
+    entry.wait_for()
+    assert entry.locator(".job-owner").text_content() == "alice"
+    assert page.locator("#workers-card").is_visible(), "an admin sees the workers"
+
+    other = page.context.new_page()
+    open_viewer(other, idle_cluster, job["id"], who="bob")
+    other.locator("#error-banner").wait_for(state="visible")
+    assert other.locator(f'#jobs li[data-job-id="{job["id"]}"]').count() == 0
+    assert other.locator("#workers-card").is_hidden(), "a user does not"
+    own = page.context.new_page()
+    open_viewer(own, idle_cluster, job["id"], who="alice")
+    own.locator(f'#jobs li[data-job-id="{job["id"]}"]').wait_for()
+    assert own.locator(f'#jobs li[data-job-id="{job["id"]}"] .job-owner').is_hidden(), "a user's own jobs need no owner"
