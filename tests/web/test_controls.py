@@ -44,7 +44,7 @@ def histogram(page, image: str, channel: str) -> dict:
     page.wait_for_function("([sel, ch]) => { const e = document.querySelector(sel);"
                            " return e && e.dataset.channel === ch && e.dataset.lo !== ''; }", arg=[sel, channel])
     d = page.locator(sel).evaluate("e => ({...e.dataset})")
-    return {"lo": int(d["lo"]), "hi": int(d["hi"]), "counts": json.loads(d["counts"]), "below": int(d["below"]),
+    return {"stride": int(d["stride"]), "lo": int(d["lo"]), "hi": int(d["hi"]), "counts": json.loads(d["counts"]), "below": int(d["below"]),
             "nonpositive": int(d["nonpositive"]), "display": (float(d["displayLo"]), float(d["displayHi"]))}
 
 
@@ -54,6 +54,7 @@ def test_histogram_bin_counts_match_numpy_on_the_same_exr(job_page, exrs):
         page.select_option("#channel", channel)
         for name in ("pt", "pm"):
             h = histogram(page, name, channel)
+            assert h["stride"] == 1, "a small image is counted pixel by pixel"
             v = values(exrs[name])
             positive = lum(v)[lum(v) > 0]
             assert h["hi"] == math.ceil(math.log2(positive.max())), (name, channel, h["hi"])

@@ -6,29 +6,18 @@ draw.js) with two renders receiving 400 tile updates per second, each a real
 by the benchmark (tests/bench, part `viewer`, against an idle baseline from the
 same run); this test checks only what must hold on any machine.
 """
-import functools
-import http.server
 import json
-import threading
 
 import numpy as np
 import pytest
 
-from viewer_browser import ROOT, artifact, exr_bytes
+from viewer_browser import artifact, exr_bytes, static_server
 
 
 @pytest.fixture(scope="module")
 def static_web():
-    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(ROOT / "web"))
-    handler.log_message = lambda *a, **k: None
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
-    thread = threading.Thread(target=server.serve_forever, daemon=True)
-    thread.start()
-    try:
-        yield f"http://127.0.0.1:{server.server_address[1]}"
-    finally:
-        server.shutdown()
-        server.server_close()
+    with static_server() as url:
+        yield url
 
 
 def test_two_renders_updating_decode_in_workers_and_apply_every_tile(static_web, browser):
@@ -49,3 +38,4 @@ def test_two_renders_updating_decode_in_workers_and_apply_every_tile(static_web,
     # Every announced tile is either applied or merged into a newer announcement of it; none fail.
     assert result["errors"] == 0 and result["applied"] >= 200, result
     assert result["live"]["frames"] > 0 and result["exposure_drag"]["frames"] > 0, result
+    assert result["histograms"] > 0, "the histograms were recomputed as tiles arrived, as the job view does"

@@ -31,16 +31,20 @@ def tile_exr(tmp_path_factory):
     return path
 
 
-@pytest.mark.parametrize("name", sorted(p.name for p in UNIT.glob("*.test.mjs")))
-def test_viewer_module(name, tile_exr):
+def test_viewer_modules(tile_exr):
+    """Every tests/web/unit/*.test.mjs in one Node process (each file runs in its own
+    child, so one file's state never leaks into another's)."""
     node = shutil.which("node")
     if node is None:
         pytest.fail("node is not installed (deploy/setup.sh installs nodejs)")
     if not (ROOT / "web" / "node_modules" / "three").is_dir():
         pytest.fail("web/node_modules is missing: run deploy/setup.sh (npm ci in web/)")
-    run = subprocess.run([node, "--test", "--test-reporter=tap", str(UNIT / name)], cwd=ROOT,
+    files = sorted(str(p) for p in UNIT.glob("*.test.mjs"))
+    assert len(files) >= 10, files
+    run = subprocess.run([node, "--test", "--test-reporter=tap", *files], cwd=ROOT,
                          env={**os.environ, "SNELL_TEST_EXR": str(tile_exr)},
-                         capture_output=True, text=True, timeout=120)
+                         capture_output=True, text=True, timeout=300)
+    failed = [line for line in run.stdout.splitlines() if line.lstrip().startswith("not ok")]
     print(run.stdout[-4000:])
-    assert run.returncode == 0, run.stdout[-8000:] + run.stderr[-4000:]
+    assert run.returncode == 0 and not failed, "\n".join(failed) + run.stdout[-8000:] + run.stderr[-4000:]
     assert "# fail 0" in run.stdout and "# skipped 0" in run.stdout

@@ -1,7 +1,10 @@
 """Debian's Chromium under Playwright (never `playwright install`), and the
 small helpers the viewer tests share: artifacts, screenshots as arrays, EXRs."""
+import functools
+import http.server
 import os
 import tempfile
+import threading
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -15,6 +18,35 @@ CHROMIUM_ARGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
 ]
+
+
+# Contract 3d: the header the coordinator serves web/ with.
+CSP = ("default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' blob: data:; "
+       "connect-src 'self'; worker-src 'self' blob:; object-src 'none'; base-uri 'none'; "
+       "form-action 'self'; frame-ancestors 'none'")
+
+
+class _StaticHandler(http.server.SimpleHTTPRequestHandler):
+    """Static files with the coordinator's CSP, quietly."""
+
+    def end_headers(self):
+        self.send_header("Content-Security-Policy", CSP)
+        super().end_headers()
+
+    def log_message(self, *args, **kwargs):
+        pass
+
+
+@contextmanager
+def static_server(root: Path = ROOT / "web"):
+    """web/ over HTTP on a free loopback port, under the viewer's CSP; yields its URL."""
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(_StaticHandler, directory=str(root)))
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        yield f"http://127.0.0.1:{server.server_address[1]}"
+    finally:
+        server.shutdown()
+        server.server_close()
 
 
 @contextmanager

@@ -2,12 +2,7 @@
 it, read its hooks (stable data attributes, window.snell), take screenshots."""
 import numpy as np
 
-from viewer_browser import artifact, png_to_array
-
-# Contract 3d: the header the coordinator serves web/ with.
-CSP = ("default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' blob: data:; "
-       "connect-src 'self'; worker-src 'self' blob:; object-src 'none'; base-uri 'none'; "
-       "form-action 'self'; frame-ancestors 'none'")
+from viewer_browser import CSP, artifact, png_to_array  # noqa: F401  (CSP: re-exported for the tests)
 JOB_TIMEOUT_S = 120   # bound of every wait for a job to end
 
 

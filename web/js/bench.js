@@ -2,9 +2,11 @@
 // updates at `rate` tiles per second for `seconds`, and take them through the
 // same tile feed, decode workers, image store and drawing as a live job (only
 // the HTTP fetch is replaced: every tile is the same EXR, placed where the
-// announcement says). Then the exposure slider is dragged: a full re-tone-map
+// announcement says), and both histograms are recomputed every 500 ms, as
+// the job view does. Then the exposure slider is dragged: a full re-tone-map
 // every frame. Reports frame times as JSON in #result.
 import { JobImages } from './images.js';
+import { logLuminanceHistogram } from './histogram.js';
 import { Viewer } from './draw.js';
 import { DecoderPool } from './decode.js';
 import { TileFeed } from './tiles.js';
@@ -83,6 +85,15 @@ async function run() {
     },
     onApplied: () => viewer.invalidate(),
   });
+  // The job view recomputes the histograms at most every 500 ms (ui/controls.js).
+  let histograms = 0;
+  let histogramMs = 0;
+  const histogramTimer = setInterval(() => {
+    const t0 = performance.now();
+    for (const name of images.names()) logLuminanceHistogram(images.get(name).rgb, size * size);
+    histogramMs += performance.now() - t0;
+    histograms++;
+  }, 500);
   let sent = 0;
   const updates = async () => {
     const t0 = performance.now();
@@ -107,8 +118,10 @@ async function run() {
       await new Promise((r) => requestAnimationFrame(r));
     }
   });
+  clearInterval(histogramTimer);
   const result = {
     size, tile, rate, seconds, decoder: pool.mode, exr: Boolean(exr),
+    histograms, histogram_ms_mean: histograms ? histogramMs / histograms : null,
     announced: sent, ...feed.stats,
     decode_ms_mean: decodes ? decodeMs / decodes : null,
     live: { ...live, draw_ms: { frames: liveDraw.frames, mean: liveDraw.totalMs / Math.max(1, liveDraw.frames), max: liveDraw.maxMs } },

@@ -2,37 +2,22 @@
 
 web/bench.html drives the viewer's real modules (tile feed, decode workers,
 images.js, draw.js): two 1024x1024 renders get 400 tile updates a second, each
-a real 32x32 EXR decoded in a worker, then the exposure slider is dragged (a
-full re-tone-map of both images every frame). Baseline, same run, same page:
+a real 32x32 EXR decoded in a worker, and both histograms recomputed every
+500 ms as the job view does; then the exposure slider is dragged (a full
+re-tone-map of both images every frame). The page runs under the viewer's CSP. Baseline, same run, same page:
 rate 0, the browser drawing the same two images with nothing arriving. Every
 figure is stated against it.
 """
-import functools
-import http.server
 import json
 import sys
-import threading
-from contextlib import contextmanager
 
 import numpy as np
 
 from .common import REPO, Env
 
 sys.path.insert(0, str(REPO / "tests" / "web"))
-from viewer_browser import chromium, exr_bytes  # noqa: E402  (the browser tests' launcher, not a copy)
-
-
-@contextmanager
-def static_server(root):
-    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(root))
-    handler.log_message = lambda *a, **k: None
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    try:
-        yield f"http://127.0.0.1:{server.server_address[1]}"
-    finally:
-        server.shutdown()
-        server.server_close()
+# The browser tests' launcher and CSP static server, not copies.
+from viewer_browser import chromium, exr_bytes, static_server  # noqa: E402
 
 
 def run_page(url: str, size: int, rate: int, seconds: float) -> dict:
@@ -41,13 +26,13 @@ def run_page(url: str, size: int, rate: int, seconds: float) -> dict:
         page = browser.new_page(viewport={"width": 1400, "height": 900})
         page.route("**/bench-tile.exr", lambda route: route.fulfill(body=tile, content_type="image/x-exr"))
         page.goto(f"{url}/bench.html?size={size}&tile=32&rate={rate}&seconds={seconds}&exr=bench-tile.exr")
-        page.wait_for_function("document.querySelector('#result').dataset.result !== ''", timeout=120_000)
+        page.wait_for_function("() => document.querySelector('#result').dataset.result !== ''", timeout=120_000)
         return json.loads(page.locator("#result").get_attribute("data-result"))
 
 
 def responsiveness(env: Env) -> dict:
     size, seconds = (256, 1) if env.smoke else (1024, 5)
-    with static_server(REPO / "web") as url:
+    with static_server(REPO / "web") as url:  # served under the viewer's CSP
         idle = run_page(url, size, 0, seconds)
         loaded = run_page(url, size, 400, seconds)
     base = idle["live"]["frame_interval_ms"]

@@ -24,3 +24,12 @@ test('an image of one value, or of none, still has a range', () => {
   assert.deepEqual([logLuminanceHistogram(grey([1, 1]), 2).lo, logLuminanceHistogram(grey([1, 1]), 2).hi], [0, 1]);
   assert.equal(logLuminanceHistogram(grey([0, 0]), 2).nonpositive, 2);
 });
+
+test('a large image is read at a stride, never more than MAX_PIXELS pixels', async () => {
+  const { MAX_PIXELS } = await import('../../../web/js/histogram.js');
+  const n = 3 * MAX_PIXELS + 5;
+  const h = logLuminanceHistogram(new Float32Array(3 * n).fill(1), n);
+  assert.equal(h.stride, 4);
+  assert.equal(h.total, Math.ceil(n / 4));
+  assert.equal(h.counts.reduce((a, b) => a + b, 0), h.total);
+});

@@ -114,6 +114,7 @@ function onView() {
 
 let histogramTimer = null;
 let histogramAt = 0;
+const cache = new WeakMap(); // RenderImage -> {key, h}
 
 /** Recompute the histograms soon (now when asked: a control changed). */
 export function scheduleHistograms(now = false) {
@@ -156,13 +157,19 @@ function renderHistograms() {
       pending = true; // the channel's values come with the next frame
       if (item) return item;
     }
-    const h = v ? logLuminanceHistogram(v, img.width * img.height) : null;
+    // The counts depend on the data and the channel only, not on exposure: keep them while neither changed.
+    const key = o.channel === 'rgb' ? `${img.version}` : null;
+    let h = key !== null && cache.get(img)?.key === key ? cache.get(img).h : null;
+    if (!h && v) {
+      h = logLuminanceHistogram(v, img.width * img.height);
+      cache.set(img, { key, h });
+    }
     if (!item) {
       item = el('figure', { class: 'histogram', dataset: { image: name } },
         el('canvas', { width: 256, height: 64 }), el('figcaption', {}));
     }
     Object.assign(item.dataset, {
-      channel: o.channel, lo: h ? String(h.lo) : '', hi: h ? String(h.hi) : '', counts: h ? JSON.stringify([...h.counts]) : '[]',
+      channel: o.channel, stride: h ? String(h.stride) : '', lo: h ? String(h.lo) : '', hi: h ? String(h.hi) : '', counts: h ? JSON.stringify([...h.counts]) : '[]',
       below: h ? String(h.below) : '', nonpositive: h ? String(h.nonpositive) : '', displayLo: String(dlo), displayHi: String(dhi),
     });
     const label = images.reference?.name === name ? `reference (${images.reference.label})` : name;
