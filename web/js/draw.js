@@ -338,14 +338,16 @@ export class Viewer {
         src = layer.values;
       }
       for (const r of rects) {
-        for (const t of img.tilesIn(r)) {
-          const tr = clip(img.tileRect(t), r);
-          if (!img.tileHasData(t)) {
-            paintChecker(layer.pixels.data, img.width, tr);
+        const tiles = img.tilesIn(r);
+        // Tile by tile only where some tile has no data yet; else the whole rectangle at once.
+        const parts = tiles.every((t) => img.tileHasData(t)) ? [r] : tiles.map((t) => clip(img.tileRect(t), r));
+        for (const [k, part] of parts.entries()) {
+          if (parts.length > 1 && !img.tileHasData(tiles[k])) {
+            paintChecker(layer.pixels.data, img.width, part);
             continue;
           }
-          if (src !== img.rgb) channelRect(img, o.channel, src, tr);
-          toneMapRect(src, img.width, layer.pixels.data, tr, o);
+          if (src !== img.rgb) channelRect(img, o.channel, src, part);
+          toneMapRect(src, img.width, layer.pixels.data, part, o);
         }
         layer.ctx.putImageData(layer.pixels, 0, 0, r.x, r.y, r.width, r.height);
       }

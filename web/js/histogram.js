@@ -8,7 +8,7 @@ import { luminance } from './tonemap.js';
 
 export const HISTOGRAM_BINS = 64;
 export const MAX_STOPS = 24;
-export const MAX_PIXELS = 1 << 18;
+export const MAX_PIXELS = 1 << 16;
 
 /**
  * {lo, hi, bins, counts, below, nonpositive, total, stride}: counts[k] holds
