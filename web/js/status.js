@@ -17,5 +17,3 @@ export function setStatuses(openapi) {
 
 export const statuses = () => values;
 export const isFinal = (status) => final.has(status);
-/** The first status of the enum is the one a job starts in. */
-export const isInitial = (status) => status === values[0];
