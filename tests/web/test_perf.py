@@ -35,7 +35,10 @@ def test_two_renders_updating_decode_in_workers_and_apply_every_tile(static_web,
     artifact("perf.json").write_text(json.dumps(result, indent=1))
     assert "error" not in result, result
     assert result["decoder"] == "workers", "EXR decoding should run off the main thread"
-    # Every announced tile is either applied or merged into a newer announcement of it; none fail.
-    assert result["errors"] == 0 and result["applied"] >= 200, result
+    # Every announced tile is either applied or merged into a newer announcement of it; none fail,
+    # and every tile announced holds data when the feed is idle (however fast the machine is).
+    assert result["errors"] == 0 and result["applied"] > 0, result
+    # (a full-image fetch, taken when many tiles are pending, fills the others too).
+    assert all(have >= announced for have, announced in zip(result["tiles_with_data"], result["announced_tiles"])), result
     assert result["live"]["frames"] > 0 and result["exposure_drag"]["frames"] > 0, result
     assert result["histograms"] > 0, "the histograms were recomputed as tiles arrived, as the job view does"

@@ -63,15 +63,17 @@ def cornell_run(cluster, browser, cornell_reference):
         answer = submit_form(page)
         assert answer["status"] == 201, answer
         job_id = answer["body"]["id"]
-        page.wait_for_function("id => document.querySelector('#job-view').dataset.jobId === id", arg=job_id)
+        page.wait_for_function("id => document.querySelector('#job-title').title === id", arg=job_id)
         page.set_input_files("#reference-file", str(cornell_reference["path"]))
+        page.wait_for_function("() => document.querySelector('#reference-info').dataset.name !== ''")
 
         # Two screenshots while the job runs, some tiles apart, and the progress
         # table sampled all along, each sample beside the API's numbers read after it.
         samples = []
 
         def sample():
-            rows = page.locator("#progress tbody tr").evaluate_all("rows => rows.map(r => ({...r.dataset}))")
+            rows = page.locator("#progress").evaluate(
+                "(t, id) => t.dataset.jobId === id ? [...t.tBodies[0].rows].map(r => ({...r.dataset})) : []", job_id)
             api = {r["name"]: r for r in cluster.job(job_id)["renders"]}
             samples.extend({"page": row, "api": api[row["render"]]} for row in rows)
 
@@ -90,7 +92,9 @@ def cornell_run(cluster, browser, cornell_reference):
         wait_synced(page, job_id)
         done = shot(page, "#panels", "cornell-done.png")
         chart = json.loads(page.locator("#chart").get_attribute("data-series"))
-        measured = json.loads(page.locator("#reference-info").get_attribute("data-rel-mse"))
+        info = page.locator("#reference-info")
+        measured = {"mse": json.loads(info.get_attribute("data-rel-mse")),
+                    "error": json.loads(info.get_attribute("data-rel-error"))}
         page.screenshot(path=artifact("cornell-page.png"), full_page=True)
         yield {"job_id": job_id, "first": first, "second": second, "done": done, "status_at_second": status_at_second,
                "final": final, "progress": samples, "chart": chart, "measured": measured}
@@ -113,10 +117,10 @@ def test_this_pass_and_samples_move_between_pass_ends_and_never_pass_the_api(cor
     for s in cornell_run["progress"]:
         page, api = s["page"], s["api"]
         done, per_pass = int(page["tilesDone"]), int(page["tilesPerPass"])
+        # The API was read after the page: the page never shows more than it.
+        assert int(page["passesDone"]) <= api["passes_done"], s
         if int(page["passesDone"]) == api["passes_done"]:
-            assert done <= api["tiles_done_current_pass"], s  # the API was read after the page
-        else:
-            assert int(page["passesDone"]) < api["passes_done"] or api["passes_total"] is not None, s
+            assert done <= api["tiles_done_current_pass"], s
         if 1 < done < per_pass:
             mid_pass.append(done)
         if float(page["samples"]) != int(float(page["samples"])):
@@ -133,13 +137,15 @@ def test_the_chart_plots_the_error_measured_against_the_reference_beside_the_est
         est, meas = by[(render, "estimate")], by[(render, "measured")]
         assert est["points"] >= 3 and meas["points"] >= 2, (est, meas)
         assert meas["last_x"] > meas["first_x"], "measured points over time"
-        # The last measured point is the final image against the reference (numpy, same formula:
-        # the channel average, eps 1e-2, as the service's estimate).
+        # The last measured point is the final image against the reference (numpy, the service's
+        # formula: relMSE on the channel average, eps 1e-2), plotted as sqrt(relMSE), the unit of
+        # the estimate (rel_error).
         a = api_exr(cluster, job_id, render).astype(np.float64).mean(axis=-1)
         b = cornell_reference["rgb"].astype(np.float64).mean(axis=-1)
         want = float(np.mean((a - b) ** 2 / (b * b + 1e-2)))
-        assert math.isclose(cornell_run["measured"][render], want, rel_tol=1e-5), (render, cornell_run["measured"], want)
-        assert math.isclose(meas["last"], want, rel_tol=1e-5)
+        assert math.isclose(cornell_run["measured"]["mse"][render], want, rel_tol=1e-5), (render, want)
+        assert math.isclose(cornell_run["measured"]["error"][render], math.sqrt(want), rel_tol=1e-5)
+        assert math.isclose(meas["last"], math.sqrt(want), rel_tol=1e-5)
     pt = by[("pt", "measured")]
     assert pt["last"] < pt["first"], f"the measured error of pt did not fall ({pt})"
 

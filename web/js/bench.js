@@ -119,7 +119,11 @@ async function run() {
     }
   });
   clearInterval(histogramTimer);
+  // Nothing lost: every tile announced holds data (announcement k goes to pt when k is even).
+  const announcedTiles = [Math.ceil(sent / 2), Math.floor(sent / 2)].map((n) => Math.min(total, n));
+  const tilesWithData = images.names().map((n) => images.get(n).tileStamps.filter((s) => s >= 0).length);
   const result = {
+    announced_tiles: announcedTiles, tiles_with_data: tilesWithData,
     size, tile, rate, seconds, decoder: pool.mode, exr: Boolean(exr),
     histograms, histogram_ms_mean: histograms ? histogramMs / histograms : null,
     announced: sent, ...feed.stats,

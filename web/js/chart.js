@@ -1,6 +1,7 @@
-// Convergence chart: every render's estimated relMSE (the service's
-// rel_error) and, with an external reference loaded, the relMSE measured
-// against it, over elapsed time or samples per pixel, both axes logarithmic
+// Convergence chart: every render's estimated relative error (the service's
+// rel_error, the square root of its relMSE estimate) and, with an external
+// reference loaded, the same quantity measured against it, sqrt(relMSE), over
+// elapsed time or samples per pixel, both axes logarithmic
 // (uPlot). The y axis spans the data, not whole decades, with 1-2-5 ticks so
 // that the curves' slope is visible. Redraws are batched to a few per second.
 import uPlot from '../node_modules/uplot/dist/uPlot.esm.js';
@@ -87,7 +88,7 @@ export class ConvergenceChart {
     this.schedule();
   }
 
-  /** A measured point: {elapsed_s, samples, measured} (relMSE against the reference). */
+  /** A measured point: {elapsed_s, samples, measured} (sqrt(relMSE) against the reference). */
   addMeasured(render, point) {
     if (!(point.measured > 0)) return;
     const pts = this.measured.get(render) ?? [];
@@ -129,7 +130,7 @@ export class ConvergenceChart {
     const opts = {
       width,
       height,
-      title: `relMSE vs ${X_AXES[this.x]}: the service's estimate, and measured against the reference when one is loaded`,
+      title: `relative error √relMSE vs ${X_AXES[this.x]}: the service's estimate, and measured against the reference when one is loaded`,
       scales: {
         x: { time: false, distr: 3, log: 10 },
         y: { distr: 3, log: 10, range: (u, min, max) => padRange(min, max) },
@@ -137,7 +138,7 @@ export class ConvergenceChart {
       axes: [
         { ...axis, label: X_AXES[this.x] },
         {
-          ...axis, label: 'relMSE', size: 64,
+          ...axis, label: 'relative error (√relMSE)', size: 64,
           splits: (u, i, min, max) => (this.yTicks = logTicks(min, max)),
           filter: (u, splits) => splits, // uPlot's log filter would keep decades only
           values: (u, ticks) => ticks.map(fmt),

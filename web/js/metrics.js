@@ -87,8 +87,8 @@ export const REL_MSE_EPSILON = 1e-2;
 
 /**
  * Measured relMSE of an image against a reference on the per-pixel channel
- * average: mean((a - r)^2 / (r^2 + eps)), the quantity the service's
- * rel_error estimates from the variance channels.
+ * average: mean((a - r)^2 / (r^2 + eps)), the quantity whose square root the
+ * service's rel_error estimates from the variance channels.
  */
 export function relMse(rgb, ref) {
   const n = rgb.length / 3;

@@ -38,6 +38,15 @@ export async function openJob(id) {
   const view = $('#job-view');
   view.dataset.jobId = id;
   view.dataset.synced = 'false';
+  view.dataset.status = '';
+  // Nothing of the job shown before stays while this one loads.
+  $('#job-title').textContent = `${id.slice(0, 8)} · loading…`;
+  $('#job-title').title = '';
+  $('#progress tbody').replaceChildren();
+  $('#progress').dataset.jobId = '';
+  $('#downloads').replaceChildren();
+  $('#downloads').dataset.job = '';
+  $('#job-status').textContent = '';
   let job;
   try {
     job = await api.getJob(id);
@@ -186,6 +195,7 @@ function renderDownloads(job) {
 }
 
 function renderProgress(job) {
+  $('#progress').dataset.jobId = job.id;
   $('#progress tbody').replaceChildren(...job.renders.map((r) => {
     const v = state.progress.get(r.name)?.view ?? r;
     const samples = Number.isInteger(v.samples) ? String(v.samples) : v.samples.toFixed(1);
@@ -223,21 +233,26 @@ function scheduleMeasure() {
   }, MEASURE_MS);
 }
 
-/** relMSE of every render whose image is complete against the reference, as chart points. */
+/**
+ * Every complete render against the reference: its relMSE, and the relative
+ * error sqrt(relMSE), the unit of the service's rel_error, as a chart point.
+ */
 export function measureNow() {
   const images = state.images;
   const ref = images?.reference?.image;
   if (!ref || !state.job) return;
-  const out = {};
+  const mse = {};
+  const err = {};
   for (const r of state.job.renders) {
     const img = images.get(r.name);
     if (!img.tileStamps.every((s) => s >= 0)) continue; // part of the image has no data yet
-    const measured = relMse(img.rgb, ref.rgb);
-    out[r.name] = measured;
+    mse[r.name] = relMse(img.rgb, ref.rgb);
+    err[r.name] = Math.sqrt(mse[r.name]);
     const samples = state.progress.get(r.name)?.view.samples ?? r.samples;
-    state.chart.addMeasured(r.name, { elapsed_s: r.elapsed_s, samples, measured });
+    state.chart.addMeasured(r.name, { elapsed_s: r.elapsed_s, samples, measured: err[r.name] });
   }
-  $('#reference-info').dataset.relMse = JSON.stringify(out);
+  $('#reference-info').dataset.relMse = JSON.stringify(mse);
+  $('#reference-info').dataset.relError = JSON.stringify(err);
 }
 
 function showReferenceInfo(error) {
@@ -245,6 +260,7 @@ function showReferenceInfo(error) {
   const ref = state.images?.reference;
   info.dataset.name = ref?.label ?? '';
   info.dataset.relMse = '{}';
+  info.dataset.relError = '{}';
   info.classList.toggle('form-error', Boolean(error));
   info.textContent = error ?? (ref ? `reference: ${ref.label}` : 'none: the difference view compares renders');
   $('#reference-clear').hidden = !ref;
