@@ -49,6 +49,7 @@ def responsiveness(env: Env) -> dict:
         "drag_frame_p95_vs_idle": loaded["exposure_drag"]["frame_interval_ms"]["p95"] / base["p95"],
         "drag_draw_ms_mean": loaded["exposure_drag"]["draw_ms"]["mean"],
         "decode_ms_mean": loaded["decode_ms_mean"],
+        "histogram_ms_mean": loaded["histogram_ms_mean"],
     }
     env.say(f"  {size}^2 x2 renders at 400 tiles/s: frame p95 {row['live_frame_ms_p95']:.1f} ms "
             f"({row['live_frame_p95_vs_idle']:.2f}x idle), draw {row['live_draw_ms_mean']:.2f} ms/frame; "
