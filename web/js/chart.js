@@ -23,7 +23,11 @@ export function cleanPoints(points, x = 'elapsed_s', y = 'rel_error') {
   return out;
 }
 
-/** Ticks of a log axis over [min, max]: 1-2-5 per decade, or 1..9 when that gives fewer than 4, or decades. */
+/**
+ * Ticks of a log axis over [min, max]: 1-2-5 per decade, or 1..9 when that
+ * gives fewer than 4, or decades on a long range; on a range too short for
+ * any of them, evenly spaced round values.
+ */
 export function logTicks(min, max) {
   if (!(min > 0) || !(max > min)) return [];
   const within = (mults) => {
@@ -41,7 +45,17 @@ export function logTicks(min, max) {
   const t125 = within([1, 2, 5]);
   if (t125.length >= 4 && t125.length <= 12) return t125;
   if (t125.length > 12) return decades;
-  return within([1, 2, 3, 4, 5, 6, 7, 8, 9]);
+  const t19 = within([1, 2, 3, 4, 5, 6, 7, 8, 9]);
+  return t19.length >= 3 ? t19 : linearTicks(min, max);
+}
+
+function linearTicks(min, max) {
+  const raw = (max - min) / 4;
+  const unit = Math.pow(10, Math.floor(Math.log10(raw)));
+  const step = [1, 2, 5, 10].map((m) => m * unit).find((s) => s >= raw);
+  const out = [];
+  for (let v = Math.ceil(min / step) * step; v <= max * (1 + 1e-9); v += step) out.push(Number(v.toPrecision(12)));
+  return out;
 }
 
 const fmt = (v) => (v == null ? '–' : Number(v.toPrecision(3)).toString());
@@ -136,7 +150,8 @@ export class ConvergenceChart {
         y: { distr: 3, log: 10, range: (u, min, max) => padRange(min, max) },
       },
       axes: [
-        { ...axis, label: X_AXES[this.x] },
+        { ...axis, label: X_AXES[this.x], splits: (u, i, min, max) => logTicks(min, max), filter: (u, splits) => splits,
+          values: (u, ticks) => ticks.map(fmt) },
         {
           ...axis, label: 'relative error (√relMSE)', size: 64,
           splits: (u, i, min, max) => (this.yTicks = logTicks(min, max)),

@@ -66,3 +66,9 @@ test('measured relMSE is the service estimate\'s quantity: channel average, eps 
   assert.ok(Math.abs(relMse(a, r) - (0.25 / (0.25 + 0.01)) / 2) < 1e-12);
   assert.equal(relMse(r, r), 0);
 });
+
+test('a range too short for 1..9 ticks gets evenly spaced round ones', async () => {
+  const { logTicks } = await import('../../../web/js/chart.js');
+  assert.deepEqual(logTicks(0.131, 0.162), [0.14, 0.15, 0.16]);
+  assert.ok(logTicks(0.1001, 0.1003).length >= 2);
+});
