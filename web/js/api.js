@@ -73,15 +73,24 @@ async function errorOf(res) {
 // preflight, which is the service's CSRF check when it runs without tokens.
 const WRITE_HEADERS = { 'X-Snell-Request': '1' };
 
+// A read that fails without an answer (a network change, a restarting
+// coordinator) is tried again after these pauses; a write is not.
+const READ_RETRY_MS = [200, 500, 1000];
+
 /** fetch with the token; on 401, ask for a token and try again until the user gives up. */
 export async function authorizedFetch(url, init = {}) {
   const write = init.method && init.method !== 'GET' && init.method !== 'HEAD';
+  let failures = 0;
   for (;;) {
     let res;
     try {
       res = await fetch(url, { ...init, headers: authHeaders(write ? { ...WRITE_HEADERS, ...init.headers } : init.headers) });
     } catch (err) {
       if (err?.name === 'AbortError') throw err;
+      if (!write && failures < READ_RETRY_MS.length && !init.signal?.aborted) {
+        await new Promise((r) => setTimeout(r, READ_RETRY_MS[failures++]));
+        continue;
+      }
       throw new ApiError(0, '', `cannot reach the service (${err.message})`);
     }
     if (res.status !== 401) return res;
