@@ -284,7 +284,10 @@ async function loadExamples() {
 }
 
 /** Wire the form; onSubmitted(job) runs after a job was accepted. */
-export async function initForm({ onSubmitted }) {
+export async function initForm({ openapi, onSubmitted }) {
+  // The service's defaults, from its schema, as the placeholders of the fields left empty.
+  const defaults = openapi?.components?.schemas?.JobCreate?.properties ?? {};
+  $('#tile-size').placeholder = String(defaults.tile_size?.default ?? '');
   $('#job-form').addEventListener('submit', (e) => onSubmit(e, onSubmitted));
   $('#scene-source').addEventListener('change', () => ($('#upload-fields').hidden = $('#scene-source').value !== UPLOAD));
   for (const id of ['#mesh-files', '#mesh-folder', '#scene-file']) {

@@ -46,11 +46,12 @@ async function start() {
   window.addEventListener('unhandledrejection', (e) => showError(e.reason));
   window.addEventListener('hashchange', followFragment);
 
-  setStatuses(await api.getOpenApi());
+  const openapi = await api.getOpenApi();
+  setStatuses(openapi);
   await refreshWorkers(); // first: it tells whether the job list shows owners
   const [jobs] = await Promise.all([
     refreshJobs(),
-    initForm({ onSubmitted: async (job) => {
+    initForm({ openapi, onSubmitted: async (job) => {
       await refreshJobs();
       await showJob(job.id);
     } }).catch(showError),
