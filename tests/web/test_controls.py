@@ -90,8 +90,9 @@ def test_channel_values_under_the_cursor_match_the_exr(channel, job_page, exrs):
     page.wait_for_function("ch => document.querySelector('#readout').dataset.channel === ch", arg=channel)
     for fx, fy in ((0.5, 0.5), (0.4, 0.6)):
         x, y = hover(page, '#panels .panel[data-render="pt"]', fx, fy)
-        page.wait_for_function("() => { const r = document.querySelector('#readout tr[data-render=\"pt\"]');"
-                               " return r && JSON.parse(r.dataset.values) !== null; }")
+        # Every render's row has values: a channel the images lacked is fetched again with them.
+        page.wait_for_function("() => ['pt', 'pm'].every(n => { const r = document.querySelector("
+                               "`#readout tr[data-render=\"${n}\"]`); return r && JSON.parse(r.dataset.values) !== null; })")
         for name in ("pt", "pm"):
             e = exrs[name]
             rgb, var = e["rgb"][y, x].astype(np.float64), e["variance"][y, x].astype(np.float64)
