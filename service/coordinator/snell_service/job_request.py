@@ -84,7 +84,7 @@ def parse_job(body: Any, uploads: dict[str, bytes], settings: Settings) -> JobSp
     scene = _scene(job.scene, settings.max_json_depth)
     width, height = _resolution(scene, settings)
     renders = _renders(job.renders, settings)
-    spec = JobSpec(scene, width, height, job.tile_size, job.seed, renders)
+    spec = JobSpec(scene, width, height, job.tile_size, job.seed, renders, name=job.name)
     _attach_meshes(spec, uploads)
     return spec
 

@@ -147,10 +147,7 @@ def main(argv: list[str] | None = None) -> int:
         env.say(f"== {part}")
         try:
             {"refs": part_refs, "trade": part_trade, "throughput": part_throughput, "peer": part_peer,
-             "service": part_service, "queue": part_queue, "viewer": part_viewer}[part](env, results)
-
-
-             "service": part_service, "api": part_api, "viewer": part_viewer}[part](env, results)
+             "service": part_service, "queue": part_queue, "api": part_api, "viewer": part_viewer}[part](env, results)
         except Exception as e:  # one part failing must not lose the others' results
             import traceback
             traceback.print_exc()

@@ -50,6 +50,7 @@ class Job:
     leases: int = 0
     owner: str = ""  # the principal that submitted the job (core/auth.py)
     blobs: list[str] = field(default_factory=list)  # sha256 of every blob the scene uses
+    name: str = ""   # the submitter's label (JobCreate.name)
 
     @property
     def tiles_x(self) -> int:
@@ -76,7 +77,8 @@ class Job:
                 "created_at": repr(self.created_at), "width": str(self.width), "height": str(self.height),
                 "tile_size": str(self.tile_size), "tiles": str(self.tiles), "seed": str(self.seed),
                 "scene_id": self.scene_id, "renders": json.dumps(self.renders), "error_field": self.error_field,
-                "error_message": self.error_message, "leases": str(self.leases), "owner": self.owner}
+                "error_message": self.error_message, "leases": str(self.leases), "owner": self.owner,
+                "name": self.name}
 
     @classmethod
     def from_redis(cls, f: dict) -> "Job":
@@ -84,7 +86,7 @@ class Job:
                    int(number(f, "height")), int(number(f, "tile_size")), int(text(f, "seed", "0")),
                    text(f, "scene_id"), json.loads(text(f, "renders", "[]")), text(f, "error_field"),
                    text(f, "error_message"), int(number(f, "leases")), text(f, "owner"),
-                   json.loads(text(f, "blobs", "[]")))
+                   json.loads(text(f, "blobs", "[]")), text(f, "name"))
 
 
 @dataclass
