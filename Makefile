@@ -5,7 +5,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 PYTEST := .venv/bin/python -m pytest
 
-.PHONY: all setup build test test-cpp test-py run bench fuzz clean
+.PHONY: all setup build test test-cpp test-py test-fuzz run bench fuzz clean
 
 all: build
 
@@ -18,7 +18,7 @@ build: setup
 	@deploy/gen_python.sh
 
 test: build
-	@$(MAKE) --no-print-directory test-cpp test-py
+	@$(MAKE) --no-print-directory test-cpp test-py test-fuzz
 
 test-cpp:
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
@@ -28,15 +28,21 @@ test-cpp:
 test-py:
 	SNELL_REQUIRE_BUILT=1 BUILD=$(BUILD) $(PYTEST) tests -q
 
+# libFuzzer targets of the parsers of untrusted bytes, each for FUZZ_SECONDS (tests/fuzz/run.sh).
+test-fuzz:
+	@BUILD=$(BUILD) JOBS=$(JOBS) tests/fuzz/run.sh
+
 run: build
 	@deploy/run.sh
 
 bench: build
 	@tests/bench/run.sh
 
-# Long fuzzing runs (make test runs each fuzzer briefly). FUZZ_S: seconds per fuzzer.
+# Long fuzzing runs (make test runs each fuzzer briefly): the libFuzzer targets of
+# the renderer's parsers, then the HTTP API. FUZZ_S: seconds per fuzzer.
 FUZZ_S ?= 600
 fuzz: build
+	@BUILD=$(BUILD) JOBS=$(JOBS) FUZZ_SECONDS=$(FUZZ_S) tests/fuzz/run.sh
 	SNELL_HTTP_FUZZ_S=$(FUZZ_S) $(PYTEST) tests/service/test_http_fuzz.py -q -s
 
 clean:

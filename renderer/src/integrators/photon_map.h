@@ -7,6 +7,7 @@
 // rebuild any pass's map, with any number of threads, bit for bit.
 #pragma once
 
+#include <atomic>
 #include <memory>
 #include <vector>
 
@@ -30,10 +31,21 @@ struct PhotonTraceOptions {
   bool store_direct = false;   // keep photons that hit a surface straight from a light
 };
 
+// When a build gives up: on a cancel flag, or when the map would outgrow a budget.
+struct PhotonBuildLimits {
+  const std::atomic<bool>* cancel = nullptr;
+  uint64_t max_bytes = UINT64_MAX;
+};
+
+struct PhotonBuild;
+
 class PhotonMap {
  public:
   // Trace and build, in parallel in the calling task arena.
   static std::unique_ptr<PhotonMap> build(const Scene& scene, const PhotonTraceOptions& options);
+  // The same within limits: tracing stops, and no index is built, as soon as
+  // the cancel flag is set or the photons stored outgrow max_bytes.
+  static PhotonBuild build(const Scene& scene, const PhotonTraceOptions& options, const PhotonBuildLimits& limits);
   // A map of given photons, as if `emitted` had been traced (tests, tools).
   static std::unique_ptr<PhotonMap> from_photons(std::vector<Photon> photons, uint64_t emitted);
   ~PhotonMap();
@@ -46,6 +58,10 @@ class PhotonMap {
   uint64_t emitted() const { return emitted_; }
   uint64_t rays() const { return rays_; }
   size_t bytes() const;
+  // The most a map of this many photons takes, index included (a test checks
+  // bytes() against it; the kd-tree took 10 bytes a photon on the example
+  // scenes), so a build can stop before it outgrows its budget.
+  static constexpr uint64_t max_bytes(uint64_t photons) { return photons * (sizeof(Photon) + 24) + (64 << 10); }
 
  private:
   PhotonMap() = default;
@@ -56,6 +72,13 @@ class PhotonMap {
   std::unique_ptr<Index> index_;
   uint64_t emitted_ = 0;
   uint64_t rays_ = 0;
+};
+
+struct PhotonBuild {
+  enum class Status { Built, Cancelled, OverBudget };
+  Status status = Status::Built;
+  std::unique_ptr<PhotonMap> map;  // when Built
+  uint64_t bytes = 0;              // the map's; when OverBudget, what the whole map would take, extrapolated
 };
 
 template <typename F>

@@ -49,25 +49,24 @@ async def lifespan(app: FastAPI):
     state.offload.start()
     group = asyncio.create_task(ensure_group_when_reachable(state.redis_http))
     await asyncio.wait([group], timeout=2.0)
-    grpc_server = create_server(state.redis_grpc, state.settings)
+    grpc_server = create_server(state.settings, state.tokens)  # with Redis clients of its own (core/redis.py)
     await grpc_server.start()
     yield
     await grpc_server.stop(grace=1.0)
     group.cancel()
     state.offload.close()
-    for client in (state.redis_http, state.redis_grpc, state.redis_blocking):
+    for client in (state.redis_http, state.redis_blocking):
         await client.aclose()
 
 
 def create_app(settings: Settings) -> FastAPI:
     """The app; its state holds the settings, the tokens, one Redis client per purpose
-    (core/redis.py: redis_http for handlers, redis_grpc and redis_blocking for the
-    TileQueue server, redis_blocking also for event streams) and the offload pools."""
+    (core/redis.py: redis_http for handlers, redis_blocking for event streams; the
+    TileQueue server makes its own) and the offload pools."""
     app = FastAPI(title="Snell", summary="distributed render service", version="0.1.0", lifespan=lifespan)
     app.state.settings = settings
     app.state.tokens = TokenSource(settings.tokens_file, settings.tokens)
     app.state.redis_http = connect(settings, "http")
-    app.state.redis_grpc = connect(settings, "grpc")
     app.state.redis_blocking = connect(settings, "blocking")
     app.state.offload = Offload(settings)
     errors.install(app)

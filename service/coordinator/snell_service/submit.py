@@ -205,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as e:
         raise BadInput(f"scene: {e}") from None
     renders = [parse_render(s, args.spp, args.passes) for s in args.render or ["pt:pt"]]
-    job = {"scene": scene, "renders": renders, "seed": args.seed}
+    job = {"scene": scene, "renders": renders, "seed": args.seed, "name": args.scene.stem[:64]}
     if args.tile_size is not None:  # else the service's default
         job["tile_size"] = args.tile_size
     token = read_token(args.token_file)

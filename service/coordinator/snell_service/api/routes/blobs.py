@@ -17,9 +17,10 @@ router = APIRouter(prefix="/blobs", tags=["blobs"])
 Sha256 = Annotated[str, Path(pattern=r"^[0-9a-f]{64}$")]
 
 
-async def keep_blob(r, principal: Principal, content: bytes) -> str:
-    """Store content and record that the principal may use it; returns its sha256."""
-    sha = await store.store_blob(r, content)
+async def keep_blob(r, settings, principal: Principal, content: bytes, sha: str | None = None) -> str:
+    """Store content (it expires unless a job takes it, queue/store.py) and record that
+    the principal may use it; returns its sha256."""
+    sha = await store.store_blob(r, content, settings, sha)
     await r.sadd(keys.blobs_of(principal.name), sha)
     return sha
 
@@ -46,10 +47,7 @@ async def upload_blob(*, request: Request, r: RedisDep, settings: SettingsDep, p
     body = await read_limited(request, settings.max_upload_bytes)
     content, sha = await offload.in_thread(checked_blob, request.headers.get("content-type", ""), body,
                                            size=len(body))
-    async with r.pipeline(transaction=True) as pipe:
-        pipe.set(keys.blob(sha), content)
-        pipe.sadd(keys.blobs_of(principal.name), sha)
-        await pipe.execute()
+    await keep_blob(r, settings, principal, content, sha)
     return {"sha256": sha, "size": len(content)}
 
 

@@ -32,7 +32,8 @@ async def read_example(*, r: RedisDep, settings: SettingsDep, principal: Princip
     for shape in scene.get("shapes", []):
         mesh = shape.get("mesh") or {}
         if mesh.get("file") and not mesh.get("blob"):
-            mesh["blob"] = await keep_blob(r, principal, _example_file(settings.scenes_dir, mesh["file"]).read_bytes())
+            content = _example_file(settings.scenes_dir, mesh["file"]).read_bytes()
+            mesh["blob"] = await keep_blob(r, settings, principal, content)
     return scene
 
 
