@@ -25,6 +25,44 @@
 // reach the film in admission order, which per pixel is sample-index order.
 // So an image does not depend on the batch size, the tile size, the thread
 // count or on which rays shared a packet.
+//
+// Where the time goes (perf, 1 thread, share of the render itself without
+// process start-up; 2026-12-15 on a shared 2-core Xeon with AVX-512):
+//
+//   scene (settings)           Embree  shading  hits  sort+packets  lanes  camera  scalar chain
+//   cornell (split 1, rr 5)      50%     14%     10%       11%        10%     6%       0%
+//   underwater                   37%     24%     12%       12%        10%     1%       3%
+//   underwater_reverse           34%     24%     10%       11%        11%     2%       6%
+//   glass                        54%     11%     10%        8%        11%     1%       4%
+//
+// "shading" is the ShadeAt/ShadeSpecular kernels, "hits" the hit kernel
+// (reconstruction from the primitive, emission, roulette, roles), "sort+packets"
+// the ray keys, counting sort, gathers into the sorted stream and Embree
+// packet loads, "lanes" compaction, split lanes, deposits and the film.
+// On the pools Embree's packets trace the batch's rays in half the time of
+// rtcIntersect1/rtcOccluded1, so reaching the single-ray rate means the rest
+// must take no more than Embree does: 30% less than now on underwater_reverse
+// and glass. No step is a quarter of the time, and the largest, the shading
+// kernels, has no hot spot: its profile is flat over the sampler's hashes,
+// the divisions and the square roots that the scalar code performs lane by
+// lane (bit-identical on every target, so no approximations and no FMA).
+// Tried and measured without a gain, so not kept: 32-bit instead of byte
+// gathers of the per-shape flags (the hit kernel stayed at 5.4-5.6% of the
+// samples). A deposit (2.7-2.9% of the samples on every scene) is two
+// dependent loads, the sample's record and then its slot, in rings that
+// outgrow L1 at 2048 lanes.
+//
+// The photon mapper does not run on this loop. Its profile (the same
+// conditions; underwater 4 passes / cornell 8 passes): Embree 10% / 25%,
+// k-d tree lookups 37% / 20%, k-d tree build 12% / 10%, photon and camera
+// path shading, the sampler, splatting and the kernel the rest. Were Embree
+// twice as fast in packets (the packet ceiling is 2.3-2.6x the single-ray one
+// on these scenes) and photon shading (about 15%) twice as fast over lanes, pm
+// would gain at most 1.14x (underwater) to 1.25x (cornell); the lookups, which
+// dominate, do not batch this way. That bound is below what a second batched
+// loop with photon deposits in a fixed order would cost to build and keep
+// bit-identical, so it is left for a later issue (tests/bench reports pm's
+// rates per wall and per CPU second).
 #pragma once
 
 #include <atomic>

@@ -269,10 +269,15 @@ def summary(results: dict) -> str:
                         f"{100 * r['shadow_share']:.0f}%", f"{r['path_state_kb']:.0f}", r.get("scaling_2_over_1")]
                        for r in tp["ceiling"]]), "",
                 "Photon mapper (2 threads, 4 passes at the defaults): photons traced per second of map build (wall), "
-                "camera-path lookups per second of gather per thread, photon-map memory.", "",
-                table(["scene", "Mphotons/s traced", "Mphotons/s stored", "M lookups/s/thread", "map MB",
-                       "bytes/photon", "build share of time", "s/pass"],
+                "camera-path lookups per second of gather per thread, photon-map memory; and both per CPU second "
+                "(the render's CPU time less start-up, split between build and gather as their wall times are), "
+                "which the neighbours on a shared machine do not change. The photon mapper does not run on the "
+                "path tracer's batched loop: its profile leaves that loop too little to win "
+                "(integrators/path_batch.h, 'The photon mapper').", "",
+                table(["scene", "Mphotons/s traced", "Mphotons/s stored", "M lookups/s/thread", "Mphotons/CPU s",
+                       "M lookups/CPU s", "map MB", "bytes/photon", "build share of time", "s/pass"],
                       [[r["scene"], r["traced_mphotons_s"], r["stored_mphotons_s"], r["gather_mlookups_s_per_thread"],
+                        r.get("traced_mphotons_cpu_s"), r.get("gather_mlookups_cpu_s"),
                         r["photon_map_mb"], r["bytes_per_photon"], r["build_share"], r["seconds_per_pass"]]
                        for r in tp["pm"]]), "",
                 "Peak RSS of `snell render` (wait4 ru_maxrss), per scene and integrator; torus-N are procedural "

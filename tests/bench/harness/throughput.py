@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import Env, render
+from .common import Env, render, startup_cpu
 
 MESH_SIZES = {"10k": (100, 50), "100k": (316, 158), "1M": (1000, 500)}  # torus grid: 2 n m triangles
 
@@ -121,17 +121,27 @@ def renderer_vs_ceiling(env: Env, scenes: dict[str, Path]) -> list[dict]:
 
 
 def photon_rates(env: Env, scenes: dict[str, Path]) -> list[dict]:
+    """Rates per second of wall time (as the stats record times the phases) and,
+    because the machine is shared and wall time then measures the neighbours,
+    per CPU second: the render's CPU time (the process's, less its start-up)
+    split between map build and gather in the proportion of their wall times."""
     rows = []
     passes = 1 if env.smoke else 4
+    threads = 2
     params = {"photons_per_pass": 5000} if env.smoke else {}
     for name, path in scenes.items():
-        s = render(env, path, "pm", passes, env.work / f"pmrate-{name}.exr", threads=2, params=params)
+        s = render(env, path, "pm", passes, env.work / f"pmrate-{name}.exr", threads=threads, params=params)
+        cpu = max(s["cpu_seconds"] - startup_cpu(env, path), 1e-6)
+        build_cpu = cpu * s["photon_build_seconds"] / s["seconds"]
+        gather_cpu = max(cpu - build_cpu, 1e-6)
         rows.append({
             "scene": name, "passes": passes, "photons_emitted": s["photons_emitted"],
             "photons_stored": s["photons_stored"],
             "traced_mphotons_s": s["photons_emitted"] / s["photon_build_seconds"] / 1e6,
             "stored_mphotons_s": s["photons_stored"] / s["photon_build_seconds"] / 1e6,
             "gather_mlookups_s_per_thread": s["camera_paths"] / s["gather_seconds"] / 1e6,
+            "traced_mphotons_cpu_s": s["photons_emitted"] / build_cpu / 1e6,
+            "gather_mlookups_cpu_s": s["camera_paths"] / gather_cpu / 1e6,
             "photon_map_mb": s["photon_map_bytes"] / 1e6,
             "bytes_per_photon": s["photon_map_bytes"] / max(1, s["photons_stored"] / passes),
             "build_share": s["photon_build_seconds"] / s["seconds"],
