@@ -271,7 +271,7 @@ def summary(results: dict) -> str:
                 "Photon mapper (2 threads, 4 passes at the defaults): photons traced per second of map build (wall), "
                 "camera-path lookups per second of gather per thread, photon-map memory; and both per CPU second "
                 "(the render's CPU time less start-up, split between build and gather as their wall times are), "
-                "which the neighbours on a shared machine do not change. The photon mapper does not run on the "
+                "which the neighbours on a shared machine change less than wall time. The photon mapper does not run on the "
                 "path tracer's batched loop: its profile leaves that loop too little to win "
                 "(integrators/path_batch.h, 'The photon mapper').", "",
                 table(["scene", "Mphotons/s traced", "Mphotons/s stored", "M lookups/s/thread", "Mphotons/CPU s",
