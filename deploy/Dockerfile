@@ -13,12 +13,13 @@ RUN apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-ins
       g++ cmake ninja-build pkg-config libembree-dev libtbb-dev libopenimageio-dev \
       libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc libssl-dev \
       libgtest-dev nlohmann-json3-dev libassimp-dev libcli11-dev libnanoflann-dev \
+      pybind11-dev python3-dev python3-venv \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
 # SNELL_NATIVE=OFF: the image must run on CPUs other than the build host's.
 RUN cmake -S . -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release -DSNELL_BUILD_TESTS=OFF -DSNELL_NATIVE=OFF \
-    && cmake --build /build --target snell-worker snell
+    && cmake --build /build --target snell-worker snell snell_renderer_python
 
 # The worker runs in the build image: it has every shared library the binary needs.
 # It runs as an unprivileged user (uid 10001, as the manifests' securityContext says).
@@ -31,8 +32,13 @@ STOPSIGNAL SIGTERM
 ENTRYPOINT ["snell-worker"]
 CMD ["--coordinator", "coordinator:50051"]
 
-FROM python:3.11-slim-bookworm AS coordinator
+# The coordinator validates scenes and inspects meshes with the renderer's own
+# parser (the snell_renderer module), so it runs on the build image too: the
+# module was built there for Debian 12's Python 3.11 and links its libraries.
+FROM build AS coordinator
 WORKDIR /srv/snell
+RUN python3 -m venv /opt/venv
+ENV PATH=/opt/venv/bin:$PATH
 COPY deploy/requirements.txt deploy/requirements.txt
 RUN pip install --no-cache-dir -r deploy/requirements.txt
 COPY proto proto
@@ -40,6 +46,7 @@ COPY service/coordinator service/coordinator
 COPY renderer/scenes renderer/scenes
 COPY web web
 RUN mkdir -p gen && python -m grpc_tools.protoc -Iproto --python_out=gen --grpc_python_out=gen proto/*.proto \
+    && cp /build/gen/python/snell_renderer*.so gen/ \
     && pip install --no-cache-dir --no-deps -e service/coordinator
 ENV PYTHONPATH=/srv/snell/gen \
     SNELL_HTTP_HOST=0.0.0.0 \

@@ -436,7 +436,9 @@ def test_the_image_stages_the_manifests_name_exist_and_copy_what_is_there():
 
 
 # Packages deploy/setup.sh installs for tests and `make run` only, not to build the images.
-NOT_IN_IMAGES = {"openimageio-tools", "redis-server", "chromium", "python3-venv", "iproute2"}
+# What only tests, fuzzing and `make run` use; the images run neither.
+NOT_IN_IMAGES = {"openimageio-tools", "redis-server", "chromium", "iproute2", "clang-14", "libfuzzer-14-dev",
+                 "libclang-rt-14-dev"}
 
 
 def test_the_build_image_installs_the_build_dependencies_setup_installs():
