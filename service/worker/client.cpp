@@ -344,20 +344,56 @@ std::optional<std::vector<LeaseVerdict>> Client::heartbeat(const std::vector<v1:
   return std::nullopt;
 }
 
-Client::Reported Client::report(const v1::TileResult& result, const std::function<bool()>& give_up) {
-  v1::ReportReply reply;
-  Reported out{Delivery::GaveUp, "", 0};
-  const auto status = with_retry(
-      [&](v1::TileQueue::Stub& stub, grpc::ClientContext& ctx) {
-        if (++out.tries == 2) log("keeping the result of ", result.lease_id(), " until a coordinator takes it");
-        return stub.Report(&ctx, result, &reply);
-      },
-      give_up, 60s);
-  out.reason = status.ok() ? reply.reason() : status.error_message();
-  if (status.ok()) out.delivery = reply.accepted() ? Delivery::Accepted : Delivery::Stale;
+namespace {
+
+// What an answer (a whole call's status, or one result's code in a batch) means for a result.
+Client::Reported reported(const grpc::Status& status, bool accepted, const std::string& reason, int tries) {
+  Client::Reported out{Delivery::GaveUp, status.ok() ? reason : status.error_message(), tries};
+  if (status.ok()) out.delivery = accepted ? Delivery::Accepted : Delivery::Stale;
   else if (CallFailed("", status).drops_task()) out.delivery = Delivery::Dropped;
   else if (final(reaction_to(status.error_code())) || reaction_to(status.error_code()) == Reaction::RetryAWhile)
     out.delivery = Delivery::Refused;
+  return out;
+}
+
+}  // namespace
+
+Client::Reported Client::report(const v1::TileResult& result, const std::function<bool()>& give_up) {
+  v1::ReportReply reply;
+  int tries = 0;
+  const auto status = with_retry(
+      [&](v1::TileQueue::Stub& stub, grpc::ClientContext& ctx) {
+        if (++tries == 2) log("keeping the result of ", result.lease_id(), " until a coordinator takes it");
+        return stub.Report(&ctx, result, &reply);
+      },
+      give_up, 60s);
+  return reported(status, reply.accepted(), reply.reason(), tries);
+}
+
+std::vector<Client::Reported> Client::report_many(const std::vector<const v1::TileResult*>& results,
+                                                  const std::function<bool()>& give_up) {
+  v1::ReportBatch request;
+  for (const v1::TileResult* result : results) *request.add_results() = *result;
+  v1::ReportBatchReply reply;
+  int tries = 0;
+  const auto status = with_retry(
+      [&](v1::TileQueue::Stub& stub, grpc::ClientContext& ctx) {
+        if (++tries == 2) log("keeping ", results.size(), " results until a coordinator takes them");
+        return stub.ReportMany(&ctx, request, &reply);
+      },
+      give_up, 60s);
+  std::vector<Reported> out;
+  for (size_t i = 0; i < results.size(); ++i) {
+    if (!status.ok() || reply.replies_size() != int(results.size())) {
+      out.push_back(reported(status.ok() ? grpc::Status(grpc::StatusCode::INTERNAL, "replies do not match results")
+                                         : status, false, "", tries));
+      continue;
+    }
+    const v1::ReportReply& one = reply.replies(int(i));
+    const grpc::Status each = one.code() == 0 ? grpc::Status::OK
+                                              : grpc::Status(grpc::StatusCode(one.code()), one.reason());
+    out.push_back(reported(each, one.accepted(), one.reason(), tries));
+  }
   return out;
 }
 

@@ -96,6 +96,10 @@ class Client final : public Source {
     int tries = 0;
   };
   Reported report(const v1::TileResult& result, const std::function<bool()>& give_up);
+  // Deliver several in one call (ReportMany), retried as a whole the same way:
+  // one Reported per result, in order.
+  std::vector<Reported> report_many(const std::vector<const v1::TileResult*>& results,
+                                    const std::function<bool()>& give_up);
   void release(const v1::TileTask& task);
   void fail(const v1::TileTask& task, const std::string& field, const std::string& message, bool transient);
 

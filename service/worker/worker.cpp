@@ -42,20 +42,21 @@ int Worker::run() {
       batch.push_back(std::make_shared<Held>(task));
       heartbeat_.hold(batch.back());  // waiting its turn is holding it too
     }
-    for (const auto& lease : batch) process(lease);
+    for (size_t i = 0; i < batch.size(); ++i) process(batch[i], i + 1 < batch.size());
   }
   reporter_.flush();
-  log("worker ", client_.worker_id(), " stopped after ", reporter_.accepted(), " tiles");
+  log("worker ", client_.worker_id(), " stopped after ", reporter_.accepted(), " tiles in ", reporter_.calls(),
+      " report calls");
   return 0;
 }
 
-void Worker::process(const std::shared_ptr<Held>& lease) {
+void Worker::process(const std::shared_ptr<Held>& lease, bool more_coming) {
   const v1::TileTask& task = lease->task();
   if (stop_.requested() && lease->ending() == Ending::None)
     lease->end(Ending::ShuttingDown, "leased as the worker was told to stop");
   if (lease->ending() != Ending::None) return finish_ended(*lease);
   try {
-    render_and_report(lease);
+    render_and_report(lease, more_coming);
   } catch (const CallFailed& e) {
     if (lease->ending() != Ending::None) return finish_ended(*lease);
     if (!e.drops_task()) return fail(*lease, "", e.what(), true);
@@ -84,12 +85,13 @@ void Worker::process(const std::shared_ptr<Held>& lease) {
   }
 }
 
-void Worker::render_and_report(const std::shared_ptr<Held>& lease) {
+void Worker::render_and_report(const std::shared_ptr<Held>& lease, bool more_coming) {
   const auto prepared = caches_.prepare(lease->task(), lease->cancel());
   if (!prepared || lease->ending() != Ending::None) return finish_ended(*lease);
   const Rendered rendered = render(*lease, *prepared->renderer);
   if (lease->ending() != Ending::None) return finish_ended(*lease);
-  reporter_.submit(lease, result_of(lease->task(), rendered));  // it lets go of the lease once delivered
+  // The reporter lets go of the lease once delivered.
+  reporter_.submit(lease, result_of(lease->task(), rendered), more_coming);
 }
 
 void Worker::finish_ended(Held& lease) {

@@ -39,8 +39,9 @@ class Worker {
     TileBuffer buffer;
     v1::RenderStats stats;
   };
-  void process(const std::shared_ptr<Held>& lease);
-  void render_and_report(const std::shared_ptr<Held>& lease);
+  // more_coming: another task of the same lease batch follows (its result may share the report).
+  void process(const std::shared_ptr<Held>& lease, bool more_coming);
+  void render_and_report(const std::shared_ptr<Held>& lease, bool more_coming);
   // The lease ended before a result: hand it back, or just let it go.
   void finish_ended(Held& lease);
   void fail(Held& lease, const std::string& field, const std::string& message, bool transient);

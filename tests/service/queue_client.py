@@ -62,6 +62,10 @@ class QueueClient:
     def report(self, task, value: float = 0.5, attempt: int | None = None, result=None):
         return self.stub.Report(result or self.result(task, value, attempt), timeout=30, metadata=self.metadata)
 
+    def report_many(self, results: list) -> list:
+        reply = self.stub.ReportMany(queue_pb2.ReportBatch(results=results), timeout=30, metadata=self.metadata)
+        return list(reply.replies)
+
     def release(self, task) -> None:
         self.stub.Release(queue_pb2.ReleaseRequest(lease_id=task.lease_id, attempt=task.attempt, worker=self.me),
                           timeout=10, metadata=self.metadata)

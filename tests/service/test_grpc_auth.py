@@ -66,12 +66,13 @@ def calls(client: QueueClient, task) -> dict:
         "GetBlob": lambda: client.get_blob(task, "0" * 64),
         "Heartbeat": lambda: client.heartbeat(task),
         "Report": lambda: client.report(task),
+        "ReportMany": lambda: client.report_many([client.result(task)]),
         "Release": lambda: client.release(task),
         "Fail": lambda: client.fail(task, "", "nope", transient=True),
     }
 
 
-RPCS = ("Lease", "GetScene", "GetBlob", "Heartbeat", "Report", "Release", "Fail")
+RPCS = ("Lease", "GetScene", "GetBlob", "Heartbeat", "Report", "ReportMany", "Release", "Fail")
 
 
 @pytest.mark.parametrize("who", ["none", "wrong", "alice", "admin"])
@@ -133,6 +134,38 @@ def test_a_forged_lease_id_is_refused_everywhere(cluster):
     assert cluster.metrics()["snell_requests_denied_total"] >= 5
     owner.close()
     attacker.close()
+
+
+def test_report_many_answers_for_each_result_alone(cluster):
+    """One call with a good result, a forged one and a malformed one: each gets what
+    Report would have answered it, and only the good one is merged. Sent again (a
+    retry after a lost answer), the good one is found committed, not merged twice."""
+    job = submit(cluster)
+    owner = worker(cluster, "batch-owner")
+    held = []
+    while len(held) < 3:
+        held += owner.lease_many(3 - len(held), wait_ms=500)
+    good, bad, short = held
+    fake = queue_pb2.TileTask()
+    fake.CopyFrom(bad)
+    fake.lease_id = forged(bad)
+    batch = [owner.result(good), owner.result(fake, 1000.0), owner.result(short, pixels=1)]
+    denied_before = cluster.metrics()["snell_requests_denied_total"]
+    replies = owner.report_many(batch)
+    assert [(r.accepted, r.code) for r in replies] == [
+        (True, 0), (False, grpc.StatusCode.PERMISSION_DENIED.value[0]), (False, grpc.StatusCode.INVALID_ARGUMENT.value[0])]
+    assert "not held" in replies[1].reason and replies[2].reason.startswith("sum: ")
+    assert cluster.metrics()["snell_requests_denied_total"] == denied_before + 1
+    again = owner.report_many(batch[:1])
+    assert not again[0].accepted and again[0].code == 0 and again[0].reason.startswith("done")
+    too_many = [owner.result(bad)] * 17
+    assert code_of(lambda: owner.report_many(too_many)) == grpc.StatusCode.INVALID_ARGUMENT
+    assert [r.accepted for r in owner.report_many([owner.result(bad), owner.result(short)])] == [True, True]
+    owner.drain()
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    image = cluster.exr(job["id"], "pt")
+    assert set(image["rgb"].ravel()) == {0.5} and set(image["samples"].ravel()) == {7.0}  # each merged once
+    owner.close()
 
 
 def test_a_lease_id_stolen_by_another_worker_is_refused(cluster):

@@ -1,8 +1,9 @@
-"""Batched leases under a SIGKILL: a worker killed while it holds a batch of
+"""Results of short tasks share a report call; batched leases under a SIGKILL: a worker killed while it holds a batch of
 tasks (one rendering, the rest waiting their turn) loses none of them, and the
 image stays bit-identical to the CLI's (within image_compare.py's 1 ulp).
 Images with 1, 2 and 3 batched workers are test_scheduling_images.py's and
 test_end_to_end.py's."""
+import re
 import signal
 
 import pytest
@@ -39,3 +40,25 @@ def test_a_worker_killed_holding_a_batch_loses_no_tile_and_counts_none_twice(mak
     compare(cluster.exr(job_id, "pt"), cli_render(path, tmp_path / "ref.exr", "pt", 48, seed=22))
     assert cluster.metrics()["snell_tasks_reclaimed_total"] >= len(held)  # every task of the batch came back
     assert not leases_of(cluster, victim)
+
+
+def test_short_tasks_of_a_batch_share_report_calls(make_cluster, tmp_path):
+    """Tiles of 16^2 at 1 spp take about a millisecond each, so the results of a
+    batch of 4 are ready together and go in one ReportMany: the worker makes at
+    most half as many calls as it delivers tiles (a call per tile is the bug this
+    catches: with no hold, kMaxHold = 0 in reporter.cpp, it made 19 calls for 32
+    tiles and failed). The image still equals the CLI's."""
+    cluster = make_cluster()
+    worker = cluster.add_worker(extra=["--max-tasks", "4"])
+    size = 64
+    r = cluster.submit(job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 2}], seed=5, tile_size=16,
+                                size=size))
+    assert r.status_code == 201, r.text
+    job = cluster.wait_job(r.json()["id"], 120)
+    assert job["status"] == "done", job["error"]
+    worker.proc.popen.send_signal(signal.SIGTERM)
+    wait_until(lambda: not worker.proc.alive(), 30, "the worker to stop")
+    tiles, calls = map(int, re.search(r"stopped after (\d+) tiles in (\d+) report calls", worker.proc.log_text()).groups())
+    assert tiles >= 16 and calls <= tiles // 2, (tiles, calls)
+    _, path = scene_at("cornell", tmp_path, size, size)
+    compare(cluster.exr(job["id"], "pt"), cli_render(path, tmp_path / "ref.exr", "pt", 2, seed=5))

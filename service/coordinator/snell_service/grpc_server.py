@@ -42,7 +42,8 @@ MAX_REPORT = packed_size(MAX_TILE_SIZE * MAX_TILE_SIZE) + (64 << 10)
 # Every other request is small; these bound them (checked in the handlers, the server's
 # own limit being the Report's).
 LIMITS = {"Lease": 64 << 10, "GetScene": 4 << 10, "GetBlob": 4 << 10, "Heartbeat": 256 << 10,
-          "Report": MAX_REPORT, "Release": 16 << 10, "Fail": 64 << 10}
+          "Report": MAX_REPORT, "ReportMany": MAX_REPORT, "Release": 16 << 10, "Fail": 64 << 10}
+MAX_BATCH_RESULTS = 16  # results in one ReportMany (proto/queue.proto)
 MAX_PHOTON_MAPS = 256
 WORKER_ID = re.compile(r"^[A-Za-z0-9_.:@-]{1,128}$")
 REDIS_DOWN = (RedisConnectionError, RedisTimeoutError, ReadOnlyError)
@@ -181,6 +182,32 @@ class TileQueue:
         accepted, reason = await commit.report(self.r, self.s, caller, request)
         return queue_pb2.ReportReply(accepted=accepted, reason=reason)
 
+    @rpc("ReportMany")
+    async def ReportMany(self, request, context):
+        """Each result committed as Report would, in order (two results of one tile
+        then merge without conflict); a refusal answers that result alone."""
+        if len(request.results) > MAX_BATCH_RESULTS:
+            raise Refused(grpc.StatusCode.INVALID_ARGUMENT, f"results: at most {MAX_BATCH_RESULTS}")
+        principal = self.principal(context)
+        replies = []
+        for i, res in enumerate(request.results):
+            replies.append(await self.report_one(principal, i, res))
+        return queue_pb2.ReportBatchReply(replies=replies)
+
+    async def report_one(self, principal: str, i: int, res) -> queue_pb2.ReportReply:
+        refused = grpc.StatusCode.INVALID_ARGUMENT
+        try:
+            if not WORKER_ID.match(res.worker_id):
+                raise commit.Malformed(f"results[{i}].worker_id: 1 to 128 of A-Z a-z 0-9 _ . : @ -")
+            accepted, reason = await commit.report(self.r, self.s, lease.Caller(principal, res.worker_id), res)
+            return queue_pb2.ReportReply(accepted=accepted, reason=reason)
+        except commit.Denied as e:
+            await self.r.hincrby(keys.METRICS, "requests_denied", 1)
+            refused, reason = grpc.StatusCode.PERMISSION_DENIED, str(e)
+        except commit.Malformed as e:
+            reason = str(e)
+        return queue_pb2.ReportReply(accepted=False, reason=reason, code=refused.value[0])
+
     @rpc("Release")
     async def Release(self, request, context):
         caller = self.caller(context, request.worker.worker_id)
@@ -230,6 +257,7 @@ def _handlers(q: TileQueue) -> grpc.GenericRpcHandler:
         "GetBlob": grpc.unary_stream_rpc_method_handler(q.GetBlob, request_deserializer=pb.GetBlobRequest.FromString,
                                                         response_serializer=pb.BlobChunk.SerializeToString),
         "Heartbeat": u(q.Heartbeat, pb.HeartbeatRequest, pb.HeartbeatReply),
+        "ReportMany": u(q.ReportMany, pb.ReportBatch, pb.ReportBatchReply),
         "Report": u(q.Report, pb.TileResult, pb.ReportReply),
         "Release": u(q.Release, pb.ReleaseRequest, pb.ReleaseReply),
         "Fail": u(q.Fail, pb.FailRequest, pb.FailReply),

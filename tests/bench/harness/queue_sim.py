@@ -62,7 +62,8 @@ def snapshot(c, r) -> dict:
             "coord_cpu": sum(process_cpu_s(x.proc.pid) for x in c.coordinators)}
 
 
-def run_one(c, r, env: Env, n: int, tile: int, image: int, warmup: float, window: float) -> dict:
+def run_one(c, r, env: Env, n: int, tile: int, image: int, warmup: float, window: float,
+            report_each: bool = False) -> dict:
     job = {"scene": {"camera": {"width": image, "height": image}, "shapes": [{"sphere": {"radius": 1}}]},
            "renders": [{"name": "pt", "integrator": "pt", "spp": 1 << 20}], "tile_size": tile}
     resp = c.submit(job)
@@ -78,7 +79,7 @@ def run_one(c, r, env: Env, n: int, tile: int, image: int, warmup: float, window
             stale.unlink(missing_ok=True)
         argv = [sys.executable, "-m", "harness.queue_sim", "--address", coordinator.grpc_address,
                 "--token", c.tokens["worker"], "--clients", str(n // 2 + (n % 2 if i == 0 else 0)),
-                "--name", f"sim{i}", "--out", str(path)]
+                "--name", f"sim{i}", "--out", str(path)] + (["--report-each"] if report_each else [])
         procs.append((subprocess.Popen(argv, cwd=REPO / "tests" / "bench", env=_cluster_module().child_env()),
                       path))
     deadline = time.monotonic() + 120
@@ -103,6 +104,7 @@ def run_one(c, r, env: Env, n: int, tile: int, image: int, warmup: float, window
     tasks = b["tasks"] - a["tasks"]
     leases = [x for s in sims for x in s["lease_ms"]]
     return {"coordinators": len(c.coordinators), "workers": n, "tile_size": tile, "tasks": tasks,
+            "reports": "each" if report_each else "batched",
             "tasks_per_s": tasks / (b["t"] - a["t"]),
             "lease_p50_ms": percentile(leases, 0.5), "lease_p99_ms": percentile(leases, 0.99),
             "coordinator_cpu_ms_per_task": 1000 * (b["coord_cpu"] - a["coord_cpu"]) / max(tasks, 1),
@@ -118,14 +120,17 @@ def scaling(env: Env) -> dict:
     logs.mkdir(parents=True, exist_ok=True)
     rows = []
     for coordinators in (1, 2):
-        with cluster.Cluster(logs, coordinators=coordinators, log_level="warning", lease_timeout_s=10.0,
+        # quota_work=0: the simulated job is meant never to finish within the window.
+        with cluster.Cluster(logs, coordinators=coordinators, log_level="warning", lease_timeout_s=10.0, quota_work=0,
                              heartbeat_ms=HEARTBEAT_MS) as c:
             r = c.redis.client()
             for tile in cfg["tiles"]:
-                for n in cfg["sizes"]:
-                    row = run_one(c, r, env, n, tile, cfg["image"], cfg["warmup"], cfg["window"])
+                # The baseline, one coordinator: the same load with one Report call per result.
+                runs = [(n, False) for n in cfg["sizes"]] + ([(cfg["sizes"][0], True)] if coordinators == 1 else [])
+                for n, report_each in runs:
+                    row = run_one(c, r, env, n, tile, cfg["image"], cfg["warmup"], cfg["window"], report_each)
                     rows.append(row)
-                    env.say(f"  {coordinators} coordinator(s), {n} workers, tile {tile}: "
+                    env.say(f"  {coordinators} coordinator(s), {n} workers, tile {tile}, reports {row['reports']}: "
                             f"{row['tasks_per_s']:.0f} tasks/s, lease p50 {row['lease_p50_ms']:.1f} ms "
                             f"p99 {row['lease_p99_ms']:.1f} ms, coordinator {row['coordinator_cpu_ms_per_task']:.3f} "
                             f"ms/task, redis {row['redis_cpu_ms_per_task']:.3f} ms/task")
@@ -173,15 +178,18 @@ def report_section(q: dict) -> list[str]:
     from .report import table
     rows = q["rows"]
     out = ["## 6. Queue scaling, simulated", "",
-           f"Simulated workers (asyncio gRPC clients in two processes, leasing {q['batch']} tasks at a time, "
-           "heartbeating every 2 s and reporting real-sized synthetic results, no rendering) against one and two "
+           f"Simulated workers (asyncio gRPC clients in two processes, leasing {q['batch']} tasks at a time and "
+           "reporting their results in one ReportMany call as a worker's short tasks do, heartbeating every 2 s, "
+           "real-sized synthetic results, no rendering) against one and two "
            f"coordinators on one Redis, {q['image_size']}^2 pt job, on this machine's 2 shared cores (simulators, "
            "coordinators and Redis compete for them, so tasks/s is what 2 cores gave; CPU per task is the figure "
            "that carries over).", "",
-           table(["coordinators", "workers", "tile", "tasks/s", "lease p50 ms", "lease p99 ms",
+           table(["coordinators", "workers", "tile", "reports", "tasks/s", "lease p50 ms", "lease p99 ms",
                   "coordinator CPU ms/task", "Redis CPU ms/task"],
-                 [[r["coordinators"], r["workers"], r["tile_size"], r["tasks_per_s"], r["lease_p50_ms"],
-                   r["lease_p99_ms"], r["coordinator_cpu_ms_per_task"], r["redis_cpu_ms_per_task"]] for r in rows]), "",
+                 [[r["coordinators"], r["workers"], r["tile_size"], r.get("reports", "batched"), r["tasks_per_s"],
+                   r["lease_p50_ms"], r["lease_p99_ms"], r["coordinator_cpu_ms_per_task"],
+                   r["redis_cpu_ms_per_task"]] for r in rows]), "",
+           *batching_lines(rows),
            f"What one core of each can feed, from the CPU per task above and one render thread's rate here "
            f"({q['thread_paths_per_s'] / 1e6:.3f} M camera paths/s, Cornell): average task of the Cornell 256^2 "
            "64 spp job, and a full-size task (the cap, long renders):", "",
@@ -223,10 +231,26 @@ def report_section(q: dict) -> list[str]:
     return out
 
 
+def batching_lines(rows: list[dict]) -> list[str]:
+    """Coordinator CPU per task with one Report per result over one ReportMany per lease, same run."""
+    out = []
+    for each in (r for r in rows if r.get("reports") == "each"):
+        batched = next((r for r in rows if r.get("reports", "batched") == "batched" and r["coordinators"] == 1
+                        and (r["workers"], r["tile_size"]) == (each["workers"], each["tile_size"])), None)
+        if batched:
+            out.append(f"Reports batched per lease, {each['workers']} workers, tile {each['tile_size']}: coordinator "
+                       f"CPU per task {batched['coordinator_cpu_ms_per_task']:.3g} ms against "
+                       f"{each['coordinator_cpu_ms_per_task']:.3g} ms with a Report per result "
+                       f"({each['coordinator_cpu_ms_per_task'] / max(batched['coordinator_cpu_ms_per_task'], 1e-9):.2f}x)"
+                       ", same run.")
+    return out + ([""] if out else [])
+
+
 def capacity(rows: list[dict]) -> dict:
     """Tasks per second one coordinator core and one Redis core can sustain, per tile
     size, from the CPU they spent per task at the largest N with one coordinator."""
     out = {}
+    rows = [r for r in rows if r.get("reports", "batched") == "batched"]
     for tile in sorted({r["tile_size"] for r in rows}):
         one = [r for r in rows if r["tile_size"] == tile and r["coordinators"] == 1]
         two = [r for r in rows if r["tile_size"] == tile and r["coordinators"] == 2]
@@ -296,12 +320,15 @@ async def simulate(args) -> dict:
                     state["started"] += 1
                     first = False
                 held[:] = list(reply.tasks)
-                while held:
-                    task = held[0]
-                    res = result_for(task)
+                results = [result_for(task) for task in held]
+                for res in results:
                     res.worker_id = me.worker_id
-                    await stub.Report(res, metadata=metadata, timeout=10)
-                    held.pop(0)
+                if args.report_each:
+                    for res in results:
+                        await stub.Report(res, metadata=metadata, timeout=10)
+                elif results:  # the results of a lease go in one call, as a real worker's short tasks do
+                    await stub.ReportMany(queue_pb2.ReportBatch(results=results), metadata=metadata, timeout=10)
+                held.clear()
             except grpc.RpcError:
                 errors[0] += 1
                 await asyncio.sleep(0.05)
@@ -322,6 +349,7 @@ def main() -> None:
     ap.add_argument("--clients", type=int, required=True)
     ap.add_argument("--name", required=True)
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--report-each", action="store_true", help="one Report call per result (the baseline)")
     args = ap.parse_args()
     sys.path.insert(0, str(_cluster_module().GEN_PYTHON))
     args.out.write_text(json.dumps(asyncio.run(simulate(args))))
@@ -409,7 +437,7 @@ def cancel_latency(env: Env) -> dict:
     size, renders = (512, 2) if env.smoke else (4096, 8)
     logs = env.work / "cancel"
     logs.mkdir(parents=True, exist_ok=True)
-    with cluster.Cluster(logs, log_level="warning") as c:
+    with cluster.Cluster(logs, log_level="warning", quota_work=0) as c:  # 1.3e11 pixel-samples: over any quota
         job = {"scene": {"camera": {"width": size, "height": size}, "shapes": [{"sphere": {"radius": 1}}]},
                "tile_size": 64, "renders": [{"name": f"r{i}", "integrator": "pt", "spp": 1000} for i in range(renders)]}
         t0 = time.perf_counter()
