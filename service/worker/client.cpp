@@ -378,7 +378,9 @@ std::vector<Client::Reported> Client::report_many(const std::vector<const v1::Ti
   int tries = 0;
   const auto status = with_retry(
       [&](v1::TileQueue::Stub& stub, grpc::ClientContext& ctx) {
-        if (++tries == 2) log("keeping ", results.size(), " results until a coordinator takes them");
+        if (++tries == 2)
+          for (const v1::TileResult* result : results)
+            log("keeping the result of ", result->lease_id(), " until a coordinator takes it");
         return stub.ReportMany(&ctx, request, &reply);
       },
       give_up, 60s);
