@@ -64,3 +64,30 @@ def test_queued_work_is_limited_and_a_job_too_big_for_it_is_422(make_cluster):
     timed = {**JOB, "renders": [{"name": "t", "integrator": "pt", "time_budget_s": 5}]}
     assert post(cluster.url, cluster, timed, who="bob").status_code == 201
     assert post(cluster.url, cluster, job_of(7), who="bob").status_code == 429  # 4 + 7 > 10
+
+
+def test_the_blobs_a_principal_may_name_are_bounded_newest_first(make_cluster):
+    """With room for 3 grants, the 4th and 5th uploads push out the oldest two: those
+    are no longer readable or nameable by that principal (a 404 naming sha256, a 422
+    naming the mesh), while a grant refreshed by use is kept. Without the bound the
+    record grew by one entry per upload, forever."""
+    cluster = make_cluster(max_blob_grants=3)
+    url, h = cluster.url, cluster.headers()
+
+    def upload(i: int) -> str:
+        r = httpx.post(f"{url}/api/v1/blobs", content=f"v 0 0 0\nv 1 0 0\nv 0 {i + 1} 0\nf 1 2 3\n".encode(),
+                       headers={**h, "content-type": "application/octet-stream"}, timeout=30)
+        assert r.status_code == 201, r.text
+        return r.json()["sha256"]
+
+    def job_naming(sha: str) -> dict:
+        return {**JOB, "scene": {**JOB["scene"], "shapes": [{"mesh": {"blob": sha, "file": "m.obj"}}]}}
+
+    shas = [upload(i) for i in range(3)]
+    assert post(url, cluster, job_naming(shas[0])).status_code == 201  # uses (refreshes) the oldest
+    shas += [upload(i) for i in range(3, 5)]
+    readable = [httpx.head(f"{url}/api/v1/blobs/{s}", headers=h).status_code for s in shas]
+    assert readable == [200, 404, 404, 200, 200]
+    r = post(url, cluster, job_naming(shas[1]))
+    assert r.status_code == 422 and r.json()["detail"]["field"].startswith("scene.shapes[0].mesh")
+    assert cluster.redis.client().zcard("snell:owner:alice:blob_grants") == 3

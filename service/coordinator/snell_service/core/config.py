@@ -105,6 +105,9 @@ class Settings(BaseSettings):
     job_retention_s: int = 7 * 24 * 3600
     # An uploaded blob that no job uses expires after this long.
     blob_unreferenced_ttl_s: int = 24 * 3600
+    # Blobs one principal may name by hash at once (the newest uploaded or used); an
+    # older one must be uploaded again (content-addressed, so it is stored once).
+    max_blob_grants: int = 10_000
 
     web_dir: Path = REPO / "web"
     scenes_dir: Path = REPO / "renderer" / "scenes"

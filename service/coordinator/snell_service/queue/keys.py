@@ -52,8 +52,9 @@ TEMPLATES = {
     "jobs_of": "owner:{owner}:jobs",
     # Set: one principal's jobs not yet final (the concurrent-jobs quota).
     "active_jobs_of": "owner:{owner}:active",
-    # Set: the sha256 of every blob one principal uploaded (what it may read or refer to).
-    "blobs_of": "owner:{owner}:blobs",
+    # Zset: the sha256 of the blobs one principal uploaded (what it may read or refer to),
+    # by when it last uploaded or used each; trimmed (store.grant_blobs).
+    "blobs_of": "owner:{owner}:blob_grants",
     # String: the principal's theoretical arrival time in ms (GCRA rate limit, limits.py).
     "request_rate": "owner:{owner}:rate",
     # Hash: job id (or admission ticket) -> pixels x samples, the queued-work quota.

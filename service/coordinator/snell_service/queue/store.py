@@ -137,6 +137,28 @@ async def missing_blob(r: Redis, refs: list[tuple[str, str]]) -> tuple[str, str]
     return next(((path, sha) for (path, sha), n in zip(refs, found) if not n), None)
 
 
+async def grant_blobs(r: Redis, settings: Settings, owner: str, shas) -> None:
+    """Record that `owner` may name these blobs by hash. Each grant is refreshed when
+    the blob is uploaded or used again, and dropped once older than any blob can live
+    unused (job retention plus the unreferenced lifetime) or past the newest
+    `max_blob_grants`, so the record stays bounded however much a principal uploads."""
+    shas = list(shas)
+    if not shas:
+        return
+    key, now = keys.blobs_of(owner), time.time()
+    async with r.pipeline(transaction=False) as pipe:
+        pipe.zadd(key, dict.fromkeys(shas, now))
+        if settings.job_retention_s:
+            pipe.zremrangebyscore(key, "-inf", now - settings.job_retention_s - settings.blob_unreferenced_ttl_s)
+        pipe.zremrangebyrank(key, 0, -settings.max_blob_grants - 1)
+        await pipe.execute()
+
+
+def granted(pipe, owner: str, sha: str) -> None:
+    """Queue on a pipeline the check that `owner` may name blob `sha` (a score, or None)."""
+    pipe.zscore(keys.blobs_of(owner), sha)
+
+
 async def store_blob(r: Redis, content: bytes, settings: Settings | None = None, sha: str | None = None) -> str:
     """Store uploaded content by its sha256 (computed here unless given); it expires
     unless a job takes it (see above)."""

@@ -21,7 +21,7 @@ async def keep_blob(r, settings, principal: Principal, content: bytes, sha: str 
     """Store content (it expires unless a job takes it, queue/store.py) and record that
     the principal may use it; returns its sha256."""
     sha = await store.store_blob(r, content, settings, sha)
-    await r.sadd(keys.blobs_of(principal.name), sha)
+    await store.grant_blobs(r, settings, principal.name, [sha])
     return sha
 
 
@@ -54,9 +54,9 @@ async def upload_blob(*, request: Request, r: RedisDep, settings: SettingsDep, p
 async def _blob_size(r, principal: Principal, sha256: str) -> int:
     async with r.pipeline(transaction=False) as pipe:
         pipe.strlen(keys.blob(sha256))
-        pipe.sismember(keys.blobs_of(principal.name), sha256)
+        store.granted(pipe, principal.name, sha256)
         size, mine = await pipe.execute()
-    if not size or not (mine or principal.is_admin):
+    if not size or not (mine is not None or principal.is_admin):
         raise InputError("sha256", f"no blob {sha256}", 404)
     return size
 

@@ -35,8 +35,9 @@ async def create_job(*, request: Request, r: RedisDep, settings: SettingsDep, pr
     job = None
     try:
         job = await store.create_job(r, settings, spec, principal.name)
-        if spec.blobs:  # the uploaded meshes can be named by their hash from now on
-            await r.sadd(keys.blobs_of(principal.name), *spec.blobs)
+        # The uploaded meshes can be named by their hash from now on, and the ones
+        # named by hash stay nameable while they are used.
+        await store.grant_blobs(r, settings, principal.name, [*spec.blobs, *(sha for _, sha in spec.blob_refs)])
     finally:
         await limits.settle(r, admission, job.id if job else None)
     return job_public(job, await store.load_renders(r, job))
@@ -49,10 +50,10 @@ async def check_blob_refs(r: Redis, principal, refs: list[tuple[str, str]]) -> N
     async with r.pipeline(transaction=False) as pipe:
         for _path, sha in refs:
             pipe.exists(keys.blob(sha))
-            pipe.sismember(keys.blobs_of(principal.name), sha)
+            store.granted(pipe, principal.name, sha)
         found = await pipe.execute()
     for i, (path, sha) in enumerate(refs):
-        if not found[2 * i] or not (found[2 * i + 1] or principal.is_admin):
+        if not found[2 * i] or not (found[2 * i + 1] is not None or principal.is_admin):
             raise InputError(path, f"no blob {sha} is stored; upload it first (POST /api/v1/blobs)")
 
 
