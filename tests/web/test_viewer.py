@@ -83,8 +83,18 @@ def cornell_run(cluster, browser, cornell_reference):
         final_in_page = "['done', 'failed', 'cancelled'].includes(document.querySelector('#job-view').dataset.status)"
         wait_until(lambda: (sample(), applied_tiles(page) >= first_applied + 12 or page.evaluate(final_in_page))[1],
                    60, "more tiles in the viewer")
-        second = shot(page, "#panels", "cornell-running-2.png")
-        status_at_second = cluster.job(job_id)["status"]
+        # Tiles of a later pass refine pixels already shown, by a little: on a slow
+        # machine the second screenshot is taken again until the canvas has moved
+        # (or the job has ended, which the test then reports).
+        second, status_at_second = None, None
+
+        def moved() -> bool:
+            nonlocal second, status_at_second
+            sample()
+            second = shot(page, "#panels", "cornell-running-2.png")
+            status_at_second = cluster.job(job_id)["status"]
+            return changed_fraction(first, second) > 0.01 or status_at_second not in ("queued", "running")
+        wait_until(moved, 60, "the canvas to change while the job runs", interval=0.5)
         wait_until(lambda: (sample(), cluster.job(job_id)["status"] != "running" and
                             cluster.job(job_id)["status"] != "queued")[1], JOB_TIMEOUT_S, "the job to end")
 
@@ -102,10 +112,15 @@ def cornell_run(cluster, browser, cornell_reference):
         context.close()
 
 
+def changed_fraction(a, b) -> float:
+    """The share of pixels of two screenshots more than 8 levels apart in some channel."""
+    return float(np.mean(np.abs(a.astype(int) - b.astype(int)).max(axis=-1) > 8))
+
+
 def test_form_submission_shows_tiles_before_the_job_is_done(cornell_run):
     assert cornell_run["status_at_second"] in ("queued", "running"), "the job ended before the second screenshot"
     first, second = cornell_run["first"], cornell_run["second"]
-    changed = np.mean(np.abs(first - second).max(axis=-1) > 8)
+    changed = changed_fraction(first, second)
     assert changed > 0.01, f"the canvas did not change between the two screenshots ({changed:.4f} of pixels)"
     assert lit_fraction(second) > 0.10, "the canvas is blank during the render"
     assert cornell_run["final"]["status"] == "done", cornell_run["final"]
