@@ -4,7 +4,7 @@
 # submitted with both integrators. Ctrl-C stops exactly the processes started
 # here, by PID.
 #
-# State kept in .snell/ (gitignored) from one run to the next:
+# State kept in .snell/ (gitignored; SNELL_STATE_DIR moves it) from one run to the next:
 # - tokens.json, admin.token, worker.token: made on the first run. The viewer URL
 #   printed below carries the admin token in its fragment (#token=...), which
 #   browsers never send to a server or write to its logs.
@@ -21,7 +21,7 @@ PY=.venv/bin/python
 WORKER=$BUILD/service/worker/snell-worker
 export PYTHONPATH="$PWD/$BUILD/gen/python${PYTHONPATH:+:$PYTHONPATH}"
 tmp=$(mktemp -d -t snell-run.XXXXXX)
-state=.snell
+state=${SNELL_STATE_DIR:-.snell}
 pids=()
 
 stop_all() {
@@ -69,7 +69,7 @@ fi
 if [ -z "${REDIS_URL:-}" ]; then
   redis_port=$(port 6379)
   # Only the server goes to the background, so $! is its PID (TOOLCHAIN pitfall 8).
-  redis-server --bind 127.0.0.1 --port "$redis_port" --dir "$PWD/$state/redis" --save "" \
+  redis-server --bind 127.0.0.1 --port "$redis_port" --dir "$(cd "$state/redis" && pwd)" --save "" \
     --appendonly yes --appendfsync everysec > "$tmp/redis.log" 2>&1 &
   pids+=($!)
   REDIS_URL=redis://127.0.0.1:$redis_port/0

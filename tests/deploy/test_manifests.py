@@ -435,7 +435,6 @@ def test_the_image_stages_the_manifests_name_exist_and_copy_what_is_there():
             assert (REPO / source).exists(), f"COPY {source}: not in the repository"
 
 
-# Packages deploy/setup.sh installs for tests and `make run` only, not to build the images.
 # What only tests, fuzzing and `make run` use; the images run neither.
 NOT_IN_IMAGES = {"openimageio-tools", "redis-server", "chromium", "iproute2", "clang-14", "libfuzzer-14-dev",
                  "libclang-rt-14-dev"}
