@@ -2,11 +2,13 @@
 and peak memory against triangle count.
 
 - snell-bench throughput renders with the path tracer and, alternating with it in
-  the same process, replays rays recorded with the renderer's distribution
+  the same process, replays the rays it traced (recorded through its own loop)
   through Bvh::intersect / Bvh::occluded (thin wrappers of rtcIntersect1 /
-  rtcOccluded1) on the same threads; the figure is the ratio of the two rates.
-  Rates are per CPU second of the process times its threads (the rate on
-  dedicated cores); the wall-clock ratio is kept beside it (fraction_wall).
+  rtcOccluded1: the single-ray ceiling) and through Bvh::intersect_stream /
+  occluded_stream in the renderer's own streams (the packet ceiling), on the
+  same threads, and runs the one-path-at-a-time reference loop on the same
+  samples; the figures are ratios of the rates. Rates are per CPU second of the
+  process over its threads (the rate on dedicated cores: the machine is shared).
 - PM: photons traced per second of photon-map build (wall), camera-path lookups
   per second of gather (per thread: gather_seconds sums the tiles' times), and
   the photon map's bytes.
@@ -19,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import Env, render
+from .common import Env, render, startup_cpu
 
 MESH_SIZES = {"10k": (100, 50), "100k": (316, 158), "1M": (1000, 500)}  # torus grid: 2 n m triangles
 
@@ -91,20 +93,27 @@ def renderer_vs_ceiling(env: Env, scenes: dict[str, Path]) -> list[dict]:
                 "renderer_mrays_s": d["renderer"]["rays_per_cpu_second"] / 1e6,
                 "renderer_mpaths_s": d["renderer"]["paths_per_cpu_second"] / 1e6,
                 "ceiling_mrays_s": d["ceiling"]["rays_per_cpu_second"] / 1e6,
-                "renderer_mrays_wall_s": d["renderer"]["rays_per_second"] / 1e6,
-                "ceiling_mrays_wall_s": d["ceiling"]["rays_per_second"] / 1e6,
                 "ceiling_intersect_mrays_s": d["ceiling"]["intersect_rays_per_cpu_second"] / 1e6,
                 "ceiling_occluded_mrays_s": d["ceiling"]["occluded_rays_per_cpu_second"] / 1e6,
-                "fraction": d["fraction_of_ceiling_cpu"],
-                "fraction_wall": d["fraction_of_ceiling"],
+                "packet_ceiling_mrays_s": d["packet_ceiling"]["rays_per_cpu_second"] / 1e6,
+                "packet_intersect_mrays_s": d["packet_ceiling"]["intersect_rays_per_cpu_second"] / 1e6,
+                "packet_occluded_mrays_s": d["packet_ceiling"]["occluded_rays_per_cpu_second"] / 1e6,
+                "fraction": d["fraction_of_ceiling"],
+                "fraction_packet": d["fraction_of_packet_ceiling"],
+                "reference_loop_mrays_s": d["reference_loop"]["rays_per_cpu_second"] / 1e6,
+                "speedup_over_reference_loop": d["speedup_over_reference_loop"],
                 "rays_per_path_renderer": d["renderer"]["rays_per_path"],
                 "rays_per_path_recorded": d["recorded"]["rays_per_path"],
                 "shadow_share": d["recorded"]["occluded"] / (d["recorded"]["intersect"] + d["recorded"]["occluded"]),
                 "bvh_mismatches": d["recorded"]["bvh_check"]["mismatches"],
+                "path_state_kb": d["renderer"]["path_state_bytes"] / 1024,
+                "packet_width": d["renderer"]["packet_width"],
             })
             r = rows[-1]
-            env.say(f"  {name} {threads}T: renderer {r['renderer_mrays_s']:.2f} Mrays/s, ceiling "
-                    f"{r['ceiling_mrays_s']:.2f} -> {100 * r['fraction']:.0f}%, {r['renderer_mpaths_s']:.3f} Mpaths/s")
+            env.say(f"  {name} {threads}T: renderer {r['renderer_mrays_s']:.2f} Mrays/s, single-ray ceiling "
+                    f"{r['ceiling_mrays_s']:.2f} -> {r['fraction']:.2f}x, packet ceiling {r['packet_ceiling_mrays_s']:.2f}"
+                    f" -> {r['fraction_packet']:.2f}x, {r['renderer_mpaths_s']:.3f} Mpaths/s, "
+                    f"{r['speedup_over_reference_loop']:.2f}x the one-path loop")
     for t1 in [r for r in rows if r["threads"] == 1]:
         t2 = next(r for r in rows if r["scene"] == t1["scene"] and r["threads"] == 2)
         t1["scaling_2_over_1"] = t2["scaling_2_over_1"] = t2["renderer_mrays_s"] / t1["renderer_mrays_s"]
@@ -112,17 +121,27 @@ def renderer_vs_ceiling(env: Env, scenes: dict[str, Path]) -> list[dict]:
 
 
 def photon_rates(env: Env, scenes: dict[str, Path]) -> list[dict]:
+    """Rates per second of wall time (as the stats record times the phases) and,
+    because the machine is shared and wall time then measures the neighbours,
+    per CPU second: the render's CPU time (the process's, less its start-up)
+    split between map build and gather in the proportion of their wall times."""
     rows = []
     passes = 1 if env.smoke else 4
+    threads = 2
     params = {"photons_per_pass": 5000} if env.smoke else {}
     for name, path in scenes.items():
-        s = render(env, path, "pm", passes, env.work / f"pmrate-{name}.exr", threads=2, params=params)
+        s = render(env, path, "pm", passes, env.work / f"pmrate-{name}.exr", threads=threads, params=params)
+        cpu = max(s["cpu_seconds"] - startup_cpu(env, path), 1e-6)
+        build_cpu = cpu * s["photon_build_seconds"] / s["seconds"]
+        gather_cpu = max(cpu - build_cpu, 1e-6)
         rows.append({
             "scene": name, "passes": passes, "photons_emitted": s["photons_emitted"],
             "photons_stored": s["photons_stored"],
             "traced_mphotons_s": s["photons_emitted"] / s["photon_build_seconds"] / 1e6,
             "stored_mphotons_s": s["photons_stored"] / s["photon_build_seconds"] / 1e6,
             "gather_mlookups_s_per_thread": s["camera_paths"] / s["gather_seconds"] / 1e6,
+            "traced_mphotons_cpu_s": s["photons_emitted"] / build_cpu / 1e6,
+            "gather_mlookups_cpu_s": s["camera_paths"] / gather_cpu / 1e6,
             "photon_map_mb": s["photon_map_bytes"] / 1e6,
             "bytes_per_photon": s["photon_map_bytes"] / max(1, s["photons_stored"] / passes),
             "build_share": s["photon_build_seconds"] / s["seconds"],
