@@ -115,10 +115,10 @@ def targets(results: dict) -> list[list]:
     if api.get("phases"):
         worst = max(api["phases"][p]["healthz_p99_ms"] for p in ("upload", "exr"))
         rows.append(["/healthz p99 under 100 ms under a 50 MB upload and a 2048^2 EXR read",
-                     f"{worst:.1f} ms (idle {api['phases']['idle']['healthz_p99_ms']:.1f} ms)", worst < 100])
+                     f"{worst:.1f} ms (idle {api['phases']['idle']['healthz_p99_ms']:.1f} ms)", "yes" if worst < 100 else "no"])
         rows.append(["200 concurrent submits: each accepted or 429, never 5xx",
                      f"{api['submits']['accepted']} accepted, {api['submits']['429']} x 429, "
-                     f"{api['submits']['5xx']} x 5xx", api["submits"]["5xx"] == 0])
+                     f"{api['submits']['5xx']} x 5xx", "yes" if api["submits"]["5xx"] == 0 else "no"])
     peer = results.get("peer") or {}
     if peer.get("per_budget"):
         # Issue 9: must >= 1 at every budget the peer part measures, goal >= 2.
@@ -169,6 +169,31 @@ def targets(results: dict) -> list[list]:
                      "yes" if max(ov) <= 1.05 else ("partly" if min(ov) <= 1.05 else "no")])
         rows.append(["first tile visible within 1 s of submission", f"{min(ft):.3f}–{max(ft):.3f} s",
                      "yes" if max(ft) <= 1 else "no"])
+    rows += cluster_targets(results)
+    return rows
+
+
+def cluster_targets(results: dict) -> list[list]:
+    """Issue 12's rows: photon maps built once, PM scaling, coordinator CPU per task, two coordinators."""
+    rows = []
+    pm = [r for r in (results.get("service") or {}).get("pm") or [] if r["layout"] == "2x1"]
+    if pm:
+        maps = [r["photon_maps_per_pass"] for r in pm]
+        sp = [r["speedup_over_1x1"] for r in pm]
+        rows.append(["photon maps built per pass with 2 workers <= 1.2", f"{min(maps):.2f}–{max(maps):.2f}",
+                     "yes" if max(maps) <= 1.2 else "no"])
+        rows.append(["pm, 2 workers over 1 >= 1.85 (" + ", ".join(r["scene"] for r in pm) + ")",
+                     ", ".join(f"{x:.2f}x" for x in sp), "yes" if min(sp) >= 1.85 else "no"])
+    q = [r for r in (results.get("queue") or {}).get("rows") or [] if r.get("reports", "batched") == "batched"]
+    if q:
+        cpu = [r["coordinator_cpu_ms_per_task"] for r in q if r["coordinators"] == 1]
+        rows.append(["coordinator CPU per task <= 0.5 ms (simulated workers, tiles 16-64)",
+                     f"{min(cpu):.2f}–{max(cpu):.2f} ms", "yes" if max(cpu) <= 0.5 else "no"])
+        two = [c["two_over_one"] for c in (results["queue"].get("capacity") or {}).values() if c.get("two_over_one")]
+        if two:
+            rows.append(["two coordinators over one, simulated saturation tasks/s >= 1.7 (or the Redis limit shown)",
+                         f"{min(two):.2f}–{max(two):.2f}x over tile sizes (2 shared cores run simulators, "
+                         "coordinators and Redis)", "yes" if min(two) >= 1.7 else "no"])
     return rows
 
 
