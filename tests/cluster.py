@@ -383,11 +383,15 @@ class Cluster:
 
 
 def parse_metrics(text: str) -> dict[str, float]:
+    """Prometheus text read by prometheus_client's own parser (which refuses what
+    Prometheus would not scrape): sample name, with its labels as Prometheus prints
+    them (`snell_jobs{status="done"}`), to value."""
+    from prometheus_client.parser import text_string_to_metric_families
     out = {}
-    for line in text.splitlines():
-        if line and not line.startswith("#"):
-            name, value = line.rsplit(" ", 1)
-            out[name] = float(value)
+    for family in text_string_to_metric_families(text):
+        for s in family.samples:
+            labels = ",".join(f'{k}="{v}"' for k, v in sorted(s.labels.items()))
+            out[s.name + (f"{{{labels}}}" if labels else "")] = s.value
     return out
 
 

@@ -2,14 +2,19 @@
 the field path; the read endpoints have the documented shapes. No renderer needed."""
 import hashlib
 import json
+import re
 import subprocess
+import time
+from html.parser import HTMLParser
+from pathlib import PurePosixPath
 
+import grpc
 import httpx
+from prometheus_client.parser import text_string_to_metric_families
 
-from snell_service.presets import PRESETS
 from snell_service.schemas import JobCreate
 import pytest
-from cluster import SCENES, VENV_BIN, Cluster, child_env, exr_from_bytes
+from cluster import REPO, SCENES, VENV_BIN, Cluster, child_env, exr_from_bytes
 from queue_client import QueueClient
 
 UPLOAD_LIMIT = 1024 * 1024
@@ -26,10 +31,9 @@ def body(scene=None, **render) -> dict:
 
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
-    web = tmp_path_factory.mktemp("web")
-    (web / "index.html").write_text("<title>viewer</title>")
+    # The coordinator serves the repository's own web/ (its default web_dir), not a stub.
     with Cluster(tmp_path_factory.mktemp("logs"), lease_timeout_s=1.0, max_width=256, max_height=256,
-                 max_pixels=128 * 128, max_upload_bytes=UPLOAD_LIMIT, max_spp=4096, web_dir=web,
+                 max_pixels=128 * 128, max_upload_bytes=UPLOAD_LIMIT, max_spp=4096,
                  offload_bytes=OFFLOAD_BYTES) as c:
         yield c
 
@@ -174,8 +178,10 @@ def test_a_job_shows_its_renders_with_defaults_filled(cluster):
     # The default tile is 64 pixels (the benchmark's service-overhead measurement): one tile here.
     assert (job["status"], job["width"], job["height"], job["tiles_x"], job["tiles_y"]) == ("queued", 64, 48, 1, 1)
     draft, pm = job["renders"]
-    preset = PRESETS["draft"]["pt"]
-    assert draft["budget"] == preset["budget"] and draft["params"]["max_depth"] == preset["params"]["max_depth"]
+    # The draft preset for pt is 8 spp at max_depth 8: the table in presets.py's
+    # docstring, from the measurement in tests/bench/results/summary.md (written
+    # here, not imported, so that a changed preset fails this test).
+    assert draft["budget"] == {"spp": 8} and draft["params"]["max_depth"] == 8
     assert draft["params"]["split"] == 4 and draft["params"]["rr_depth"] == 8  # proto defaults fill the rest
     assert pm["budget"] == {"passes": 3} and pm["passes_total"] == 3 and pm["params"]["photons_per_pass"] == 1000
     assert pm["params"]["alpha"] == pytest.approx(0.6667)
@@ -243,6 +249,10 @@ def test_workers_params_examples_health_metrics(cluster):
     params = get(cluster, "/api/v1/params").json()
     assert [i["name"] for i in params["integrators"]] == ["pt", "pm"] and set(params["presets"]) == {
         "draft", "preview", "final"}
+    # The measured presets (presets.py's table; tests/bench/results/summary.md), written out here.
+    assert {name: {i: p["budget"] for i, p in v.items()} for name, v in params["presets"].items()} == {
+        "draft": {"pt": {"spp": 8}, "pm": {"passes": 1}}, "preview": {"pt": {"spp": 64}, "pm": {"passes": 8}},
+        "final": {"pt": {"spp": 256}, "pm": {"passes": 64}}}
     names = [s["name"] for s in get(cluster, "/api/v1/scenes/examples").json()["scenes"]]
     assert "cornell" in names
     assert "shapes" in get(cluster, "/api/v1/scenes/examples/cornell").json()
@@ -252,16 +262,174 @@ def test_workers_params_examples_health_metrics(cluster):
     glass["camera"].update(width=16, height=16)
     assert post(cluster, body(glass)).status_code == 201
     assert httpx.get(f"{cluster.url}/healthz").json()["status"] == "ok"
-    text = get(cluster, "/metrics", who="admin").text
-    assert "snell_tasks_queued" in text and 'snell_jobs{status="queued"}' in text
+
+
+# --- /api/v1/params against scene.proto, read as text ---------------------------------------
+
+def proto_rules(text: str) -> dict[str, dict[str, dict]]:
+    """scene.proto's `(rule)` options per field of each *Params message, read from the
+    .proto text with a regex (not through the generated descriptors the coordinator
+    reads): message -> field -> {type, default, min, gt, max}."""
+    out = {}
+    for message, body in re.findall(r"message (\w+Params) \{(.*?)\n\}", text, re.S):
+        fields = {}
+        for ftype, name, rule in re.findall(r"optional (\w+) (\w+) = \d+ \[\(rule\) = \{(.*?)\}\];", body, re.S):
+            r = {"type": ftype, "default": json.loads(re.search(r'default_value: "([^"]*)"', rule)[1])}
+            for bound in ("min", "gt", "max"):
+                m = re.search(rf"\b{bound}: ([-+0-9.e]+)", rule)
+                r[bound] = float(m[1]) if m else None
+            fields[name] = r
+        out[message] = fields
+    return out
+
+
+def test_params_serves_scene_protos_defaults_and_bounds(cluster):
+    """Shown to fail: with describe() in scene_rules.py serving a `gt` bound as `min`,
+    pm's alpha (gt: 0) fails on its min."""
+    proto = (REPO / "proto" / "scene.proto").read_text()
+    rules = proto_rules(proto)
+    # Which message holds each integrator's parameters: the `oneof` of IntegratorParams.
+    integrator_of = dict(re.findall(r"(\w+Params) (pt|pm) = \d+;", proto))
+    assert sorted(integrator_of.values()) == ["pm", "pt"] and all(rules[m] for m in integrator_of)
+    served = {i["name"]: {p["name"]: p for p in i["params"]} for i in get(cluster, "/api/v1/params").json()[
+        "integrators"]}
+    json_type = {"uint32": "integer", "float": "number", "double": "number", "bool": "boolean"}
+    for message, integrator in integrator_of.items():
+        assert set(served[integrator]) == set(rules[message]), integrator
+        for name, rule in rules[message].items():
+            p = served[integrator][name]
+            assert p["type"] == json_type[rule["type"]], (integrator, name)
+            assert p["default"] == pytest.approx(rule["default"]), (integrator, name)
+            for bound in ("min", "gt", "max"):
+                assert p.get(bound) == (None if rule[bound] is None else pytest.approx(rule[bound])), (
+                    integrator, name, bound)
+    # A spot check of the regex reading itself: the README's defaults.
+    assert rules["PathParams"]["max_depth"]["default"] == 12 and rules["PhotonParams"]["alpha"]["default"] == 0.6667
+
+
+# --- /metrics, parsed as Prometheus text, against counts this test makes --------------------
+
+def metric_values(text: str) -> tuple[dict[str, float], dict[str, str]]:
+    """Samples (name{labels} -> value) and family types, by prometheus_client's parser."""
+    values, types = {}, {}
+    for family in text_string_to_metric_families(text):
+        types[family.name] = family.type
+        for sample in family.samples:
+            labels = ",".join(f'{k}="{v}"' for k, v in sorted(sample.labels.items()))
+            values[sample.name + (f"{{{labels}}}" if labels else "")] = sample.value
+    return values, types
+
+
+def test_metrics_count_what_the_queue_did(make_cluster):
+    """A sequence of queue calls whose every count is known: 4 tasks queued, a lease
+    committed, one left to lapse and reclaimed, its late report, a forged lease,
+    a cancelled job. Each counter and gauge must show exactly that. Shown to fail:
+    with the `jobs` label values unquoted in queue/metrics.py the parser refuses the
+    text (ValueError: Invalid labels), and with lua.py's tasks_reclaimed HINCRBY
+    removed, tasks_reclaimed_total is 0 where 1 is due."""
+    cluster = make_cluster(lease_timeout_s=0.5, heartbeat_ms=100)
+    job = post(cluster, body(spp=1)).json()  # 64x48 in 32-pixel tiles: 4 tasks, one pass
+    a = QueueClient(cluster.coordinator.grpc_address, "metrics-a", token=cluster.tokens["worker"])
+    b = QueueClient(cluster.coordinator.grpc_address, "metrics-b", token=cluster.tokens["worker"])
+    assert a.report(a.lease()).accepted
+    lapsed = a.lease()
+    time.sleep(0.5 + 0.3)  # past the lease timeout, never heartbeated
+    reclaimed = b.lease()
+    assert reclaimed.attempt == 2 and not a.report(lapsed).accepted
+    forged = b.result(reclaimed)
+    forged.lease_id = reclaimed.lease_id.rsplit(".", 1)[0] + "." + "0" * 32  # the right task, a guessed secret
+    with pytest.raises(grpc.RpcError) as denied:
+        b.report(reclaimed, result=forged)
+    assert denied.value.code() == grpc.StatusCode.PERMISSION_DENIED
+    assert b.report(reclaimed).accepted
+
+    values, types = metric_values(get(cluster, "/metrics", who="admin").text)
+    assert {k: values[f"snell_{k}"] for k in ("tasks_queued", "tasks_leased", "tasks_enqueued_total",
+                                               "tasks_leased_total", "tasks_done_total", "tasks_reclaimed_total",
+                                               "results_stale_dropped_total", "requests_denied_total",
+                                               "tasks_dropped_total")} == {
+        "tasks_queued": 2, "tasks_leased": 0, "tasks_enqueued_total": 4, "tasks_leased_total": 3,
+        "tasks_done_total": 2, "tasks_reclaimed_total": 1, "results_stale_dropped_total": 1,
+        "requests_denied_total": 1, "tasks_dropped_total": 0}
+    assert values['snell_jobs{status="running"}'] == 1 and sum(
+        v for k, v in values.items() if k.startswith("snell_jobs{")) == 1
+    assert sum(v for k, v in values.items() if k.startswith("snell_workers{")) == 2
+    assert types["snell_tasks_done"] == "counter" and types["snell_tasks_queued"] == "gauge"
+
+    b.drain()
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    cancelled = post(cluster, body(spp=1)).json()
+    assert httpx.delete(f"{cluster.url}/api/v1/jobs/{cancelled['id']}", headers=cluster.headers(),
+                        timeout=30).status_code == 200
+    values, _ = metric_values(get(cluster, "/metrics", who="admin").text)
+    assert (values["snell_tasks_done_total"], values["snell_tasks_enqueued_total"], values["snell_tasks_queued"],
+            values["snell_tasks_dropped_total"]) == (4, 8, 0, 4)
+    assert (values['snell_jobs{status="done"}'], values['snell_jobs{status="cancelled"}'],
+            values['snell_jobs{status="running"}'], values['snell_jobs{status="queued"}']) == (1, 1, 0, 0)
+    # Committed in the last 60 s, in whole 10 s buckets before the current one: at most the 4 tiles.
+    assert 0 <= values["snell_tiles_per_second"] <= 4 / 60
+    a.close()
+    b.close()
+
+
+# --- the viewer: the repository's web/, every file it loads -----------------------------------
+
+class Assets(HTMLParser):
+    """The scripts and stylesheets a page loads."""
+
+    def __init__(self):
+        super().__init__()
+        self.paths: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "script" and a.get("src"):
+            self.paths.append(a["src"])
+        if tag == "link" and a.get("rel") == "stylesheet":
+            self.paths.append(a["href"])
+
+
+IMPORT = re.compile(r"""(?:^|\n)\s*(?:import|export)\b[^;'"]*?(?:from\s*)?['"]([^'"]+\.m?js)['"]""")
 
 
 def test_the_viewer_is_served_beside_the_api(cluster):
-    assert "viewer" in httpx.get(f"{cluster.url}/").text
+    """GET / is web/index.html itself, and every script, stylesheet and module it
+    loads (following static imports from js/ui/main.js) is served byte for byte
+    from web/ with the viewer's Content-Security-Policy. Shown to fail against the
+    stub index.html this module used to serve (its bytes differ from web/'s)."""
+    web = REPO / "web"
+    page = httpx.get(f"{cluster.url}/")
+    assert page.status_code == 200 and page.content == (web / "index.html").read_bytes()
+    assert "script-src 'self'" in page.headers["content-security-policy"]
+    parser = Assets()
+    parser.feed(page.text)
+    todo, served = list(parser.paths), set()
+    assert "js/ui/main.js" in todo
+    while todo:
+        path = str(PurePosixPath(todo.pop()))
+        if path in served:
+            continue
+        r = httpx.get(f"{cluster.url}/{path}")
+        assert r.status_code == 200 and r.content == (web / path).read_bytes(), path
+        served.add(path)
+        if path.endswith(".js"):
+            base = PurePosixPath(path).parent
+            todo += [_normal(base / spec) for spec in IMPORT.findall(r.text) if spec.startswith(".")]
+    assert len(served) > 20, served  # the viewer's modules, not one stub page
     spec = httpx.get(f"{cluster.url}/openapi.json").json()
     assert "JobCreate" in spec["components"]["schemas"] and "/api/v1/jobs/{job_id}/events" in spec["paths"]
     assert set(spec["paths"]["/api/v1/jobs"]["post"]["requestBody"]["content"]) == {
         "application/json", "multipart/form-data"}
+
+
+def _normal(p: PurePosixPath) -> str:
+    parts = []
+    for part in p.parts:
+        if part == "..":
+            parts.pop()
+        elif part != ".":
+            parts.append(part)
+    return "/".join(parts)
 
 
 def test_healthz_fails_without_redis(make_cluster):

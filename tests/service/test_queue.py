@@ -3,6 +3,7 @@ A small Python client plays the worker, reporting a constant value, so these
 tests need no renderer and check only leasing, reclaiming and committing."""
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import grpc
 import httpx
@@ -210,14 +211,57 @@ def test_concurrent_reports_of_one_render_all_commit(cluster):
     """Eight clients race on one render's hashes: every commit is one script, none is lost."""
     job = submit(cluster, job_body(spp=127))
     clients = [worker(cluster, f"py-{i}") for i in range(8)]
-    threads = [threading.Thread(target=c.drain, kwargs={"wait_ms": 500}) for c in clients]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(60)
+    # Futures, not bare threads: an assertion or an RPC error inside a drain is
+    # raised here by result(), and a drain that hangs fails the test by its timeout.
+    with ThreadPoolExecutor(len(clients)) as pool:
+        drained = [pool.submit(c.drain, wait_ms=500) for c in clients]
+        done_tasks = [t for f in drained for t in f.result(timeout=60)]
+    assert len(done_tasks) == len({task_of(t) for t in done_tasks})  # no task committed twice
     assert cluster.wait_job(job["id"], 30)["status"] == "done"
     assert set(cluster.exr(job["id"], "pt")["samples"].ravel()) == {127.0}
     for c in clients:
+        c.close()
+
+
+def test_two_coordinators_racing_to_reclaim_one_lease_give_it_to_exactly_one_worker(make_cluster):
+    """A lapsed lease is reclaimed inside the Lease script (queue/lua.py: the
+    deadline zset, XCLAIM, the next attempt and a new deadline, in one script), so
+    two workers asking through two coordinators at the same instant cannot both
+    get it: one gets attempt 2, the other nothing (the job has no other task).
+    ROUNDS rounds, each started from a barrier so that the calls overlap.
+    Shown to fail: with grant()'s `ZADD K_LEASES now + LEASE_MS` skipped for a
+    reclaim in lua.py (the lapsed deadline left in place), both racers got the
+    task (attempts 2 and 3) in the first round."""
+    # The winner does not heartbeat: the timeout outlasts the loser's 100 ms wait by far,
+    # so the loser cannot come back to find the winner's lease lapsed in turn.
+    timeout_s = 1.5
+    cluster = make_cluster(lease_timeout_s=timeout_s, heartbeat_ms=100)
+    second = cluster.add_coordinator(lease_timeout_s=timeout_s, heartbeat_ms=100)
+    holder = worker(cluster, "race-holder")
+    racers = [worker(cluster, "race-a"), worker(cluster, "race-b", second)]
+    one_task = {"scene": SCENE, "renders": [{"name": "pt", "integrator": "pt", "spp": 1}], "tile_size": 64}
+    rounds = 5
+    barrier = threading.Barrier(len(racers))
+
+    def race(c: QueueClient) -> list:
+        barrier.wait(10)
+        return c.lease_many(1, wait_ms=100)
+
+    with ThreadPoolExecutor(len(racers)) as pool:
+        for _ in range(rounds):
+            job = submit(cluster, one_task)
+            lapsed = holder.lease()
+            time.sleep(timeout_s + 0.2)  # past the lease timeout, never heartbeated
+            got = [f.result(timeout=30) for f in [pool.submit(race, c) for c in racers]]
+            winners = [(c, tasks[0]) for c, tasks in zip(racers, got) if tasks]
+            assert len(winners) == 1, f"{len(winners)} workers got the reclaimed task"
+            c, task = winners[0]
+            assert (task_of(task), task.attempt) == (task_of(lapsed), 2)
+            assert c.report(task).accepted and not holder.report(lapsed).accepted
+            assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    m = cluster.metrics()
+    assert m["snell_tasks_reclaimed_total"] == rounds and m["snell_results_stale_dropped_total"] == rounds
+    for c in [holder, *racers]:
         c.close()
 
 
