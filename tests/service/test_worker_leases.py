@@ -35,9 +35,9 @@ def test_a_late_report_of_a_reclaimed_lease_is_dropped_and_counted(make_cluster,
     worker learns nothing from a heartbeat first: the late report is certainly
     sent (with heartbeats as usual a resumed worker is usually told by its next
     beat and stops the tile itself; tests/netns/test_faults.py accepts either).
-    Shown to fail: with the commit script's stale-attempt check disabled
-    (commit.lua accepting any attempt) the late report was merged, 16 extra
-    samples in its tile."""
+    Shown to fail: with lua.py's COMMIT refusing only 'denied' (accepting a
+    stale attempt or a task already done) the late report was accepted and no
+    drop came."""
     cluster = make_cluster(lease_timeout_s=1.0, heartbeat_ms=30000, task_paths=4096)  # 16 spp per 16x16 task
     victim = cluster.add_worker(extra=["--max-tasks", "1"])
     cluster.add_worker()
@@ -65,6 +65,9 @@ def test_a_late_report_of_a_reclaimed_lease_is_dropped_and_counted(make_cluster,
     assert victim.proc.alive()
 
 
+HEARTBEAT_MS = 100
+
+
 def test_healthy_workers_heartbeats_keep_every_lease(make_cluster, tmp_path):
     """Each task here renders 512 spp of a 32x32 tile (about 0.8 s of one core,
     longer on a loaded machine) against a 0.5 s lease timeout: only heartbeats
@@ -72,7 +75,7 @@ def test_healthy_workers_heartbeats_keep_every_lease(make_cluster, tmp_path):
     and every lease handed out is one committed tile.
     Shown to fail: the same run with heartbeat_ms 2000 (beats rarer than the
     timeout) reclaimed leases and dropped their late results."""
-    cluster = make_cluster(workers=2, lease_timeout_s=0.5, heartbeat_ms=100, task_paths=1 << 19)
+    cluster = make_cluster(workers=2, lease_timeout_s=0.5, heartbeat_ms=HEARTBEAT_MS, task_paths=1 << 19)
     job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 1023}], seed=6,
                                    tile_size=32, size=SIZE))  # one tile, passes of 1, 2, ..., 512 spp
     done = cluster.wait_job(job["id"], 300)
@@ -92,8 +95,9 @@ def test_a_worker_builds_a_scene_once_and_a_photon_map_once_per_pass(make_cluste
     4 tiles of several passes each: it fetches the blob once, builds the scene once
     (its log says each), and builds each pm pass's photon map once for all the
     tiles of that pass (the render's photon_maps_per_pass, from the workers' stats).
-    Shown to fail: with the scene cache keyed by lease instead of scene id
-    (caches.cpp), the worker built the scene once per task."""
+    Shown to fail: with caches.cpp looking the scene up by lease id instead of
+    scene id (a miss on every task), each pass's photon map was built once per
+    tile (photon_maps_per_pass 4.0) and the scene once per task."""
     cluster = make_cluster(workers=1)
     worker = cluster.workers[0]
     renders = [{"name": "pt", "integrator": "pt", "spp": 7},
@@ -177,7 +181,7 @@ def test_a_refused_worker_backs_off(make_cluster, tmp_path):
     threads' calls, at most 15. At a fixed 100 ms it would make 60; the gaps
     between calls must also grow. The worker then gets a valid token and works.
     Shown to fail: with the backoff's doubling removed (client.cpp, a fixed 100 ms)
-    the relay counted about 60 calls."""
+    the relay counted 52 calls in the 6 s."""
     cluster = make_cluster()
     relay = CallCounter(("127.0.0.1", cluster.coordinator.grpc_port))
     token = tmp_path / "bad.token"
