@@ -9,7 +9,7 @@ APT_PACKAGES=(
   g++ cmake ninja-build pkg-config
   libembree-dev libtbb-dev libopenimageio-dev openimageio-tools
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
-  libgtest-dev nlohmann-json3-dev libassimp-dev libcli11-dev libnanoflann-dev libssl-dev
+  libgtest-dev nlohmann-json3-dev libassimp-dev libcli11-dev libnanoflann-dev libssl-dev libpng-dev
   pybind11-dev python3-dev clang-14 libfuzzer-14-dev libclang-rt-14-dev
   redis-server chromium python3-venv iproute2
 )

@@ -19,3 +19,7 @@ foreach(source ${test_sources})
     DISCOVERY_TIMEOUT 30
     PROPERTIES TIMEOUT 600 LABELS renderer)
 endforeach()
+
+# The PNG test decodes the CLI's output with libpng, independently of OpenImageIO, which writes it.
+find_package(PNG REQUIRED)
+target_link_libraries(test_validation PRIVATE PNG::PNG)

@@ -4,6 +4,10 @@
 #include <google/protobuf/struct.pb.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <png.h>
+
+#include <cmath>
+#include <fstream>
 
 #include "schema/json.h"
 #include "support.h"
@@ -179,6 +183,64 @@ TEST(Cli, RendersExrAndPng) {
   EXPECT_EQ(stats["photon_maps_built"], "0");
   EXPECT_TRUE(stats.contains("nonfinite_samples"));
   ASSERT_EQ(run_cli("render " + scene + " --spp 1 -q -o /tmp/snell-cli-test.png", &output), 0) << output;
+}
+
+// The PNG is decoded here by libpng (not OpenImageIO, which wrote it) and checked
+// against the sRGB transfer function written out below: its size, and a pixel of
+// each of two regions whose linear value is exact. A black-bodied emitter fills
+// the top of the view and the sky the rest, both seen directly by camera rays,
+// so every sample of a pixel there is exactly that radiance. The colours sit off
+// rounding boundaries (e.g. 0.25 -> 136.96 -> 137), one is in sRGB's linear
+// segment, one is over 1 (clamped). Shown to fail: with write_png() writing the
+// linear values (no sRGB curve) the sky pixels were (64, 13, 153) and the
+// emitter's (255, 1, 0).
+struct Png {
+  uint32_t width = 0, height = 0;
+  std::vector<uint8_t> rgb;
+};
+Png decode_png(const std::string& path) {
+  png_image image{};
+  image.version = PNG_IMAGE_VERSION;
+  Png out;
+  if (!png_image_begin_read_from_file(&image, path.c_str())) return out;
+  image.format = PNG_FORMAT_RGB;
+  out.rgb.resize(PNG_IMAGE_SIZE(image));
+  if (!png_image_finish_read(&image, nullptr, out.rgb.data(), 0, nullptr)) return {};
+  out.width = image.width;
+  out.height = image.height;
+  return out;
+}
+int srgb_byte(double linear) {
+  const double v = std::clamp(linear, 0.0, 1.0);
+  const double s = v <= 0.0031308 ? 12.92 * v : 1.055 * std::pow(v, 1 / 2.4) - 0.055;
+  return int(std::lround(s * 255));
+}
+
+TEST(Cli, PngIsTheSrgbImageAtItsSize) {
+  const std::string scene_path = scratch_dir() + "/png-scene.json";
+  std::ofstream(scene_path) << R"({
+    "camera": {"position": [0, 0, 0], "look_at": [0, 0, -1], "width": 48, "height": 32},
+    "shapes": [{"quad": {"corner": [-5, 0.2, -1], "edge_u": [10, 0, 0], "edge_v": [0, 5, 0]},
+                "material": {"diffuse": {"reflectance": [0, 0, 0]}}, "emission": {"radiance": [2, 0.002, 0]}}],
+    "lights": [{"environment": {"radiance": [0.25, 0.05, 0.6]}}]})";
+  const std::string png = scratch_dir() + "/png-test.png";
+  std::string output;
+  ASSERT_EQ(run_cli("render " + scene_path + " --spp 4 -q -o " + png, &output), 0) << output;
+  const Png image = decode_png(png);
+  ASSERT_EQ(image.width, 48u) << "not a PNG libpng reads";
+  ASSERT_EQ(image.height, 32u);
+  auto pixel = [&](uint32_t x, uint32_t y) {
+    const uint8_t* p = &image.rgb[3 * (size_t(y) * image.width + x)];
+    return std::vector<int>{p[0], p[1], p[2]};
+  };
+  const std::vector<int> emitter{srgb_byte(2), srgb_byte(0.002), srgb_byte(0)};
+  const std::vector<int> sky{srgb_byte(0.25), srgb_byte(0.05), srgb_byte(0.6)};
+  EXPECT_EQ(emitter, (std::vector<int>{255, 7, 0}));  // the curve above, evaluated by hand
+  EXPECT_EQ(sky, (std::vector<int>{137, 63, 203}));
+  for (uint32_t x : {0u, 23u, 47u}) {
+    EXPECT_EQ(pixel(x, 0), emitter) << "top row, x " << x;  // image row 0 is the top (+y)
+    EXPECT_EQ(pixel(x, 31), sky) << "bottom row, x " << x;
+  }
 }
 
 }  // namespace
