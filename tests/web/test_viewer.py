@@ -250,16 +250,37 @@ def test_exposure_slider_changes_the_displayed_pixels_in_the_expected_direction(
     assert means[2] > means[0] + 5 > means[-2] + 10, means
 
 
-def test_difference_of_a_render_against_itself_is_zero(cornell_run, cluster, page):
+def test_difference_of_two_renders_is_the_one_numpy_computes_and_of_one_render_zero(cornell_run, cluster, page):
+    """PT against PM (two different images): the viewer's mean relative error, its
+    max and the difference under the cursor equal numpy's from the API's EXRs, by
+    metrics.js's formula |a - b| / (|b| + 0.01) averaged over R, G, B. Then a render
+    against itself shows zero, in the colour of zero. Shown to fail: with
+    metrics.js's `relative` metric returning 0 (which the self-difference alone
+    let through), the PT/PM mean was 0 against numpy's 0.103."""
     job_id = cornell_run["job_id"]
     open_viewer(page, cluster, job_id)
     wait_synced(page, job_id)
+    set_layout(page, "diff", a="pt", ref="pm")
+    page.wait_for_function("() => { const d = document.querySelector('#diff-stats').dataset;"
+                           " return d.a === 'pt' && d.ref === 'pm'; }")
+    stats = page.locator("#diff-stats").evaluate("e => ({...e.dataset})")
+    a = api_exr(cluster, job_id, "pt").astype(np.float64)
+    b = api_exr(cluster, job_id, "pm").astype(np.float64)
+    rel = np.abs(a - b) / (np.abs(b) + 1e-2)
+    per_pixel = rel.mean(axis=-1)
+    assert rel.mean() > 0.01  # two estimates of one image, with their noise: not equal
+    assert math.isclose(float(stats["meanRelativeError"]), rel.mean(), rel_tol=1e-4), (stats, rel.mean())
+    assert math.isclose(float(stats["max"]), per_pixel.max(), rel_tol=1e-4), (stats, per_pixel.max())
+    x, y = hover_centre(page, '#panels .panel[data-kind="diff"]')
+    shown = float(page.locator('#readout tr[data-render="difference"]').get_attribute("data-value"))
+    assert math.isclose(shown, per_pixel[y, x], rel_tol=1e-4, abs_tol=1e-6), (shown, per_pixel[y, x])
+
     set_layout(page, "diff", a="pm", ref="pm")
     page.wait_for_function("() => { const d = document.querySelector('#diff-stats').dataset;"
                            " return d.a === 'pm' && d.ref === 'pm'; }")
     stats = page.locator("#diff-stats").evaluate("e => ({...e.dataset})")
     assert float(stats["meanRelativeError"]) == 0 and float(stats["max"]) == 0, stats
-    x, y = hover_centre(page, '#panels .panel[data-kind="diff"]')
+    hover_centre(page, '#panels .panel[data-kind="diff"]')
     assert float(page.locator('#readout tr[data-render="difference"]').get_attribute("data-value")) == 0
     img = shot(page, '#panels .panel[data-kind="diff"]', "cornell-diff-self.png")
     # The image is one colour, the colour of zero (viridis' first, 68 1 84).
@@ -326,6 +347,15 @@ def test_a_new_layout_fits_the_image_to_its_panels(cornell_run, cluster, page):
 
 # --- underwater: PT against PT without the eta^2 scaling -----------------------------
 
+ETA2 = 1.33 ** 2  # underwater.json: water of ior 1.33 under air of 1
+
+
+def assert_eta_squared_apart(a: np.ndarray, b: np.ndarray) -> None:
+    """a = 1.33^2 b in every value, to float32 rounding of both (a few 1e-7)."""
+    ratio = a / b
+    assert np.allclose(ratio, ETA2, rtol=1e-5, atol=0), (ratio.min(), ratio.max())
+
+
 def test_difference_of_pt_against_pt_without_eta_scaling_is_large_under_water(cluster, page):
     open_viewer(page, cluster)
     page.select_option("#scene-source", "underwater")
@@ -353,12 +383,22 @@ def test_difference_of_pt_against_pt_without_eta_scaling_is_large_under_water(cl
     b = api_exr(cluster, job["id"], "pt_no_eta").astype(np.float64)
     rel = np.abs(a - b) / (np.abs(b) + 1e-2)
     assert math.isclose(float(stats["meanRelativeError"]), rel.mean(), rel_tol=1e-4), (stats, rel.mean())
-    # Every lit pixel under water was lit through the surface: there the two differ by about 1.33^2.
+    # Every lit pixel under water was lit through the surface, once: with the same
+    # seed both renders trace the same paths (a pixel's random numbers depend only on
+    # seed, pixel and sample, and roulette uses the eta-free throughput), so each
+    # pixel differs by exactly 1.33^2 in every channel, to float rounding.
     lit = b.mean(axis=-1) > 0.02
-    per_pixel = rel.mean(axis=-1)
     assert lit.mean() > 0.5, "the underwater image is mostly black"
-    assert np.median(per_pixel[lit]) > 0.25, np.median(per_pixel[lit])
-    assert float(stats["meanRelativeError"]) > 0.2, stats
+    assert_eta_squared_apart(a[lit], b[lit])
+    # Its power: a factor of 1.33 (eta instead of eta^2) or none is refused. The
+    # check it replaces (median relative error > 0.25) let 1.33 through.
+    for wrong in (1.33, 1.0):
+        with pytest.raises(AssertionError):
+            assert_eta_squared_apart(b[lit] * wrong, b[lit])
+    # The viewer's relative error is |a - b| / (|b| + 0.01) (metrics.js): 0.7689 b / (b + 0.01).
+    per_pixel = rel.mean(axis=-1)
+    expected = (ETA2 - 1) * (b / (b + 1e-2)).mean(axis=-1)
+    assert np.allclose(per_pixel[lit], expected[lit], rtol=1e-5), np.abs(per_pixel - expected)[lit].max()
     x, y = hover_centre(page, '#panels .panel[data-kind="diff"]')
     shown = float(page.locator('#readout tr[data-render="difference"]').get_attribute("data-value"))
     assert math.isclose(shown, per_pixel[y, x], rel_tol=1e-4, abs_tol=1e-6), (shown, per_pixel[y, x])

@@ -2,13 +2,35 @@ import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { differenceMap, meanRelativeError, summarize, METRICS, RELATIVE_EPSILON } from '../../../web/js/metrics.js';
 
-test('an image against itself is zero under every metric', () => {
-  const rgb = Float32Array.from({ length: 3 * 50 }, (_, i) => Math.sin(i) * 4);
+// Each metric written out again here, per channel, with the epsilon as a number:
+// a metric that returns a constant, drops a channel or swaps its arguments fails.
+const EXPECTED = {
+  error: (a, b) => a - b,
+  absolute: (a, b) => Math.abs(a - b),
+  squared: (a, b) => (a - b) ** 2,
+  relative: (a, b) => Math.abs(a - b) / (Math.abs(b) + 0.01),
+  relative_squared: (a, b) => (a - b) ** 2 / (b ** 2 + 0.01),
+};
+
+// Shown to fail: with metrics.js's `relative` returning 0 (an image against itself
+// stayed zero, as the one test here used to check), pixel 0 was 0 where 1.259 was due.
+test('every metric of two different images is its formula per pixel, and of an image against itself zero', () => {
+  const w = 10, h = 5;
+  const a = Float32Array.from({ length: 3 * w * h }, (_, i) => Math.sin(i) * 4);
+  const b = Float32Array.from({ length: 3 * w * h }, (_, i) => Math.cos(0.7 * i) * 3 + 0.5);
+  assert.deepEqual(Object.keys(METRICS).sort(), Object.keys(EXPECTED).sort());
   for (const m of Object.keys(METRICS)) {
-    const d = differenceMap(rgb, rgb, 10, 5, m);
-    assert.ok(d.every((v) => v === 0), m);
+    const d = differenceMap(a, b, w, h, m);
+    for (let p = 0; p < w * h; p++) {
+      const want = [0, 1, 2].reduce((s, c) => s + EXPECTED[m](a[3 * p + c], b[3 * p + c]), 0) / 3;
+      assert.ok(Math.abs(d[p] - want) <= 1e-6 * Math.max(1, Math.abs(want)), `${m} pixel ${p}: ${d[p]} vs ${want}`);
+    }
+    assert.ok(d.some((v) => v !== 0), m);
+    assert.ok(differenceMap(a, a, w, h, m).every((v) => v === 0), m);
   }
-  assert.equal(meanRelativeError(rgb, rgb), 0);
+  const mean = Array.from(a, (v, j) => EXPECTED.relative(v, b[j])).reduce((s, v) => s + v, 0) / a.length;
+  assert.ok(Math.abs(meanRelativeError(a, b) - mean) < 1e-12 * mean, String(meanRelativeError(a, b)));
+  assert.equal(meanRelativeError(a, a), 0);
 });
 
 test('metrics at a known pixel', () => {
