@@ -1,10 +1,12 @@
 """The Python reading of the proto rules against the shared bad-scene vectors
 (tests/data/bad_scenes/cases.json), which the C++ validator is checked against too."""
 import json
+import subprocess
 from pathlib import Path
 
 import pytest
 
+from cluster import CLI_BIN
 from snell_service.errors import InputError
 from snell_service.job_request import loads
 from snell_service.proto import scene_pb2
@@ -29,11 +31,23 @@ def test_schema_cases_are_rejected_with_the_same_field_path_as_the_renderer(case
     assert case.get("message_contains", "") in e.value.message
 
 
+@pytest.mark.needs_built(CLI_BIN)
 @pytest.mark.parametrize("case", [c for c in CASES if c["stage"] == "renderer"], ids=lambda c: c["file"])
 def test_cross_field_cases_are_left_to_the_renderer(case):
-    """The service does not copy the renderer's cross-field checks: these reach a
-    worker, which fails the job with the renderer's path (tests/service/test_e2e.py)."""
-    validate((BAD / case["file"]).read_text())
+    """The service does not copy the renderer's cross-field checks: it accepts these
+    scenes (the field the case names is still there, as written), and the renderer,
+    the authority, refuses each with that field: `snell info` exits 2 naming it.
+    Over HTTP the worker fails the job with the same path
+    (test_end_to_end.py::test_scenes_the_renderer_rejects_fail_only_their_own_jobs).
+    Shown to fail: on a case entry pointing at a valid scene (cornell.json), the
+    CLI exited 0."""
+    path = BAD / case["file"]
+    scene = validate(path.read_text())
+    assert len(scene.shapes) > 0
+    run = subprocess.run([str(CLI_BIN), "info", str(path)], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2, (run.returncode, run.stdout, run.stderr)
+    assert f"{case['field']}: " in run.stderr + run.stdout, run.stderr
+    assert case.get("message_contains", "") in run.stderr + run.stdout
 
 
 def test_defaults_fill_present_messages_only():
