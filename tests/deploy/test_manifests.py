@@ -413,8 +413,6 @@ def test_worker_flags_in_the_manifests_exist():
     worker = pod_spec(find(k8s(), "Deployment", "snell-worker"))["containers"][0]
     flags = {a for a in worker["args"] + compose()["services"]["worker"]["command"] if a.startswith("--")}
     missing = {f for f in flags if not re.search(rf"{re.escape(f)}\b", help_text)}
-    if missing == {"--memory-budget"}:
-        pytest.skip("PENDING: snell-worker has no --memory-budget yet (the worker helper's branch adds it)")
     assert not missing, f"snell-worker --help does not know {missing}"
 
 

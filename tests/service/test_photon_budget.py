@@ -9,7 +9,7 @@ from cluster import CLI_BIN, SCENES
 
 from snell_service.queue.workers import PHOTON_MAP_BYTES_PER_PHOTON
 
-pytestmark = pytest.mark.skipif(not CLI_BIN.exists(), reason="snell is not built (make build)")
+pytestmark = pytest.mark.needs_built(CLI_BIN)
 LINE = re.compile(r"photon map\s+(\d+) photons emitted, (\d+) stored, ([\d.]+) MB")
 
 

@@ -12,8 +12,7 @@ from test_end_to_end import held_leases
 
 from snell_service.queue import keys
 
-pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
-                                reason="snell-worker and snell are not built (make build)")
+pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
 
 MAX_TRIES = 3
 

@@ -13,8 +13,7 @@ import pytest
 from cluster import CLI_BIN, SCENES, WORKER_BIN, cli_render, scene_at
 from image_compare import compare
 
-pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
-                                reason="snell-worker and snell are not built (make build)")
+pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
 
 SIZE = 32
 PM = {"photons_per_pass": 20000}

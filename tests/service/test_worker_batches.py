@@ -11,8 +11,7 @@ from image_compare import compare
 from test_end_to_end import job_body
 from test_worker_faults import freeze_holding_a_lease, leases_of, progress
 
-pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
-                                reason="snell-worker and snell are not built (make build)")
+pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
 
 
 def test_a_worker_killed_holding_a_batch_loses_no_tile_and_counts_none_twice(make_cluster, tmp_path):

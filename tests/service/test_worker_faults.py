@@ -14,8 +14,7 @@ from image_compare import compare
 from test_end_to_end import freeze_holding_a_lease, held_leases, submit
 
 
-pytestmark = pytest.mark.skipif(not (WORKER_BIN.exists() and CLI_BIN.exists()),
-                                reason="snell-worker and snell are not built (make build)")
+pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
 
 SIZE = 32
 

@@ -9,7 +9,7 @@ import pytest
 from cluster import SCENES, WORKER_BIN, wait_until
 from test_grpc_tls import pki, write_pem  # noqa: F401 (a fixture)
 
-pytestmark = pytest.mark.skipif(not WORKER_BIN.exists(), reason="snell-worker is not built (make build)")
+pytestmark = pytest.mark.needs_built(WORKER_BIN)
 
 
 def body() -> dict:
