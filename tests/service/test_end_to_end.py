@@ -52,6 +52,12 @@ def progress(cluster, job_id: str) -> int:
 
 
 def test_cornell_with_two_workers_equals_the_cli(make_cluster, references, capsys):
+    """What the README says of service images, exactly: equal sample counts; pm bit
+    for bit; pt within 1 ulp (compare()) and almost always bit for bit. A pt value
+    differs only where the two double sums (the worker's per-pass sums added by the
+    coordinator, the CLI's sample by sample: ~n 2^-53 apart, relatively) straddle a
+    float32 rounding boundary, a chance of about n 2^-29 per value: ~1e-7 at n = 40,
+    so none of these 12288 is expected to differ, and 0.1% is allowed."""
     cluster = make_cluster(workers=2)
     job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 40},
                                                {"name": "pm", "integrator": "pm", "passes": 4, "params": PM_PARAMS}],
@@ -60,6 +66,8 @@ def test_cornell_with_two_workers_equals_the_cli(make_cluster, references, capsy
     assert done["status"] == "done", done["error"]
     pt = compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 40, seed=7))
     pm = compare(cluster.exr(job["id"], "pm"), references("cornell", "pm", 4, seed=7, params=PM_PARAMS))
+    assert pm["colour_bit_identical"] == pm["variance_bit_identical"] == 1.0, pm
+    assert pt["colour_bit_identical"] >= 0.999, pt
     workers = httpx.get(f"{cluster.url}/api/v1/workers", headers=cluster.headers("admin")).json()["workers"]
     assert all(w["tiles_done"] > 0 for w in workers) and len(workers) == 2
     with capsys.disabled():
