@@ -104,9 +104,10 @@ TEST(BuildReport, InfoPrintsTheBuildReport) {
   EXPECT_EQ(numbers(lines["vertices"]), (std::vector<double>{double(r.vertices()), double(r.shading_normal_vertices())}));
   EXPECT_EQ(lines["materials"], joined(r.materials()));
   EXPECT_EQ(lines["embree"], joined(r.embree_geometries()));
-  EXPECT_EQ(numbers(lines["lights"]), (std::vector<double>{double(r.area_lights()), double(r.point_lights())}));
-  EXPECT_NE(lines["lights"].find(r.environment() ? "environment yes" : "environment no"), std::string::npos);
-  EXPECT_NE(lines["lights"].find(r.light_distribution() ? "table built" : "table not needed"), std::string::npos);
+  // The whole line, built here from the report: counts, environment and table each where they belong.
+  EXPECT_EQ(lines["lights"], std::to_string(r.area_lights()) + " area, " + std::to_string(r.point_lights()) +
+                                 " point, environment " + (r.environment() ? "yes" : "no") + "; selection table " +
+                                 (r.light_distribution() ? "built" : "not needed"));
   // Megabytes with two decimals: within half of the last digit of the report's bytes.
   const std::vector<double> memory = numbers(lines["memory"]);
   ASSERT_EQ(memory.size(), 2u) << lines["memory"];
