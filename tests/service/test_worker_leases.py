@@ -123,7 +123,7 @@ class CallCounter:
     PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n"
 
     def __init__(self, target: tuple[str, int]):
-        self.target, self.calls = target, []
+        self.target, self.calls, self.connects = target, [], []
         self.server = socket.create_server(("127.0.0.1", 0))
         self.port = self.server.getsockname()[1]
         self.closed = False
@@ -135,7 +135,12 @@ class CallCounter:
                 client, _ = self.server.accept()
             except OSError:
                 return
-            upstream = socket.create_connection(self.target)
+            self.connects.append(time.monotonic())
+            try:
+                upstream = socket.create_connection(self.target)
+            except OSError:  # the coordinator is down: the worker sees the connection drop
+                client.close()
+                continue
             threading.Thread(target=self._pipe, args=(upstream, client, False), daemon=True).start()
             threading.Thread(target=self._pipe, args=(client, upstream, True), daemon=True).start()
 
@@ -172,16 +177,22 @@ class CallCounter:
         self.server.close()
 
 
-def test_a_refused_worker_backs_off(make_cluster, tmp_path):
+def test_a_refused_or_disconnected_worker_backs_off(make_cluster, tmp_path):
     """A worker whose token the coordinator refuses (UNAUTHENTICATED) retries, and
     its retries are spaced out: its gRPC calls through a counting relay over
-    WINDOW_S seconds are far fewer than an unpaced retry loop's. The worker's
+    6 s are far fewer than an unpaced retry loop's. The worker's
     backoff starts at 100 ms and doubles to 2 s (client.cpp), so in 6 s its Lease
     loop makes about 7 calls (100+200+400+800+1600+2000 ms); allowing for other
     threads' calls, at most 15. At a fixed 100 ms it would make 60; the gaps
     between calls must also grow. The worker then gets a valid token and works.
+    Then the coordinator stops: the worker's reconnect attempts (connections the
+    relay accepts and drops) are paced by its channel's reconnect backoff, 100 ms
+    growing to 1 s (client.cpp), so at most 12 in 4 s; once the coordinator is
+    back the worker renders again.
     Shown to fail: with the backoff's doubling removed (client.cpp, a fixed 100 ms)
-    the relay counted 52 calls in the 6 s."""
+    the relay counted 52 calls in the 6 s; with the channel's reconnect backoff
+    at 10 ms (client.cpp's GRPC_ARG_*_RECONNECT_BACKOFF_MS), 36 connections in the
+    4 s (7 as built)."""
     cluster = make_cluster()
     relay = CallCounter(("127.0.0.1", cluster.coordinator.grpc_port))
     token = tmp_path / "bad.token"
@@ -199,6 +210,16 @@ def test_a_refused_worker_backs_off(make_cluster, tmp_path):
         token.write_text(cluster.tokens["worker"] + "\n")  # the operator fixes the token: re-read on a retry
         job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 2}], size=16))
         assert cluster.wait_job(job["id"], 60)["status"] == "done"
-        assert worker.proc.alive()
+
+        cluster.coordinator.stop()
+        wait_until(lambda: "unreachable" in worker.proc.log_text(), 30, "the worker to lose the coordinator")
+        start = len(relay.connects)
+        time.sleep(4.0)
+        reconnects = len(relay.connects) - start
+        assert 1 <= reconnects <= 12, f"{reconnects} connection attempts in 4 s"
+        cluster.coordinator.start()
+        job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 2}], size=16))
+        assert cluster.wait_job(job["id"], 60)["status"] == "done"
+        assert "reachable again" in worker.proc.log_text() and worker.proc.alive()
     finally:
         relay.close()
