@@ -386,13 +386,19 @@ def parse_metrics(text: str) -> dict[str, float]:
     """Prometheus text read by prometheus_client's own parser (which refuses what
     Prometheus would not scrape): sample name, with its labels as Prometheus prints
     them (`snell_jobs{status="done"}`), to value."""
+    return metric_families(text)[0]
+
+
+def metric_families(text: str) -> tuple[dict[str, float], dict[str, str]]:
+    """parse_metrics()'s samples, and each family's type (counter, gauge...) by name."""
     from prometheus_client.parser import text_string_to_metric_families
-    out = {}
+    values, types = {}, {}
     for family in text_string_to_metric_families(text):
+        types[family.name] = family.type
         for s in family.samples:
             labels = ",".join(f'{k}="{v}"' for k, v in sorted(s.labels.items()))
-            out[s.name + (f"{{{labels}}}" if labels else "")] = s.value
-    return out
+            values[s.name + (f"{{{labels}}}" if labels else "")] = s.value
+    return values, types
 
 
 # --- images -----------------------------------------------------------------------

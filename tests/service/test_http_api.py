@@ -10,11 +10,10 @@ from pathlib import PurePosixPath
 
 import grpc
 import httpx
-from prometheus_client.parser import text_string_to_metric_families
 
 from snell_service.schemas import JobCreate
 import pytest
-from cluster import REPO, SCENES, VENV_BIN, Cluster, child_env, exr_from_bytes
+from cluster import REPO, SCENES, VENV_BIN, Cluster, child_env, exr_from_bytes, metric_families
 from queue_client import QueueClient
 
 UPLOAD_LIMIT = 1024 * 1024
@@ -309,17 +308,6 @@ def test_params_serves_scene_protos_defaults_and_bounds(cluster):
 
 # --- /metrics, parsed as Prometheus text, against counts this test makes --------------------
 
-def metric_values(text: str) -> tuple[dict[str, float], dict[str, str]]:
-    """Samples (name{labels} -> value) and family types, by prometheus_client's parser."""
-    values, types = {}, {}
-    for family in text_string_to_metric_families(text):
-        types[family.name] = family.type
-        for sample in family.samples:
-            labels = ",".join(f'{k}="{v}"' for k, v in sorted(sample.labels.items()))
-            values[sample.name + (f"{{{labels}}}" if labels else "")] = sample.value
-    return values, types
-
-
 def test_metrics_count_what_the_queue_did(make_cluster):
     """A sequence of queue calls whose every count is known: 4 tasks queued, a lease
     committed, one left to lapse and reclaimed, its late report, a forged lease,
@@ -343,7 +331,7 @@ def test_metrics_count_what_the_queue_did(make_cluster):
     assert denied.value.code() == grpc.StatusCode.PERMISSION_DENIED
     assert b.report(reclaimed).accepted
 
-    values, types = metric_values(get(cluster, "/metrics", who="admin").text)
+    values, types = metric_families(get(cluster, "/metrics", who="admin").text)
     assert {k: values[f"snell_{k}"] for k in ("tasks_queued", "tasks_leased", "tasks_enqueued_total",
                                                "tasks_leased_total", "tasks_done_total", "tasks_reclaimed_total",
                                                "results_stale_dropped_total", "requests_denied_total",
@@ -361,7 +349,7 @@ def test_metrics_count_what_the_queue_did(make_cluster):
     cancelled = post(cluster, body(spp=1)).json()
     assert httpx.delete(f"{cluster.url}/api/v1/jobs/{cancelled['id']}", headers=cluster.headers(),
                         timeout=30).status_code == 200
-    values, _ = metric_values(get(cluster, "/metrics", who="admin").text)
+    values, _ = metric_families(get(cluster, "/metrics", who="admin").text)
     assert (values["snell_tasks_done_total"], values["snell_tasks_enqueued_total"], values["snell_tasks_queued"],
             values["snell_tasks_dropped_total"]) == (4, 8, 0, 4)
     assert (values['snell_jobs{status="done"}'], values['snell_jobs{status="cancelled"}'],
