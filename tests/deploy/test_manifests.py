@@ -433,8 +433,10 @@ def test_the_image_stages_the_manifests_name_exist_and_copy_what_is_there():
             assert (REPO / source).exists(), f"COPY {source}: not in the repository"
 
 
-# Packages deploy/setup.sh installs for tests and `make run` only, not to build the images.
-NOT_IN_IMAGES = {"openimageio-tools", "redis-server", "chromium", "python3-venv", "iproute2"}
+# Packages deploy/setup.sh installs for tests and `make run` only, not to build the images
+# (libpng-dev: tests/renderer/test_validation.cpp decodes the CLI's PNG with it; the
+# image builds with SNELL_BUILD_TESTS=OFF).
+NOT_IN_IMAGES = {"openimageio-tools", "redis-server", "chromium", "python3-venv", "iproute2", "libpng-dev"}
 
 
 def test_the_build_image_installs_the_build_dependencies_setup_installs():

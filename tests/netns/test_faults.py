@@ -15,7 +15,7 @@ from cluster import CLI_BIN, VENV_BIN, WORKER_BIN, Process, wait_until
 from image_compare import compare
 from netcluster import REPORTS
 from snell_service.queue import keys
-from test_end_to_end import freeze_holding_a_lease, job_body, progress, references, submit  # noqa: F401
+from test_end_to_end import freeze_holding_a_lease, held_leases, job_body, progress, references, submit  # noqa: F401
 
 pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
 
@@ -36,10 +36,9 @@ def pt(spp: int) -> list[dict]:
     return [{"name": "pt", "integrator": "pt", "spp": spp}]
 
 
-def held_by(cluster, worker: str) -> set:
-    """The stream entries a worker holds leases on (its pending entries)."""
-    return {e["message_id"] for e in cluster.redis.client().xpending_range(keys.TASKS, keys.GROUP, "-", "+", 100,
-                                                                          worker)}
+def held_by(cluster, worker: str) -> set[str]:
+    """The task ids a worker holds leases on now (test_end_to_end.held_leases)."""
+    return {t.id for t in held_leases(cluster.redis.client(), worker)}
 
 
 def counter(cluster, name: str) -> float:
@@ -51,10 +50,10 @@ def test_a_partitioned_worker_loses_its_lease_and_its_late_report_is_dropped(net
     w1, _ = cluster.add_worker("w1", cluster.a), cluster.add_worker("w2", cluster.b)
     job = submit(cluster, job_body("cornell", pt(SPP), seed=SEED, tile_size=16))
     wait_until(lambda: progress(cluster, job["id"]) >= 4, 60, "some progress")
-    held = {e["message_id"] for e in freeze_holding_a_lease(cluster, w1)}
+    held = {t.id for t in freeze_holding_a_lease(cluster, w1)}
     topo.partition("w1")  # w1's packets are lost from now on; it renders on, unaware
     w1.proc.popen.send_signal(signal.SIGCONT)
-    tasks = task_ids(cluster, held)
+    tasks = sorted(held)
     stale_before = counter(cluster, "results_stale_dropped")
     wait_until(lambda: counter(cluster, "tasks_reclaimed") >= 1 and not held_by(cluster, "w1") & held, 30,
                "w1's lease to be reclaimed")
@@ -79,13 +78,6 @@ def test_a_partitioned_worker_loses_its_lease_and_its_late_report_is_dropped(net
     assert w1.proc.alive()
     with capsys.disabled():
         print(f"\n  partition of w1 holding {len(held)} lease(s): reclaimed; late report dropped {how}; {figures}")
-
-
-def task_ids(cluster, entries: set) -> list[str]:
-    """The task ids (the start of their lease ids) of stream entries."""
-    r = cluster.redis.client()
-    fields = [{k.decode(): v.decode() for k, v in r.xrange(keys.TASKS, e, e)[0][1].items()} for e in entries]
-    return [keys.task_id(f["job"], f["render"], int(f["pass"]), int(f["tile"])) for f in fields]
 
 
 def test_killing_coordinator_a_moves_the_workers_to_b(net, references):

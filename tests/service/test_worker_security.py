@@ -37,7 +37,7 @@ def stuck(worker, what: str) -> bool:
 
 
 def test_a_worker_renders_over_tls_and_one_that_cannot_verify_gets_nowhere(make_cluster, pki):
-    cluster = make_cluster(tls_cert_file=pki["cert"], tls_key_file=pki["key"])
+    cluster = make_cluster(tls_cert_file=pki["cert"], tls_key_file=pki["key"], http_ca=pki["ca_file"])
     plaintext = cluster.add_worker()
     stranger = write_pem(pki["dir"], "stranger.pem", [pki["stranger"].cert_pem])
     untrusting = cluster.add_worker(extra=["--tls-ca", stranger])
@@ -51,7 +51,8 @@ def test_a_worker_renders_over_tls_and_one_that_cannot_verify_gets_nowhere(make_
 
 
 def test_mtls_takes_a_worker_with_a_client_certificate_of_its_ca(make_cluster, pki):
-    cluster = make_cluster(tls_cert_file=pki["cert"], tls_key_file=pki["key"], grpc_client_ca_file=pki["ca_file"])
+    cluster = make_cluster(tls_cert_file=pki["cert"], tls_key_file=pki["key"], grpc_client_ca_file=pki["ca_file"],
+                           http_ca=pki["ca_file"])
     no_cert = cluster.add_worker(extra=["--tls-ca", pki["ca_file"]])
     foreign = cluster.add_worker(extra=["--tls-ca", pki["ca_file"], *client_cert(pki, "foreign", pki["stranger"])])
     job = submit(cluster)
