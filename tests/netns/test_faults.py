@@ -104,17 +104,17 @@ def tiles_done(coordinator, cluster) -> dict[str, int]:
 
 
 def require_failover(cluster, workers) -> None:
-    """Skip (pending) unless snell-worker takes a coordinator list: with `--coordinator A,B`
-    and A up, a worker that understands the list registers with A; one that does not
-    takes "A,B" for one unresolvable name and says it is unreachable."""
+    """snell-worker takes a coordinator list: with `--coordinator A,B` and A up, the
+    workers register with A (one that took "A,B" for one unresolvable name would
+    say it is unreachable: a failure, no longer a pending skip, since main's worker
+    fails over)."""
     def registered_or_refused():
         if any("unreachable" in w.proc.log_text() for w in workers):
             return "refused"
         listed = httpx.get(f"{cluster.a.url}/api/v1/workers", headers=cluster.headers("admin")).json()["workers"]
         return "registered" if {w.name for w in workers} <= {x["worker_id"] for x in listed} else None
     if wait_until(registered_or_refused, 30, "the workers to register with A") == "refused":
-        pytest.skip("PENDING: this snell-worker takes one coordinator address, not a list "
-                    "(--coordinator A,B with failover comes from the worker helper's branch)")
+        pytest.fail("snell-worker took --coordinator A,B for one address, not a list to fail over along")
 
 
 @pytest.mark.parametrize("stop", ["sigterm", "sigkill"])
