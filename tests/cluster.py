@@ -383,12 +383,22 @@ class Cluster:
 
 
 def parse_metrics(text: str) -> dict[str, float]:
-    out = {}
-    for line in text.splitlines():
-        if line and not line.startswith("#"):
-            name, value = line.rsplit(" ", 1)
-            out[name] = float(value)
-    return out
+    """Prometheus text read by prometheus_client's own parser (which refuses what
+    Prometheus would not scrape): sample name, with its labels as Prometheus prints
+    them (`snell_jobs{status="done"}`), to value."""
+    return metric_families(text)[0]
+
+
+def metric_families(text: str) -> tuple[dict[str, float], dict[str, str]]:
+    """parse_metrics()'s samples, and each family's type (counter, gauge...) by name."""
+    from prometheus_client.parser import text_string_to_metric_families
+    values, types = {}, {}
+    for family in text_string_to_metric_families(text):
+        types[family.name] = family.type
+        for s in family.samples:
+            labels = ",".join(f'{k}="{v}"' for k, v in sorted(s.labels.items()))
+            values[s.name + (f"{{{labels}}}" if labels else "")] = s.value
+    return values, types
 
 
 # --- images -----------------------------------------------------------------------

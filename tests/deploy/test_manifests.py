@@ -413,8 +413,6 @@ def test_worker_flags_in_the_manifests_exist():
     worker = pod_spec(find(k8s(), "Deployment", "snell-worker"))["containers"][0]
     flags = {a for a in worker["args"] + compose()["services"]["worker"]["command"] if a.startswith("--")}
     missing = {f for f in flags if not re.search(rf"{re.escape(f)}\b", help_text)}
-    if missing == {"--memory-budget"}:
-        pytest.skip("PENDING: snell-worker has no --memory-budget yet (the worker helper's branch adds it)")
     assert not missing, f"snell-worker --help does not know {missing}"
 
 
@@ -435,9 +433,10 @@ def test_the_image_stages_the_manifests_name_exist_and_copy_what_is_there():
             assert (REPO / source).exists(), f"COPY {source}: not in the repository"
 
 
-# What only tests, fuzzing and `make run` use; the images run neither.
+# What only tests, fuzzing and `make run` use; the images run neither (libpng-dev:
+# tests/renderer/test_validation.cpp decodes the CLI's PNG with it).
 NOT_IN_IMAGES = {"openimageio-tools", "redis-server", "chromium", "iproute2", "clang-14", "libfuzzer-14-dev",
-                 "libclang-rt-14-dev"}
+                 "libclang-rt-14-dev", "libpng-dev"}
 
 
 def test_the_build_image_installs_the_build_dependencies_setup_installs():
