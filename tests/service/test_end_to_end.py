@@ -123,9 +123,14 @@ def test_a_coordinator_restarted_mid_job_finishes_it(make_cluster, references):
     done = cluster.wait_job(job["id"], 120)
     assert done["status"] == "done", done["error"]
     compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 96, seed=2))
-    for w in cluster.workers:  # they rode out the outage, saying so once each way
+    for w in cluster.workers:
+        # They rode out the outage, saying so once each way, not once per retry (a
+        # retry every backoff step over the outage would say it about ten times). A
+        # stopping coordinator may still answer a call in flight after the first
+        # refusal, so one more down-and-up pair is allowed; every down has its up.
         log = w.proc.log_text()
-        assert w.proc.alive() and log.count("unreachable") == 1 and log.count("reachable again") == 1, log
+        downs, ups = log.count("unreachable"), log.count("reachable again")
+        assert w.proc.alive() and 1 <= downs <= 2 and downs == ups, log
 
 
 def test_two_coordinators_on_one_redis_serve_one_job(make_cluster, references):
