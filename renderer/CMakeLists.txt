@@ -64,6 +64,7 @@ if(SNELL_BUILD_PYTHON)
   find_package(pybind11 2.10 REQUIRED CONFIG)
   pybind11_add_module(snell_renderer_python NO_EXTRAS python/module.cpp)
   target_link_libraries(snell_renderer_python PRIVATE snell_input)
+  target_include_directories(snell_renderer_python PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
   set_target_properties(snell_renderer_python PROPERTIES
     OUTPUT_NAME snell_renderer
     LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/gen/python)

@@ -7,6 +7,8 @@
 #include <pybind11/eval.h>
 #include <pybind11/pybind11.h>
 
+#include "schema/json.h"
+#include "schema/rules.h"
 #include "snell/scene.h"
 
 namespace py = pybind11;
@@ -69,6 +71,73 @@ void bind_mesh(py::module_& m) {
   m.attr("MESH_LIMITS") = d;
 }
 
+// An InputError of a part of a request, named from the request's root: "scene" + "camera.width".
+template <class F>
+auto under(const std::string& path, F&& f) {
+  try {
+    return f();
+  } catch (const snell::InputError& e) {
+    throw snell::InputError(snell::join_path(path, e.field()), e.message());
+  }
+}
+
+// The scene and parameter checks the CLI and the worker run, for the coordinator's
+// submissions: one parser, one set of rules, one wording.
+void bind_validation(py::module_& m) {
+  m.def(
+      "check_json",
+      [](const std::string& text, const std::string& document) {
+        py::gil_scoped_release unlocked;
+        snell::check_json_structure(text, document, /*nested_arrays=*/true, /*outer_levels=*/1);
+      },
+      py::arg("text"), py::arg("document") = "",
+      "The strict structural pass over JSON text that holds scenes (an HTTP request body): nesting depth, "
+      "duplicate keys (the scene it holds nests at most MAX_JSON_DEPTH deep), NaN and Infinity, numbers that overflow a double, invalid UTF-8 and lone surrogates. "
+      "Field paths start at the root; errors of the text as a whole name `document`.");
+  m.def(
+      "parse_scene",
+      [](const std::string& text, const std::string& path) {
+        std::string out;
+        {
+          py::gil_scoped_release unlocked;
+          out = under(path, [&] {
+            snell::v1::Scene scene = snell::parse_scene_json(text);
+            snell::apply_defaults_and_validate(scene);
+            return scene.SerializeAsString();
+          });
+        }
+        return py::bytes(out);
+      },
+      py::arg("text"), py::arg("path") = "",
+      "Scene JSON to a serialized snell.v1.Scene with every default filled, checked as `snell render` checks "
+      "it (strict parse, rules, cross-field checks). Raises InputError with the field path under `path`.");
+  m.def(
+      "parse_params",
+      [](const std::string& integrator, const std::string& text, const std::string& path) {
+        std::string out;
+        {
+          py::gil_scoped_release unlocked;
+          out = under(path, [&] {
+            snell::v1::Integrator config;
+            const auto* field = config.GetDescriptor()->FindFieldByName(integrator);
+            if (!field || field->containing_oneof() == nullptr) throw snell::InputError("", "unknown integrator");
+            google::protobuf::Message* params = config.GetReflection()->MutableMessage(&config, field);
+            snell::parse_json_strict(text, *params);
+            snell::apply_rule_defaults(*params);
+            snell::check_rules(*params);
+            return config.SerializeAsString();
+          });
+        }
+        return py::bytes(out);
+      },
+      py::arg("integrator"), py::arg("text"), py::arg("path") = "",
+      "An integrator's parameters (JSON of its message in the Integrator oneof) to a serialized "
+      "snell.v1.Integrator with every default filled and every rule checked.");
+  m.attr("MAX_JSON_DEPTH") = snell::kMaxJsonDepth;
+  m.def("must_be", &snell::must_be, py::arg("op"), py::arg("bound"),
+        "The wording of a bound, as every rule states it: must_be('>=', 1) == 'must be >= 1'.");
+}
+
 // Messages may quote what a user sent (a file name, a JSON key), which need not be UTF-8.
 py::str text(const std::string& s) {
   return py::reinterpret_steal<py::str>(PyUnicode_DecodeUTF8(s.data(), Py_ssize_t(s.size()), "replace"));
@@ -89,4 +158,5 @@ PYBIND11_MODULE(snell_renderer, m) {
     }
   });
   bind_mesh(m);
+  bind_validation(m);
 }

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "schema/json.h"
+#include "schema/rules.h"
 #include "support.h"
 
 namespace snell::test {
@@ -98,6 +99,36 @@ TEST(StrictJson, MalformedJsonSaysWhere) {
     EXPECT_EQ(e.field(), "");
     EXPECT_NE(e.message().find("malformed JSON at line 2, column 14"), std::string::npos) << e.message();
   }
+}
+
+// One rule, one wording: a bound is printed as the schema states it, integers as
+// integers, and a value outside its type's range breaks the rule's bound.
+TEST(Wording, BoundsReadAsTheSchemaStatesThem) {
+  EXPECT_EQ(must_be(">=", 1), "must be >= 1");
+  EXPECT_EQ(must_be("<=", 1048576), "must be <= 1048576");
+  EXPECT_EQ(must_be("<=", 1e12), "must be <= 1000000000000");
+  EXPECT_EQ(must_be(">=", 0.001), "must be >= 0.001");
+  EXPECT_EQ(must_be(">", 0), "must be > 0");
+  const auto message_of = [](const std::string& json) {
+    try {
+      v1::Scene scene = parse_scene_json(json);
+      apply_defaults_and_validate(scene);
+    } catch (const InputError& e) {
+      return e.field() + ": " + e.message();
+    }
+    return std::string("accepted");
+  };
+  const std::string shapes = R"("shapes": [{"sphere": {"radius": 1}}])";
+  for (const char* width : {"-5", "0"})
+    EXPECT_EQ(message_of(std::string(R"({"camera": {"width": )") + width + "}, " + shapes + "}"),
+              "camera.width: must be >= 1");
+  EXPECT_EQ(message_of(R"({"camera": {"width": 1e10}, )" + shapes + "}"), "camera.width: must be <= 16384");
+  EXPECT_EQ(message_of(R"({"camera": {"width": 2.5}, )" + shapes + "}"), "camera.width: must be an integer");
+  EXPECT_EQ(message_of(R"({"camera": {"fovDeg": "wide"}, )" + shapes + "}"), "camera.fov_deg: must be a number");
+  // protobuf's parser takes any string for a bool ("yes" as true); the strict pass does not
+  EXPECT_EQ(message_of(R"({"shapes": [{"sphere": {"radius": 1}, "emission": {"radiance": [1, 1, 1], "twoSided": "yes"}}]})"),
+            "shapes[0].emission.two_sided: must be true or false");
+  EXPECT_EQ(message_of("[]"), ": must be a JSON object");
 }
 
 TEST(GoodScenes, ExamplesLoad) {

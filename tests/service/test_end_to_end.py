@@ -11,6 +11,7 @@ import pytest
 from cluster import CLI_BIN, SCENES, VENV_BIN, WORKER_BIN, child_env, cli_render, read_exr, scene_at, wait_until
 from image_compare import compare
 
+from snell_service.proto import scene_pb2
 from snell_service.queue import keys
 
 pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
@@ -179,22 +180,34 @@ def test_cancel_stops_the_work(make_cluster):
 RENDERER_CASES = [c for c in json.loads((BAD / "cases.json").read_text())["cases"] if c["stage"] == "renderer"]
 
 
-def test_scenes_the_renderer_rejects_fail_only_their_own_jobs(make_cluster):
-    cluster = make_cluster(workers=2)
-    bad = {c["file"]: submit(cluster, {"scene": json.loads((BAD / c["file"]).read_text()),
-                                       "renders": [{"name": "pt", "integrator": "pt", "spp": 2}]})
-           for c in RENDERER_CASES}
-    corrupt = submit(cluster, {"scene": {"shapes": [{"mesh": {"file": "corrupt.obj"}}]},
-                               "renders": [{"name": "pt", "integrator": "pt", "spp": 2}]},
-                     files={"corrupt.obj": (BAD / "corrupt.obj").read_bytes()})
-    good = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 4}], size=32))
+def test_scenes_the_renderer_rejects_are_refused_at_submit_and_by_a_worker(make_cluster):
+    """The coordinator validates with the renderer's own checks (the cross-field ones
+    too), so these never reach a worker; a worker still checks what it is handed
+    (defence in depth), shown by a bad scene written into Redis past the coordinator."""
+    cluster = make_cluster()
+    render = [{"name": "pt", "integrator": "pt", "spp": 2}]
     for case in RENDERER_CASES:
-        failed = cluster.wait_job(bad[case["file"]]["id"], 60)
-        assert failed["status"] == "failed" and failed["error"]["field"] == "scene." + case["field"], failed
-        assert case.get("message_contains", "") in failed["error"]["message"]
-    failed = cluster.wait_job(corrupt["id"], 60)
-    # The field the user wrote (file), not the content hash the service added.
-    assert failed["status"] == "failed" and failed["error"]["field"] == "scene.shapes[0].mesh.file", failed
+        r = cluster.submit({"scene": json.loads((BAD / case["file"]).read_text()), "renders": render})
+        assert r.status_code == 422 and r.json()["detail"]["field"] == "scene." + case["field"], r.text
+        assert case.get("message_contains", "") in r.json()["detail"]["message"]
+    r = cluster.submit({"scene": {"shapes": [{"mesh": {"file": "corrupt.obj"}}]}, "renders": render},
+                       files={"corrupt.obj": (BAD / "corrupt.obj").read_bytes()})
+    # The field the user wrote (file), not the content hash the service adds.
+    assert r.status_code == 422 and r.json()["detail"]["field"] == "scene.shapes[0].mesh.file", r.text
+    assert r.json()["detail"]["message"].startswith("cannot read mesh")
+
+    bad = submit(cluster, {"scene": {"camera": {"width": 8, "height": 8}, "shapes": [
+        {"mesh": {"positions": [0, 0, 0, 1, 0, 0, 0, 1, 0], "indices": [0, 1, 2]}}]}, "renders": render})
+    rc = cluster.redis.client()
+    scene_key = keys.scene(rc.hget(keys.job(bad["id"]), "scene_id").decode())
+    stored = scene_pb2.Scene.FromString(rc.get(scene_key))
+    stored.shapes[0].mesh.indices[2] = 7  # past the 3 vertices
+    rc.set(scene_key, stored.SerializeToString(), keepttl=True)
+    good = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 4}], size=32))
+    cluster.add_worker()
+    failed = cluster.wait_job(bad["id"], 60)
+    assert failed["status"] == "failed" and failed["error"]["field"] == "scene.shapes[0].mesh.indices[2]", failed
+    assert "does not exist" in failed["error"]["message"]
     assert cluster.wait_job(good["id"], 60)["status"] == "done"
     assert all(w.proc.alive() for w in cluster.workers)
 

@@ -280,15 +280,18 @@ def nested(depth: int) -> str:
 
 
 def test_nesting_is_bounded_before_parsing(cluster):
+    """The renderer's strict pass (snell_renderer.check_json) stops at the scene's depth
+    bound, 32, wherever the nesting is, and names where it went too deep."""
+    deep_at = "[0]" * 32
     r = post(cluster, content=f'{{"scene": {nested(DEEP)}}}'.encode(), headers={"content-type": "application/json"})
-    assert error_of(r) == (422, "") and str(DEEP + 1) in r.json()["detail"]["message"]
+    assert error_of(r) == (422, "scene" + deep_at) and "nested deeper than 32 levels" in r.json()["detail"]["message"]
     in_params = json.dumps(body(params={"split": 1})).replace('"split": 1', f'"split": {nested(DEEP)}')
     r = post(cluster, content=in_params.encode(), headers={"content-type": "application/json"})
-    assert error_of(r) == (422, "") and "levels deep" in r.json()["detail"]["message"]
+    assert error_of(r) == (422, "renders[0].params.split" + "[0]" * 29)
     r = post(cluster, files=[("job", (None, f'{{"renders": {nested(DEEP)}}}'))])
-    assert error_of(r) == (422, "job") and "levels deep" in r.json()["detail"]["message"]
+    assert error_of(r) == (422, "renders" + deep_at) and "nested deeper" in r.json()["detail"]["message"]
     as_text = {"scene": nested(DEEP), "renders": body()["renders"]}
-    assert error_of(post(cluster, as_text)) == (422, "scene")
+    assert error_of(post(cluster, as_text)) == (422, "scene[0]")  # a scene holds no array in an array
     # brackets inside strings are not nesting
     ok = body(with_scene(shapes=[{"mesh": {"file": "[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[.obj"}}]))
     assert error_of(post(cluster, ok)) == (422, "scene.shapes[0].mesh.file")  # not uploaded: but parsed
@@ -299,7 +302,8 @@ def test_a_lone_surrogate_is_422_naming_its_field(cluster):
     r = post(cluster, content=text.encode(), headers={"content-type": "application/json"})
     assert error_of(r) == (422, "renders[0].name")
     key = '{"scene": {"\\udfff": 1}, "renders": []}'
-    assert error_of(post(cluster, content=key.encode(), headers={"content-type": "application/json"})) == (422, "scene")
+    r = post(cluster, content=key.encode(), headers={"content-type": "application/json"})
+    assert error_of(r) == (422, "scene") and r.json()["detail"]["message"].startswith("a key is an invalid string")
     # a pair is a character, and fine
     pair = json.dumps(body(with_scene(shapes=[{"mesh": {"file": "PAIR.obj"}}]))).replace("PAIR", "\\ud83d\\ude00")
     r = post(cluster, content=pair.encode(), headers={"content-type": "application/json"})

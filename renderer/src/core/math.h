@@ -113,7 +113,6 @@ inline float next_float_down(float v) {
   return v;
 }
 
-inline float sqr(float v) { return v * v; }
 inline float safe_sqrt(float v) { return std::sqrt(std::max(0.0f, v)); }
 inline float clamp(float v, float lo, float hi) { return std::min(hi, std::max(lo, v)); }
 

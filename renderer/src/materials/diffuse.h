@@ -19,7 +19,6 @@ class Diffuse final : public Material {
   Rgb eval(Vec3 wo, Vec3 wi) const override;
   float pdf(Vec3 wo, Vec3 wi) const override;
   std::optional<BsdfSample> sample(Vec3 wo, float u_lobe, Vec2f u) const override;
-  Rgb reflectance() const { return reflectance_; }
 
  private:
   Rgb reflectance_;

@@ -26,9 +26,20 @@ inline constexpr int kMaxJsonDepth = 32;
 // surrogates.
 void parse_json_strict(std::string_view json, google::protobuf::Message& message, const std::string& path = "");
 
+// The structural pass of parse_json_strict alone, for JSON that is not (all) a
+// message, such as an HTTP request body holding a scene: field paths start at
+// the root, and errors of the text as a whole name `document`. The depth bound
+// is kMaxJsonDepth for documents `outer_levels` below the root (a request body
+// holds its scene 1 level down).
+void check_json_structure(std::string_view json, const std::string& document, bool nested_arrays,
+                          int outer_levels = 0);
+
 // Turn a message of protobuf's JSON parser, such as
 // "(shapes[0].material.dielectric) bogus: Cannot find field.", into an
-// InputError for "shapes[0].material.dielectric.bogus". Exposed for tests.
-[[noreturn]] void throw_json_error(const std::string& status_message, const std::string& path);
+// InputError for "shapes[0].material.dielectric.bogus". With the root type, the
+// path is in proto names and a value of the wrong type or range is worded like
+// the rules ("must be >= 1", "must be an integer"). Exposed for tests.
+[[noreturn]] void throw_json_error(const std::string& status_message, const std::string& path,
+                                   const google::protobuf::Descriptor* root = nullptr);
 
 }  // namespace snell

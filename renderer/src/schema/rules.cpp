@@ -1,7 +1,7 @@
 #include "schema/rules.h"
 
+#include <charconv>
 #include <cmath>
-#include <sstream>
 
 #include <google/protobuf/util/json_util.h>
 
@@ -31,17 +31,11 @@ void set_default(Message& m, const FieldDescriptor& f, const std::string& json_v
   m.MergeFrom(*tmp);
 }
 
-std::string number_text(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
-
 void check_number(double v, const v1::Rule& rule, bool floating, const std::string& path) {
   if (floating && !std::isfinite(v)) throw InputError(path, "must be finite");
-  if (rule.has_gt() && !(v > rule.gt())) throw InputError(path, "must be > " + number_text(rule.gt()));
-  if (rule.has_min() && !(v >= rule.min())) throw InputError(path, "must be >= " + number_text(rule.min()));
-  if (rule.has_max() && !(v <= rule.max())) throw InputError(path, "must be <= " + number_text(rule.max()));
+  if (rule.has_gt() && !(v > rule.gt())) throw InputError(path, must_be(">", rule.gt()));
+  if (rule.has_min() && !(v >= rule.min())) throw InputError(path, must_be(">=", rule.min()));
+  if (rule.has_max() && !(v <= rule.max())) throw InputError(path, must_be("<=", rule.max()));
 }
 
 double numeric_value(const Message& m, const FieldDescriptor& f, int index) {
@@ -104,8 +98,24 @@ void check_field(const Message& m, const FieldDescriptor& f, const std::string& 
 }  // namespace
 
 std::string join_path(const std::string& path, const std::string& name) {
-  return path.empty() ? name : path + "." + name;
+  if (name.empty()) return path;
+  if (path.empty() || name[0] == '[') return path + name;  // "shapes" + "[2]" -> "shapes[2]"
+  return path + "." + name;
 }
+
+std::string number_text(double v) {
+  // Integers up to 2^53 are exact in a double: print every digit, never 1.04858e+06.
+  if (std::isfinite(v) && v == std::floor(v) && std::fabs(v) < 9007199254740992.0) {
+    char buf[32];
+    const auto end = std::to_chars(buf, buf + sizeof buf, static_cast<long long>(v)).ptr;
+    return std::string(buf, end);
+  }
+  char buf[64];
+  const auto end = std::to_chars(buf, buf + sizeof buf, v).ptr;  // shortest round-trip form
+  return std::string(buf, end);
+}
+
+std::string must_be(const std::string& op, double bound) { return "must be " + op + " " + number_text(bound); }
 
 void apply_rule_defaults(Message& m) {
   const auto* d = m.GetDescriptor();

@@ -10,78 +10,38 @@ import math
 import re
 from typing import Any
 
-import numpy as np
 from google.protobuf import json_format
 from pydantic import ValidationError
 
+from .checks import check_json, inspect_mesh, must_be, parse_params, parse_scene
 from .core.config import Settings
-from .errors import InputError, join
+from .errors import InputError
 from .presets import PRESETS
 from .proto import scene_pb2
 from .queue.schedule import FIXED, OPEN
 from .queue.spec import JobSpec, RenderSpec
-from .scene_json import FLOAT_WORDS, parse_message
-from .scene_rules import apply_defaults_and_validate, value_or_default
 from .schemas import JobCreate, RenderCreate
 
 PARAMS = {"pt": scene_pb2.PathParams, "pm": scene_pb2.PhotonParams}
 UNIT = {"pt": "spp", "pm": "passes"}
-SHA256 = re.compile(r"^[0-9a-f]{64}$")
 
 
-# A JSON string literal (escapes included), and every byte that is not a bracket.
-JSON_STRING = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"', re.S)
-NOT_BRACKETS = bytes(range(256)).translate(None, b"[]{}")
-# A \u escape of a UTF-16 surrogate: only these can make a string that is not Unicode.
-SURROGATE_ESCAPE = re.compile(rb"\\u[dD][89a-fA-F]")
-SURROGATE = re.compile("[\ud800-\udfff]")
-
-
-def nesting_depth(data: bytes) -> int:
-    """How deep the arrays and objects of a JSON text nest, without parsing it
-    (brackets inside strings do not count); linear in the size, in C and numpy."""
-    brackets = np.frombuffer(JSON_STRING.sub(b"", data).translate(None, NOT_BRACKETS), np.uint8)
-    if not len(brackets):
-        return 0
-    steps = ((brackets == ord("[")) | (brackets == ord("{"))).astype(np.int32) * 2 - 1
-    return int(np.cumsum(steps).max())
-
-
-def loads(text: str | bytes, path: str, max_depth: int = Settings.model_fields["max_json_depth"].default) -> Any:
-    """JSON text to Python, refused before parsing when nested deeper than max_depth;
-    NaN and Infinity are read so that validation names their field, and a string
-    that is not Unicode (a lone surrogate) is a 422 naming where it is."""
-    data = text.encode("utf-8", "surrogatepass") if isinstance(text, str) else text
-    depth = nesting_depth(data)
-    if depth > max_depth:
-        raise InputError(path, f"JSON nested {depth} levels deep; at most {max_depth} are accepted")
+def loads(data: bytes, document: str) -> Any:
+    """JSON text to Python, after the renderer's strict structural pass (checks.py):
+    nesting depth, duplicate keys, NaN and Infinity, overflowing numbers, invalid
+    UTF-8 and lone surrogates are 422s naming their field; `document` names the
+    text as a whole (malformed JSON)."""
+    check_json(data, document)
     try:
-        value = json.loads(data, parse_constant=FLOAT_WORDS.__getitem__)
-    except (ValueError, UnicodeDecodeError, RecursionError) as e:
-        raise InputError(path, f"malformed JSON: {e}") from None
-    if SURROGATE_ESCAPE.search(data):
-        check_unicode(value, path)
-    return value
-
-
-def check_unicode(value: Any, path: str) -> None:
-    """Every string and key of a parsed document is valid Unicode (no lone surrogate)."""
-    if isinstance(value, str):
-        if SURROGATE.search(value):
-            raise InputError(path, "invalid string: a lone UTF-16 surrogate is not a character")
-    elif isinstance(value, dict):
-        for key, item in value.items():
-            check_unicode(key, path)
-            check_unicode(item, join(path, key))
-    elif isinstance(value, list):
-        for i, item in enumerate(value):
-            check_unicode(item, f"{path}[{i}]")
+        return json.loads(data)
+    except (ValueError, RecursionError) as e:  # not expected after check_json
+        raise InputError(document, f"malformed JSON: {e}") from None
 
 
 def parse_job(body: Any, uploads: dict[str, bytes], settings: Settings) -> JobSpec:
     """Check the whole request; `uploads` maps an uploaded file's name to its bytes."""
     job = _job_create(body)
-    scene = _scene(job.scene, settings.max_json_depth)
+    scene = _scene(job.scene)
     width, height = _resolution(scene, settings)
     renders = _renders(job.renders, settings)
     spec = JobSpec(scene, width, height, job.tile_size, job.seed, renders, name=job.name)
@@ -97,8 +57,38 @@ def _job_create(body: Any) -> JobCreate:
 
 
 def validation_error(err: dict) -> InputError:
-    """A pydantic error as an InputError with the body-relative path."""
-    return InputError(loc_path(err["loc"]), err["msg"])
+    """A pydantic error as an InputError with the body-relative path, in the words
+    of the scene's rules ("must be >= 1", not "Input should be greater than 0")."""
+    return InputError(loc_path(err["loc"]), pydantic_message(err))
+
+
+TYPE_WORDS = {"int_type": "must be an integer", "int_parsing": "must be an integer",
+              "int_from_float": "must be an integer", "float_type": "must be a number",
+              "float_parsing": "must be a number", "finite_number": "must be finite",
+              "bool_type": "must be true or false", "string_type": "must be a string",
+              "dict_type": "must be a JSON object", "model_type": "must be a JSON object",
+              "model_attributes_type": "must be a JSON object", "list_type": "must be a JSON array",
+              "missing": "required", "extra_forbidden": "unknown field"}
+BOUNDS = {"greater_than": (">", "gt"), "greater_than_equal": (">=", "ge"),
+          "less_than": ("<", "lt"), "less_than_equal": ("<=", "le")}
+
+
+def pydantic_message(err: dict) -> str:
+    kind, ctx = err["type"], err.get("ctx") or {}
+    if kind in BOUNDS:
+        op, key = BOUNDS[kind]
+        return must_be(op, ctx[key])
+    if kind in TYPE_WORDS:
+        return TYPE_WORDS[kind]
+    if kind == "literal_error":
+        return f"must be one of {ctx['expected']}"
+    if kind == "string_too_long":
+        return f"must be at most {ctx['max_length']} characters"
+    if kind == "string_pattern_mismatch":
+        return f"must match {ctx['pattern']}"
+    if kind == "too_short":
+        return f"must have at least {ctx['min_length']} values"
+    return err["msg"]
 
 
 def loc_path(loc) -> str:
@@ -113,22 +103,20 @@ def loc_path(loc) -> str:
     return path
 
 
-def _scene(raw: dict | str, max_depth: int) -> scene_pb2.Scene:
-    if isinstance(raw, str):
-        raw = loads(raw, "scene", max_depth)
-    scene = parse_message(raw, scene_pb2.Scene, "scene")
-    apply_defaults_and_validate(scene, "scene")
-    return scene
+def _scene(raw: dict | str) -> scene_pb2.Scene:
+    """The renderer's parser and checks (as `snell render` runs them) on the scene's
+    text: given as text, or as an object, which the body's strict pass (loads) has
+    checked already and which is written back as text here."""
+    text = raw if isinstance(raw, str) else json.dumps(raw)
+    return parse_scene(text, "scene")
 
 
 def _resolution(scene: scene_pb2.Scene, s: Settings) -> tuple[int, int]:
-    camera = scene.camera if scene.HasField("camera") else None
-    width = value_or_default(camera, "width", scene_pb2.Camera)
-    height = value_or_default(camera, "height", scene_pb2.Camera)
+    width, height = scene.camera.width, scene.camera.height  # defaults filled by parse_scene
     if width > s.max_width:
-        raise InputError("scene.camera.width", f"must be <= {s.max_width} on this service")
+        raise InputError("scene.camera.width", f"{must_be('<=', s.max_width)} on this service")
     if height > s.max_height:
-        raise InputError("scene.camera.height", f"must be <= {s.max_height} on this service")
+        raise InputError("scene.camera.height", f"{must_be('<=', s.max_height)} on this service")
     if width * height > s.max_pixels:
         raise InputError("scene.camera.width", f"{width}x{height} is over this service's limit of {s.max_pixels} pixels")
     return width, height
@@ -166,15 +154,11 @@ def _check_budget(path: str, integrator: str, kind: str, value: float, s: Settin
         raise InputError(path, f"{integrator} renders count {UNIT[integrator]}, not {kind}")
     limits = {"spp": s.max_spp, "passes": s.max_passes, "time_budget_s": s.max_time_budget_s, "target_rel_error": 1.0}
     if not math.isfinite(value) or value > limits[kind]:
-        raise InputError(path, f"must be <= {limits[kind]:g}")
+        raise InputError(path, must_be("<=", limits[kind]))
 
 
 def _integrator(name: str, params: dict, path: str) -> scene_pb2.Integrator:
-    msg = parse_message(params, PARAMS[name], path)
-    apply_defaults_and_validate(msg, path)
-    config = scene_pb2.Integrator()
-    getattr(config, name).CopyFrom(msg)
-    return config
+    return parse_params(name, json.dumps(params), path)
 
 
 def params_public(config: scene_pb2.Integrator) -> dict:
@@ -197,9 +181,8 @@ def _attach_meshes(spec: JobSpec, uploads: dict[str, bytes]) -> None:
                 raise InputError(f"{path}.file", f"the uploaded file {matched[i]!r} is empty")
             mesh.blob = hashlib.sha256(content).hexdigest()
             spec.blobs[mesh.blob] = content
-        elif mesh.blob:
-            if not SHA256.match(mesh.blob):
-                raise InputError(f"{path}.blob", "must be the lowercase hex sha256 of an uploaded blob")
+            spec.meshes.append((f"{path}.file", mesh.file, mesh.blob))
+        elif mesh.blob:  # a lowercase hex sha256: parse_scene checked it
             spec.blob_refs.append((f"{path}.blob", mesh.blob))
         elif mesh.file:
             raise InputError(f"{path}.file", f"no file {mesh.file!r} was uploaded with the job; a scene sent over "
@@ -207,6 +190,14 @@ def _attach_meshes(spec: JobSpec, uploads: dict[str, bytes]) -> None:
     unused = sorted(set(uploads) - set(matched.values()))
     if unused:
         raise InputError("upload", f"uploaded file {unused[0]!r} is not the file of any mesh in the scene")
+
+
+def inspect_meshes(spec: JobSpec) -> None:
+    """Import every uploaded mesh as a worker will (by the scene's file name, which
+    gives the format), so that one a worker would refuse is a 422 naming its field.
+    Its time grows with the file: the caller runs it off the event loop."""
+    for field, name, sha in spec.meshes:
+        inspect_mesh(spec.blobs[sha], name, field)
 
 
 def path_parts(name: str) -> tuple[str, ...]:

@@ -31,7 +31,7 @@ from .api.uploads import submission_spec
 from .core.config import Settings
 from .core.redis import connect
 from .errors import InputError
-from .job_request import JobSpec
+from .job_request import JobSpec, inspect_meshes
 from .limits import TooMany
 from .queue import images
 from .queue.records import Job
@@ -111,7 +111,15 @@ class Offload:
             self._waiting -= 1
 
     async def submission(self, content_type: str, body: bytes) -> JobSpec:
-        """A submission's bytes to a checked JobSpec (api/uploads.py), off the loop when big."""
+        """A submission's bytes to a checked JobSpec (api/uploads.py), off the loop when
+        big; then its uploaded meshes imported as a worker will, always off the loop
+        (a small file can hold costly polygons)."""
+        spec = await self._parse_submission(content_type, body)
+        if spec.meshes:
+            await self.in_thread(inspect_meshes, spec)
+        return spec
+
+    async def _parse_submission(self, content_type: str, body: bytes) -> JobSpec:
         if len(body) < self.settings.offload_bytes or self._pool is None:
             return submission_spec(content_type, body, self.settings)
         async with self._slot():

@@ -16,8 +16,8 @@ class RenderCreate(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
     name: str = Field(pattern=r"^[A-Za-z0-9_.-]{1,32}$")
     integrator: Integrator
-    spp: int | None = Field(None, gt=0, description="pt: samples per pixel")
-    passes: int | None = Field(None, gt=0, description="pm: progressive passes")
+    spp: int | None = Field(None, ge=1, description="pt: samples per pixel")
+    passes: int | None = Field(None, ge=1, description="pm: progressive passes")
     time_budget_s: float | None = Field(None, gt=0, allow_inf_nan=False, description="render for this long")
     target_rel_error: float | None = Field(None, gt=0, allow_inf_nan=False,
                                            description="render until the estimated relative error is below this")

@@ -16,7 +16,7 @@ from redis.exceptions import ConnectionError as RedisConnectionError, RedisError
 from starlette.exceptions import HTTPException
 
 from ..errors import InputError
-from ..job_request import loc_path
+from ..job_request import loc_path, pydantic_message
 from ..limits import TooMany
 
 log = logging.getLogger("snell.api")
@@ -57,7 +57,7 @@ async def redis_error(request: Request, exc: RedisError) -> JSONResponse:
 
 async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
     err = exc.errors()[0]
-    return error_response(422, loc_path(err["loc"]), err["msg"])
+    return error_response(422, loc_path(err["loc"]), pydantic_message(err))
 
 
 async def http_error(request: Request, exc: HTTPException) -> JSONResponse:

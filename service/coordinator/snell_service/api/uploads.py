@@ -79,14 +79,14 @@ def split_multipart(content_type: str, body: bytes) -> list[tuple[str, str | Non
     return parts
 
 
-def read_submission(content_type: str, body: bytes, max_depth: int) -> tuple[Any, dict[str, bytes]]:
+def read_submission(content_type: str, body: bytes) -> tuple[Any, dict[str, bytes]]:
     """The job as parsed JSON, and the uploaded files by name."""
     if not is_multipart(content_type):
-        return loads(body, "", max_depth), {}
+        return loads(body, ""), {}
     job, uploads = None, {}
     for name, filename, content in split_multipart(content_type, body):
         if name == "job":  # as a plain field or as a file
-            job = loads(content, "job", max_depth)
+            job = loads(content, "job")
         elif filename is not None:
             if filename in uploads:
                 raise InputError("upload", f"file {filename!r} uploaded twice")
@@ -98,15 +98,15 @@ def read_submission(content_type: str, body: bytes, max_depth: int) -> tuple[Any
 
 def submission_spec(content_type: str, body: bytes, settings: Settings) -> JobSpec:
     """A submission's bytes to a checked JobSpec: everything that is proportional to its size."""
-    job, uploads = read_submission(content_type, body, settings.max_json_depth)
+    job, uploads = read_submission(content_type, body)
     return parse_job(job, uploads, settings)
 
 
-def blob_content(content_type: str, body: bytes) -> bytes:
-    """A blob upload: the raw body, or the first file of a multipart form."""
+def blob_content(content_type: str, body: bytes) -> tuple[bytes, str]:
+    """A blob upload: the raw body (no file name), or the first file of a multipart form and its name."""
     if not is_multipart(content_type):
-        return body
+        return body, ""
     for _name, filename, content in split_multipart(content_type, body):
         if filename is not None:
-            return content
+            return content, filename
     raise InputError("file", "no file part in the upload")

@@ -62,8 +62,6 @@ class Settings(BaseSettings):
     parse_processes: int = 2
     encode_threads: int = 2
     offload_queue: int = 32
-    # A JSON document nested deeper than this is refused before it is parsed.
-    max_json_depth: int = 32
     # Event streams send a comment at least this often while a job is quiet.
     sse_keepalive_s: float = 10.0
     # How long clients are told to wait (Retry-After) while Redis is unreachable.

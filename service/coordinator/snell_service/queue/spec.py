@@ -23,4 +23,5 @@ class JobSpec:
     renders: list[RenderSpec]
     blobs: dict[str, bytes] = field(default_factory=dict)     # uploads to store, by sha256
     blob_refs: list[tuple[str, str]] = field(default_factory=list)  # (field path, sha256) to exist
+    meshes: list[tuple[str, str, str]] = field(default_factory=list)  # uploads to inspect: (field path, file, sha256)
     name: str = ""                                                   # the job's label (JobCreate.name)

@@ -6,6 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Path, Request, Response
 
+from ...checks import inspect_mesh
 from ...core.auth import Principal
 from ...errors import InputError
 from ...queue import keys, store
@@ -26,10 +27,13 @@ async def keep_blob(r, settings, principal: Principal, content: bytes, sha: str 
 
 
 def checked_blob(content_type: str, body: bytes) -> tuple[bytes, str]:
-    """The uploaded content and its sha256 (proportional to the size: run off the loop)."""
-    content = blob_content(content_type, body)
+    """The uploaded content and its sha256, once it imports as a worker would import
+    it (by its file name's extension, or by content without one). Proportional to
+    the size, and more for big polygons: run off the loop."""
+    content, name = blob_content(content_type, body)
     if not content:
         raise InputError("file", "the uploaded content is empty")
+    inspect_mesh(content, name, "file")
     return content, hashlib.sha256(content).hexdigest()
 
 
@@ -45,8 +49,7 @@ async def upload_blob(*, request: Request, r: RedisDep, settings: SettingsDep, p
                       offload: OffloadDep) -> Any:
     """Store mesh content (raw body, or a multipart file part); answers its sha256."""
     body = await read_limited(request, settings.max_upload_bytes)
-    content, sha = await offload.in_thread(checked_blob, request.headers.get("content-type", ""), body,
-                                           size=len(body))
+    content, sha = await offload.in_thread(checked_blob, request.headers.get("content-type", ""), body)
     await keep_blob(r, settings, principal, content, sha)
     return {"sha256": sha, "size": len(content)}
 

@@ -5,7 +5,7 @@ from fastapi import APIRouter
 
 from ...job_request import PARAMS, UNIT
 from ...presets import PRESETS
-from ...scene_rules import describe
+from ...integrators import describe
 from ...schemas import ParamsPublic
 
 router = APIRouter(prefix="/params", tags=["params"])
