@@ -81,7 +81,7 @@ int run_render(const RenderArgs& a) {
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (!a.quiet)
     std::fprintf(stderr, "%s: %dx%d, %llu %s, %.2fs render (%.2fs total), %.1f Mrays/s, %llu NaN/Inf samples dropped\n",
-                 a.output.c_str(), w, h, (unsigned long long)a.samples, a.integrator == "pm" ? "passes" : "spp",
+                 a.output.c_str(), w, h, (unsigned long long)a.samples, integrator_facts(a.integrator).unit().c_str(),
                  stats.seconds(), total, stats.rays_per_second() * 1e-6,
                  (unsigned long long)stats.nonfinite_samples());
   return 0;
@@ -135,7 +135,7 @@ int run_info(const InfoArgs& a) {
   std::printf("embree       %s\n", list(r.embree_geometries()).c_str());
   std::printf("memory       BVH %.2f MB, scene arrays %.2f MB\n", r.bvh_bytes() / 1e6, r.scene_bytes() / 1e6);
   std::printf("time         load %.3fs, build %.3fs\n", r.load_seconds(), r.build_seconds());
-  if (a.integrator == "pm") print_photon_info(scene, a);
+  if (integrator_facts(a.integrator).pass_major()) print_photon_info(scene, a);
   else std::printf("photon map   none: built only for --integrator pm (try snell info --integrator pm)\n");
   return 0;
 }
@@ -148,8 +148,9 @@ int main(int argc, char** argv) {
   RenderArgs r;
   auto* render = app.add_subcommand("render", "render a scene to EXR (or a PNG preview)");
   render->add_option("scene", r.scene, "scene JSON (the protobuf JSON mapping of snell.v1.Scene)")->required();
-  render->add_option("--integrator", r.integrator, "pt (path tracer) or pm (photon mapper)")->capture_default_str();
-  render->add_option("--spp,--passes", r.samples, "samples per pixel (pt) or passes (pm)")
+  render->add_option("--integrator", r.integrator, "one of " + integrator_names() + " (see below)")
+      ->capture_default_str();
+  render->add_option("--spp,--passes", r.samples, "the budget, in the integrator's unit (see below)")
       ->capture_default_str()
       ->check(CLI::Range(uint64_t(1), uint64_t(1) << 32));
   render->add_option("--threads", r.threads, "render threads; 0 uses every core")->capture_default_str();

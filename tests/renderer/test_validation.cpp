@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "integrators/registry.h"
 #include "schema/json.h"
 #include "schema/rules.h"
 #include "support.h"
@@ -129,6 +130,22 @@ TEST(Wording, BoundsReadAsTheSchemaStatesThem) {
   EXPECT_EQ(message_of(R"({"shapes": [{"sphere": {"radius": 1}, "emission": {"radiance": [1, 1, 1], "twoSided": "yes"}}]})"),
             "shapes[0].emission.two_sided: must be true or false");
   EXPECT_EQ(message_of("[]"), ": must be a JSON object");
+}
+
+// One registration per integrator, and it is the Integrator oneof's field: the
+// name, parameters and facts come from scene.proto.
+TEST(Registry, EveryFieldOfTheIntegratorOneofIsRegisteredOnce) {
+  const auto* kind = v1::Integrator::descriptor()->FindOneofByName("kind");
+  ASSERT_EQ(size_t(kind->field_count()), integrators().size());
+  for (int i = 0; i < kind->field_count(); ++i) {
+    const std::string name = kind->field(i)->name();
+    EXPECT_EQ(integrators()[i].name, name);
+    EXPECT_FALSE(integrator_facts(name).unit().empty()) << name;
+    v1::Integrator config;
+    EXPECT_EQ(integrator_params(config, name)->GetDescriptor(), kind->field(i)->message_type());
+    EXPECT_EQ(integrator_name(config), name);
+  }
+  EXPECT_THROW(integrator_facts("bdpt"), InputError);
 }
 
 TEST(GoodScenes, ExamplesLoad) {

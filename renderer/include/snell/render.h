@@ -30,8 +30,13 @@ struct TileSpec {
   uint64_t seed = 0;
 };
 
-// The name of an integrator in an Integrator message ("pt" or "pm").
+// The name of an integrator in an Integrator message: its oneof field's ("pt", "pm").
 std::string integrator_name(const v1::Integrator& config);
+// The registered integrators' names, "pt, pm".
+std::string integrator_names();
+// An integrator's facts from scene.proto (unit, pass_major, summary...); throws
+// InputError("integrator", ...) for an unknown name.
+const v1::IntegratorFacts& integrator_facts(const std::string& name);
 // Parse "--param name=value" style settings into the message of `integrator`
 // ("pt" or "pm"); throws InputError naming "params.<name>".
 v1::Integrator integrator_from_params(const std::string& integrator,

@@ -34,19 +34,16 @@ std::string type_name(const FieldDescriptor& f) {
 }  // namespace
 
 std::string integrator_name(const v1::Integrator& config) {
-  switch (config.kind_case()) {
-    case v1::Integrator::kPt: return "pt";
-    case v1::Integrator::kPm: return "pm";
-    case v1::Integrator::KIND_NOT_SET: break;
-  }
-  return "";
+  const auto* kind = config.GetDescriptor()->FindOneofByName("kind");
+  const auto* field = config.GetReflection()->GetOneofFieldDescriptor(config, kind);
+  return field ? field->name() : "";
 }
 
 v1::Integrator integrator_from_params(const std::string& integrator,
                                       const std::vector<std::pair<std::string, std::string>>& params) {
-  const IntegratorEntry& entry = find_integrator(integrator);
+  find_integrator(integrator);
   v1::Integrator config;
-  google::protobuf::Message* message = entry.params(config);
+  google::protobuf::Message* message = integrator_params(config, integrator);
   for (const auto& [name, value] : params) {
     const FieldDescriptor* field = message->GetDescriptor()->FindFieldByName(name);
     if (!field) throw InputError("params." + name, "unknown parameter of integrator " + integrator);
@@ -61,8 +58,9 @@ std::string describe_integrators() {
   std::ostringstream out;
   for (const auto& e : integrators()) {
     v1::Integrator config;
-    const auto* d = e.params(config)->GetDescriptor();
-    out << "  " << e.name << ": " << e.summary << "\n";
+    const auto* d = integrator_params(config, e.name)->GetDescriptor();
+    const v1::IntegratorFacts& facts = integrator_facts(e.name);
+    out << "  " << e.name << ": " << facts.summary() << " (budget in " << facts.unit() << ")\n";
     for (int i = 0; i < d->field_count(); ++i) {
       const FieldDescriptor& f = *d->field(i);
       const v1::Rule& r = f.options().GetExtension(v1::rule);
@@ -78,7 +76,7 @@ std::unique_ptr<Renderer> Renderer::create(std::shared_ptr<const Scene> scene, c
   if (config.kind_case() == v1::Integrator::KIND_NOT_SET) throw InputError("integrator", "required");
   const IntegratorEntry& entry = find_integrator(integrator_name(config));
   v1::Integrator filled = config;
-  google::protobuf::Message* params = entry.params(filled);
+  google::protobuf::Message* params = integrator_params(filled, entry.name);
   apply_rule_defaults(*params);
   check_rules(*params, "params");
   std::unique_ptr<Renderer> renderer = entry.create(std::move(scene), filled);

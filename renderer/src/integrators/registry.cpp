@@ -4,30 +4,50 @@
 #include "integrators/photon.h"
 
 namespace snell {
+namespace {
+
+template <class T>
+std::unique_ptr<Renderer> make(std::shared_ptr<const Scene> scene, const v1::Integrator& config) {
+  return std::make_unique<T>(std::move(scene), config);
+}
+
+}  // namespace
 
 const std::vector<IntegratorEntry>& integrators() {
   static const std::vector<IntegratorEntry> entries = {
-      {"pt", "path tracer: next-event estimation, MIS, splitting at the first bounce, Russian roulette",
-       [](v1::Integrator& c) -> google::protobuf::Message* { return c.mutable_pt(); },
-       [](std::shared_ptr<const Scene> s, const v1::Integrator& c) -> std::unique_ptr<Renderer> {
-         return std::make_unique<PathTracer>(std::move(s), c);
-       }},
-      {"pm", "progressive photon mapper (Knaus & Zwicker 2011): a fresh photon map per pass",
-       [](v1::Integrator& c) -> google::protobuf::Message* { return c.mutable_pm(); },
-       [](std::shared_ptr<const Scene> s, const v1::Integrator& c) -> std::unique_ptr<Renderer> {
-         return std::make_unique<PhotonMapper>(std::move(s), c);
-       }},
+      {"pt", make<PathTracer>},
+      {"pm", make<PhotonMapper>},
   };
   return entries;
 }
 
 const IntegratorEntry& find_integrator(const std::string& name) {
-  std::string known;
-  for (const auto& e : integrators()) {
+  for (const auto& e : integrators())
     if (e.name == name) return e;
-    known += (known.empty() ? "" : ", ") + e.name;
-  }
-  throw InputError("integrator", "unknown integrator '" + name + "' (known: " + known + ")");
+  throw InputError("integrator", "unknown integrator '" + name + "' (known: " + integrator_names() + ")");
+}
+
+const google::protobuf::FieldDescriptor* integrator_field(const std::string& name) {
+  const auto* field = v1::Integrator::descriptor()->FindFieldByName(name);
+  return field && field->containing_oneof() ? field : nullptr;
+}
+
+google::protobuf::Message* integrator_params(v1::Integrator& config, const std::string& name) {
+  const auto* field = integrator_field(name);
+  if (!field) throw InputError("integrator", "unknown integrator '" + name + "' (known: " + integrator_names() + ")");
+  return config.GetReflection()->MutableMessage(&config, field);
+}
+
+const v1::IntegratorFacts& integrator_facts(const std::string& name) {
+  const auto* field = integrator_field(name);
+  if (!field) throw InputError("integrator", "unknown integrator '" + name + "' (known: " + integrator_names() + ")");
+  return field->options().GetExtension(v1::integrator);
+}
+
+std::string integrator_names() {
+  std::string known;
+  for (const auto& e : integrators()) known += (known.empty() ? "" : ", ") + e.name;
+  return known;
 }
 
 }  // namespace snell

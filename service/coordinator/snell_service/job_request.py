@@ -15,6 +15,7 @@ from pydantic import ValidationError
 
 from .checks import check_json, inspect_mesh, must_be, parse_params, parse_scene
 from .core.config import Settings
+from .core.integrators import UNITS, info
 from .errors import InputError
 from .presets import PRESETS
 from .proto import scene_pb2
@@ -22,8 +23,6 @@ from .queue.schedule import FIXED, OPEN
 from .queue.spec import JobSpec, RenderSpec
 from .schemas import JobCreate, RenderCreate
 
-PARAMS = {"pt": scene_pb2.PathParams, "pm": scene_pb2.PhotonParams}
-UNIT = {"pt": "spp", "pm": "passes"}
 
 
 def loads(data: bytes, document: str) -> Any:
@@ -141,7 +140,7 @@ def _render(i: int, r: RenderCreate, s: Settings) -> RenderSpec:
     budget = given or dict(preset["budget"])
     if len(budget) != 1:
         what = "needs" if not budget else "takes only"
-        raise InputError(path, f"{what} one budget: {UNIT[r.integrator]}, time_budget_s or target_rel_error (or a preset)")
+        raise InputError(path, f"{what} one budget: {info(r.integrator).unit}, time_budget_s or target_rel_error (or a preset)")
     kind, value = next(iter(budget.items()))
     _check_budget(f"{path}.{kind}", r.integrator, kind, value, s)
     params = {**preset["params"], **r.params}
@@ -150,9 +149,10 @@ def _render(i: int, r: RenderCreate, s: Settings) -> RenderSpec:
 
 
 def _check_budget(path: str, integrator: str, kind: str, value: float, s: Settings) -> None:
-    if kind in FIXED and kind != UNIT[integrator]:
-        raise InputError(path, f"{integrator} renders count {UNIT[integrator]}, not {kind}")
-    limits = {"spp": s.max_spp, "passes": s.max_passes, "time_budget_s": s.max_time_budget_s, "target_rel_error": 1.0}
+    unit = info(integrator).unit
+    if kind in UNITS and kind != unit:
+        raise InputError(path, f"{integrator} renders count {unit}, not {kind}")
+    limits = {unit: info(integrator).max_units(s), "time_budget_s": s.max_time_budget_s, "target_rel_error": 1.0}
     if not math.isfinite(value) or value > limits[kind]:
         raise InputError(path, must_be("<=", limits[kind]))
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from redis.asyncio import Redis
 
 from .core.config import Settings
+from .core.integrators import UNITS
 from .errors import InputError
 from .job_request import JobSpec
 from .queue import keys
@@ -84,7 +85,7 @@ async def check_rate(r: Redis, settings: Settings, principal: str) -> None:
 def job_work(spec: JobSpec, settings: Settings) -> int:
     """Pixels x samples the job asks for; an open-ended render counts quota_open_samples."""
     pixels = spec.width * spec.height
-    return sum(pixels * (int(r.budget_value) if r.budget_kind in ("spp", "passes") else settings.quota_open_samples)
+    return sum(pixels * (int(r.budget_value) if r.budget_kind in UNITS else settings.quota_open_samples)
                for r in spec.renders)
 
 

@@ -1,28 +1,38 @@
 """Request and response shapes of the HTTP API (what the OpenAPI document shows)."""
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, create_model
 
+from .core.integrators import INTEGRATORS, NAMES, UNITS
 from .queue.records import MAX_TILE_SIZE
 from .queue.status import JobStatus
 
-Integrator = Literal["pt", "pm"]
+Integrator = Literal[NAMES]  # the fields of scene.proto's Integrator oneof
 Preset = Literal["draft", "preview", "final"]
 
 
-class RenderCreate(BaseModel):
-    """One render of the job's scene. Exactly one budget: spp (pt) or passes (pm),
-    time_budget_s, or target_rel_error; or a preset that supplies it."""
+class _RenderName(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
     name: str = Field(pattern=r"^[A-Za-z0-9_.-]{1,32}$")
     integrator: Integrator
-    spp: int | None = Field(None, ge=1, description="pt: samples per pixel")
-    passes: int | None = Field(None, ge=1, description="pm: progressive passes")
-    time_budget_s: float | None = Field(None, gt=0, allow_inf_nan=False, description="render for this long")
-    target_rel_error: float | None = Field(None, gt=0, allow_inf_nan=False,
-                                           description="render until the estimated relative error is below this")
-    preset: Preset | None = None
-    params: dict[str, Any] = Field(default_factory=dict, description="integrator parameters, see /api/v1/params")
+
+
+def _unit_field(unit: str):
+    users = ", ".join(i.name for i in INTEGRATORS.values() if i.unit == unit)
+    return int | None, Field(None, ge=1, description=f"budget in {unit} ({users})")
+
+
+# A budget field per integrator unit (scene.proto's IntegratorFacts.unit).
+RenderCreate = create_model(
+    "RenderCreate", __base__=_RenderName,
+    __doc__="""One render of the job's scene. Exactly one budget: its integrator's unit
+    (spp, passes: see /api/v1/params), time_budget_s, or target_rel_error; or a preset that supplies it.""",
+    **{unit: _unit_field(unit) for unit in UNITS},
+    time_budget_s=(float | None, Field(None, gt=0, allow_inf_nan=False, description="render for this long")),
+    target_rel_error=(float | None, Field(None, gt=0, allow_inf_nan=False,
+                                          description="render until the estimated relative error is below this")),
+    preset=(Preset | None, None),
+    params=(dict[str, Any], Field(default_factory=dict, description="integrator parameters, see /api/v1/params")))
 
 
 EXAMPLE_JOB = {"scene": {"camera": {"width": 32, "height": 32},
@@ -138,7 +148,10 @@ class ParamPublic(BaseModel):
 
 class IntegratorPublic(BaseModel):
     name: Integrator
-    budget: Literal["spp", "passes"]
+    summary: str
+    budget: Literal[UNITS] = Field(description="the unit a budget counts, and the render field that gives it")
+    pass_major: bool = Field(description="each pass builds a map its tiles share; a pass is one unit")
+    min_units_for_target: int = Field(description="a target_rel_error is trusted only after this many units")
     params: list[ParamPublic]
 
 

@@ -1,10 +1,10 @@
 """snell-submit: send a scene to a Snell coordinator, follow it, fetch the EXRs.
 
     snell-submit SCENE.json [--server URL] [--token-file PATH] [--render NAME:INTEGRATOR:key=value,...]
-                 [--spp N] [--passes N] [--seed N] [--tile-size N] [--wait] [-o DIR]
+                 [--<unit> N ...] [--seed N] [--tile-size N] [--wait] [-o DIR]
 
-A --render's keys spp, passes, time_budget_s, target_rel_error and preset set
-its budget; every other key is an integrator parameter. Mesh files the scene
+A --render's keys for a budget (its integrator's unit, such as spp or passes,
+time_budget_s, target_rel_error, preset) set it; every other key is an integrator parameter. Mesh files the scene
 names are uploaded with the job (paths relative to the scene file). The API
 token is the first line of --token-file, or $SNELL_TOKEN. Exit codes:
 0 done, 1 the job failed or was cancelled, 2 bad input (the API's field: message,
@@ -19,10 +19,12 @@ from pathlib import Path
 
 import httpx
 
+from .core.integrators import INTEGRATORS, NAMES, UNITS, info
+from .queue.schedule import OPEN
 from .queue.status import FINAL as FINAL_STATUSES
 from .schemas import JobCreate
 
-BUDGET_KEYS = ("spp", "passes", "time_budget_s", "target_rel_error", "preset")
+BUDGET_KEYS = (*UNITS, *OPEN, "preset")
 FINAL = tuple(s.value for s in FINAL_STATUSES)
 BUSY_TRIES = 6  # a 429 or 503 is retried after its Retry-After, this many times in all
 
@@ -36,9 +38,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("scene", type=Path, help="scene JSON (snell.v1.Scene)")
     p.add_argument("--server", default="http://127.0.0.1:8080", help="coordinator URL (default %(default)s)")
     p.add_argument("--render", action="append", default=[], metavar="NAME:INTEGRATOR:key=value,...",
-                   help="a render of the scene (repeatable); default: pt:pt")
-    p.add_argument("--spp", type=int, default=64, help="budget of pt renders that set none (default %(default)s)")
-    p.add_argument("--passes", type=int, default=16, help="budget of pm renders that set none (default %(default)s)")
+                   help=f"a render of the scene (repeatable); default: {NAMES[0]}:{NAMES[0]}")
+    for unit in UNITS:  # one flag per unit an integrator counts (scene.proto)
+        users = [i for i in INTEGRATORS.values() if i.unit == unit]
+        p.add_argument(f"--{unit}", type=int, default=users[0].default_units,
+                       help=f"budget of {', '.join(i.name for i in users)} renders that set none (default %(default)s)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--tile-size", type=int, default=None,
                    help=f"tile edge in pixels (default: the service's, {JobCreate.model_fields['tile_size'].default})")
@@ -56,7 +60,7 @@ def value(text: str):
         return text
 
 
-def parse_render(spec: str, spp: int, passes: int) -> dict:
+def parse_render(spec: str, default_units: dict[str, int]) -> dict:
     parts = spec.split(":", 2)
     if len(parts) < 2 or not parts[0] or not parts[1]:
         raise BadInput(f"--render {spec!r}: expected NAME:INTEGRATOR[:key=value,...]")
@@ -67,7 +71,9 @@ def parse_render(spec: str, spp: int, passes: int) -> dict:
             raise BadInput(f"--render {spec!r}: {item!r} is not key=value")
         (render if key in BUDGET_KEYS else render["params"])[key] = value(text)
     if not any(k in render for k in BUDGET_KEYS):
-        render.update({"spp": spp} if render["integrator"] == "pt" else {"passes": passes})
+        if render["integrator"] in INTEGRATORS:  # else the service names the bad integrator
+            unit = info(render["integrator"]).unit
+            render[unit] = default_units[unit]
     return render
 
 
@@ -204,7 +210,8 @@ def run(args: argparse.Namespace) -> int:
         scene = json.loads(args.scene.read_text())
     except (OSError, ValueError) as e:
         raise BadInput(f"scene: {e}") from None
-    renders = [parse_render(s, args.spp, args.passes) for s in args.render or ["pt:pt"]]
+    default_units = {unit: getattr(args, unit) for unit in UNITS}
+    renders = [parse_render(s, default_units) for s in args.render or [f"{NAMES[0]}:{NAMES[0]}"]]
     job = {"scene": scene, "renders": renders, "seed": args.seed, "name": args.scene.stem[:64]}
     if args.tile_size is not None:  # else the service's default
         job["tile_size"] = args.tile_size

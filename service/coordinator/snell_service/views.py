@@ -1,6 +1,7 @@
 """Job and render records as the API shows them (JobPublic, RenderPublic)."""
 import time
 
+from .core.integrators import UNITS, info
 from .job_request import params_public
 from .proto import scene_pb2
 from .queue.records import Job, Render
@@ -15,7 +16,7 @@ def job_public(job: Job, renders: list[Render], now: float | None = None) -> dic
 
 
 def render_public(r: Render, now: float) -> dict:
-    budget_value = int(r.budget_value) if r.budget_kind in ("spp", "passes") else r.budget_value
+    budget_value = int(r.budget_value) if r.budget_kind in UNITS else r.budget_value
     total = r.passes_total
     current = r.done_in_pass.get(r.passes_done, 0) if total is None or r.passes_done < total else 0
     achieved = None
@@ -28,4 +29,4 @@ def render_public(r: Render, now: float) -> dict:
             "samples": r.schedule.units_after(r.passes_done), "elapsed_s": r.elapsed(now),
             "rel_error": r.rel_error, "achieved": achieved, "photon_maps_built": r.photon_maps_built,
             "photon_maps_per_pass": r.photon_maps_built / r.passes_done
-            if r.integrator == "pm" and r.passes_done else None}
+            if info(r.integrator).pass_major and r.passes_done else None}

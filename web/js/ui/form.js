@@ -28,7 +28,8 @@ let renderCount = 0;
 
 export function addRenderRow(kind) {
   const integrators = Object.keys(state.params?.integrators ?? {});
-  const integrator = integrators.includes(kind) ? kind : integrators.includes('pt') ? 'pt' : integrators[0];
+  // A variant button ("pt_no_eta") adds a render of the integrator its name starts with.
+  const integrator = integrators.includes(kind) ? kind : integrators.find((i) => kind.startsWith(`${i}_`)) ?? integrators[0];
   const base = kind === 'pt_no_eta' ? 'pt_no_eta' : integrator;
   const names = new Set($$('.r-name').map((i) => i.value));
   let name = base;
@@ -187,7 +188,8 @@ export function controlFor(field) {
     if (!r) return $('#renders');
     const [, , key, param] = row;
     if (key === 'params' && param) return r.querySelector(`[data-param="${CSS.escape(param)}"]`) ?? r;
-    if (['spp', 'passes', 'time_budget_s', 'target_rel_error'].includes(key)) return $('.r-budget-value', r);
+    const units = Object.values(state.params?.integrators ?? {}).map((i) => i.budget);  // GET /params
+    if ([...units, 'time_budget_s', 'target_rel_error'].includes(key)) return $('.r-budget-value', r);
     return { name: $('.r-name', r), integrator: $('.r-integrator', r), preset: $('.r-preset', r) }[key] ?? r;
   }
   if (field === 'renders') return $('#renders');
@@ -297,7 +299,6 @@ export async function initForm({ openapi, onSubmitted }) {
   // Editing a highlighted control takes its mark away.
   $('#job-form').addEventListener('input', (e) => e.target.classList?.remove('invalid'));
   state.params = indexParams(await api.getParams());
-  addRenderRow('pt');
-  addRenderRow('pm');
+  for (const name of Object.keys(state.params.integrators)) addRenderRow(name);  // one render per integrator
   await loadExamples();
 }

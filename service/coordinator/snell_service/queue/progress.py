@@ -13,7 +13,8 @@ from redis.asyncio import Redis
 from ..core.config import Settings
 from . import keys, lua, workers
 from .records import Render
-from .schedule import MIN_UNITS_FOR_TARGET, plan
+from ..core.integrators import info
+from .schedule import plan
 from .store import builds_photon_maps, max_units, window
 
 REPLAN_AFTER_MS = 2000  # a mark this old was left by a coordinator that did not get to it
@@ -34,7 +35,7 @@ async def advance(r: Redis, s: Settings, job_id: str, name: str) -> None:
             return
         now = sec + usec / 1e6
         p = plan(render.budget_kind, render.budget_value, render.schedule, render.progress(now),
-                 window(render, s, live), max_units(render, s), MIN_UNITS_FOR_TARGET[render.integrator])
+                 window(render, s, live), max_units(render, s), info(render.integrator).min_units_for_target)
         rel = render.rel_error
         applied = await lua.apply_plan(
             r, s, job_id, name, render.passes_done, p.enqueue_until, "" if p.total is None else p.total,

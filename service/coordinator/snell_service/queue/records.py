@@ -94,7 +94,7 @@ class Render:
     job_id: str
     name: str
     index: int             # position in the job's renders, for error paths
-    integrator: str        # "pt" | "pm"
+    integrator: str        # a field of the Integrator oneof (core/integrators.py)
     config: bytes          # serialized snell.v1.Integrator, defaults filled
     budget_kind: str
     budget_value: float

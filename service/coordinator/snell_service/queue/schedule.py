@@ -11,13 +11,16 @@ render time. A photon-mapping pass is one progressive pass (first = pass, count 
 from dataclasses import dataclass
 import math
 
-FIXED = ("spp", "passes")
+from ..core.integrators import UNITS, info
+
+FIXED = UNITS  # budgets in an integrator's unit (scene.proto), vs open-ended ones
 OPEN = ("time_budget_s", "target_rel_error")
 
 
 def pass_cap(integrator: str, tile_area: int, task_paths: int) -> int:
-    """Largest pass in sample units: for pt the power of two nearest task_paths / tile_area."""
-    if integrator != "pt":
+    """Largest pass in sample units: 1 for a pass-major integrator (a pass is one unit),
+    else the power of two nearest task_paths / tile_area."""
+    if info(integrator).pass_major:
         return 1
     per_pixel = max(1, task_paths // max(1, tile_area))
     return 1 << (per_pixel.bit_length() - 1)
@@ -69,11 +72,9 @@ class Plan:
     total: int | None = None  # a time budget's final sample count, once decided (truncates the last pass)
 
 
-# A target error is trusted only after this many sample units: with fewer, the
-# sample variance of a pixel whose rare paths (caustics) have not shown up yet is
-# too small, and a render would stop early (measured on glass: 1.4 x the target
-# relMSE when stopping at 15 spp, 0.55 x at 31).
-MIN_UNITS_FOR_TARGET = {"pt": 16, "pm": 4}
+# A target error is trusted only after an integrator's min_units_for_target
+# (scene.proto): with fewer, the sample variance of a pixel whose rare paths
+# (caustics) have not shown up yet is too small, and a render would stop early.
 
 
 def plan(kind: str, value: float, sched: Schedule, p: Progress, window: int, max_units: int,

@@ -18,7 +18,8 @@ from ..core.config import Settings
 from ..errors import InputError
 from . import keys, lua, workers
 from .records import Job, Render
-from .schedule import MIN_UNITS_FOR_TARGET, Progress, pass_cap, plan
+from ..core.integrators import info
+from .schedule import Progress, pass_cap, plan
 from .spec import JobSpec
 from .status import JobStatus
 
@@ -42,7 +43,7 @@ def new_render(job: Job, index: int, spec, settings: Settings) -> Render:
 
 def builds_photon_maps(render: Render) -> bool:
     """Whether the render's passes each need a photon map (pass affinity applies)."""
-    return render.integrator == "pm"
+    return info(render.integrator).pass_major
 
 
 def window(render: Render, settings: Settings, live_workers: int) -> int:
@@ -68,7 +69,8 @@ async def create_job(r: Redis, settings: Settings, spec: JobSpec, owner: str = "
     render_args = []
     for render in renders:
         first = plan(render.budget_kind, render.budget_value, render.schedule, Progress(0, 0, 0.0, None),
-                     window(render, settings, live), max_units(render, settings), MIN_UNITS_FOR_TARGET[render.integrator])
+                     window(render, settings, live), max_units(render, settings),
+                     info(render.integrator).min_units_for_target)
         render.enqueued = first.enqueue_until
         render_args += [render.name, json.dumps(render.to_redis()), render.config, first.enqueue_until,
                         "1" if builds_photon_maps(render) else "0"]
@@ -89,7 +91,7 @@ async def create_job(r: Redis, settings: Settings, spec: JobSpec, owner: str = "
 
 
 def max_units(render: Render, settings: Settings) -> int:
-    return settings.max_spp if render.integrator == "pt" else settings.max_passes
+    return info(render.integrator).max_units(settings)
 
 
 async def load_job(r: Redis, job_id: str) -> Job | None:

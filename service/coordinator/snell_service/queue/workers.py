@@ -7,6 +7,7 @@ import time
 from redis.asyncio import Redis
 
 from ..core.config import Settings
+from ..core.integrators import info
 from ..errors import InputError
 from . import keys
 from .spec import JobSpec
@@ -56,9 +57,9 @@ def check_photon_maps(spec: JobSpec, smallest_budget: int | None) -> None:
     if smallest_budget is None:
         return
     for i, render in enumerate(spec.renders):
-        if render.config.WhichOneof("kind") != "pm":
+        if not info(render.integrator).pass_major:  # only a pass-major render builds a map per pass
             continue
-        photons = render.config.pm.photons_per_pass
+        photons = getattr(render.config, render.integrator).photons_per_pass
         need = photon_map_bytes(photons)
         if need > smallest_budget:
             fits = smallest_budget // PHOTON_MAP_BYTES_PER_PHOTON

@@ -3,9 +3,8 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from ...job_request import PARAMS, UNIT
+from ...core import integrators
 from ...presets import PRESETS
-from ...integrators import describe
 from ...schemas import ParamsPublic
 
 router = APIRouter(prefix="/params", tags=["params"])
@@ -14,5 +13,4 @@ router = APIRouter(prefix="/params", tags=["params"])
 @router.get("", response_model=ParamsPublic)
 async def list_params() -> Any:
     """Parameters with type, default, bounds and doc; presets with their budgets and params."""
-    integrators = [{"name": name, "budget": UNIT[name], "params": describe(cls)} for name, cls in PARAMS.items()]
-    return {"integrators": integrators, "presets": PRESETS}
+    return {"integrators": integrators.public(), "presets": PRESETS}
