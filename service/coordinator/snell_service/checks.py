@@ -16,7 +16,6 @@ except ImportError as e:  # pragma: no cover - only without a build
 from .errors import InputError
 from .proto import scene_pb2
 
-MAX_JSON_DEPTH = snell_renderer.MAX_JSON_DEPTH
 must_be = snell_renderer.must_be
 
 

@@ -12,8 +12,3 @@ class InputError(Exception):
 
     def __reduce__(self):  # so that it survives the trip back from a parsing process
         return type(self), (self.field, self.message, self.status_code)
-
-
-def join(path: str, name: str) -> str:
-    """Field path of `name` inside `path`: "scene" + "shapes" -> "scene.shapes"."""
-    return f"{path}.{name}" if path else name
