@@ -131,3 +131,18 @@ def test_the_cli_words_the_same_rules_the_same(tmp_path):
         "params.split", "must be >= 1")
     assert cli_error(["render", str(scene), "-q", "-o", str(tmp_path / "o.exr"), "--param", "split=-1"]) == (
         "params.split", "must be >= 1")
+
+
+def test_a_mesh_that_crashes_its_importer_takes_down_a_parsing_process_not_the_coordinator(cluster):
+    """A 278-byte PLY (found by fuzz_mesh_ply) makes Assimp free memory twice, which
+    aborts the process that imports it. Meshes are inspected in the parsing
+    processes: the upload is refused, the pool restarts, the coordinator serves on."""
+    data = (BAD / "assimp_double_free.ply").read_bytes()
+    r = httpx.post(f"{cluster.url}/api/v1/blobs", files={"file": ("m.ply", data)}, timeout=60,
+                   headers=cluster.headers())
+    assert r.status_code in (422, 503), r.text
+    assert cluster.coordinator.proc.alive()
+    assert httpx.get(f"{cluster.url}/healthz", timeout=10).status_code == 200
+    ok = httpx.post(f"{cluster.url}/api/v1/jobs", content=job(), timeout=30,
+                    headers={**cluster.headers(), "content-type": "application/json"})
+    assert ok.status_code == 201, ok.text

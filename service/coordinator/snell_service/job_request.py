@@ -192,12 +192,12 @@ def _attach_meshes(spec: JobSpec, uploads: dict[str, bytes]) -> None:
         raise InputError("upload", f"uploaded file {unused[0]!r} is not the file of any mesh in the scene")
 
 
-def inspect_meshes(spec: JobSpec) -> None:
-    """Import every uploaded mesh as a worker will (by the scene's file name, which
-    gives the format), so that one a worker would refuse is a 422 naming its field.
-    Its time grows with the file: the caller runs it off the event loop."""
-    for field, name, sha in spec.meshes:
-        inspect_mesh(spec.blobs[sha], name, field)
+def inspect_meshes(meshes: list[tuple[str, str, bytes]]) -> None:
+    """Import every uploaded mesh (field path, the scene's file name, which gives the
+    format, content) as a worker will, so that one a worker would refuse is a 422
+    naming its field. Its time grows with the file: the caller runs it off the loop."""
+    for field, name, content in meshes:
+        inspect_mesh(content, name, field)
 
 
 def path_parts(name: str) -> tuple[str, ...]:

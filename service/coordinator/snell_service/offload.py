@@ -112,21 +112,25 @@ class Offload:
 
     async def submission(self, content_type: str, body: bytes) -> JobSpec:
         """A submission's bytes to a checked JobSpec (api/uploads.py), off the loop when
-        big; then its uploaded meshes imported as a worker will, always off the loop
-        (a small file can hold costly polygons)."""
-        spec = await self._parse_submission(content_type, body)
+        big; then its uploaded meshes imported as a worker will, always in a parsing
+        process (a small file can hold costly polygons, and a mesh importer that
+        crashes on hostile bytes takes down that process, not the coordinator)."""
+        if len(body) < self.settings.offload_bytes or self._pool is None:
+            spec = submission_spec(content_type, body, self.settings)
+        else:
+            spec = await self.in_process(submission_spec, content_type, body, self.settings)
         if spec.meshes:
-            await self.in_thread(inspect_meshes, spec)
+            await self.in_process(inspect_meshes, [(f, name, spec.blobs[sha]) for f, name, sha in spec.meshes])
         return spec
 
-    async def _parse_submission(self, content_type: str, body: bytes) -> JobSpec:
-        if len(body) < self.settings.offload_bytes or self._pool is None:
-            return submission_spec(content_type, body, self.settings)
+    async def in_process(self, fn: Callable[..., T], *args) -> T:
+        """fn(*args) in a parsing process (on a thread when the pool is not started)."""
+        if self._pool is None:
+            return await anyio.to_thread.run_sync(fn, *args)
         async with self._slot():
             try:
-                return await asyncio.wrap_future(self._pool.submit(submission_spec, content_type, body,
-                                                                   self.settings))
-            except BrokenProcessPool:  # a parser process died (killed, out of memory): start new ones
+                return await asyncio.wrap_future(self._pool.submit(fn, *args))
+            except BrokenProcessPool:  # a parser process died (killed, out of memory, crashed): start new ones
                 log.error("a parsing process died; restarting the pool")
                 self.close()
                 self.start()

@@ -49,7 +49,8 @@ async def upload_blob(*, request: Request, r: RedisDep, settings: SettingsDep, p
                       offload: OffloadDep) -> Any:
     """Store mesh content (raw body, or a multipart file part); answers its sha256."""
     body = await read_limited(request, settings.max_upload_bytes)
-    content, sha = await offload.in_thread(checked_blob, request.headers.get("content-type", ""), body)
+    # In a parsing process: a mesh importer crashing on hostile bytes ends that process only.
+    content, sha = await offload.in_process(checked_blob, request.headers.get("content-type", ""), body)
     await keep_blob(r, settings, principal, content, sha)
     return {"sha256": sha, "size": len(content)}
 
