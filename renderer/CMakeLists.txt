@@ -24,6 +24,7 @@ add_library(snell_renderer STATIC
   src/integrators/path.cpp
   src/integrators/photon.cpp
   src/integrators/photon_map.cpp
+  src/integrators/photon_kernel.cpp
   src/integrators/registry.cpp
   src/integrators/params.cpp
   src/integrators/render_image.cpp

@@ -161,7 +161,7 @@ Rgb PhotonMapper::shade_first_hit(const SurfaceHit& hit, const ShadingPoint& sp,
   const bool nee = p_.nee(), gather = p_.final_gather();
   Rgb radiance;
   if (nee) radiance += estimate_direct(*scene_, hit, sp, material, sampler, counters, DirectWeight::Mis);
-  if (!gather) radiance += photon_density_estimate(hit, sp, material, map, radius);
+  if (!gather) radiance += lookup(hit, sp, material, sampler, map, radius, depth, counters);
   if (!nee && !gather) return radiance;
 
   // One BSDF sample: the MIS partner of the light sample, and the gather ray.
@@ -178,25 +178,23 @@ Rgb PhotonMapper::shade_first_hit(const SurfaceHit& hit, const ShadingPoint& sp,
                                      radiance);
   if (!end.reached) return radiance;
   const ShadingPoint next = shading_point(end.hit, end.wo);
-  return radiance + end.beta * photon_density_estimate(end.hit, next, scene_->material_of(end.hit), map, radius);
+  return radiance + end.beta * lookup(end.hit, next, scene_->material_of(end.hit), sampler, map, radius, end.depth,
+                                      counters);
 }
 
-Rgb photon_density_estimate(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
-                            const PhotonMap& map, float radius) {
-  const Vec3 n_side = sp.front ? hit.ng : -hit.ng;
-  const float inv_r2 = 1.0f / (radius * radius);
-  Rgb sum;
-  map.for_each_within(hit.p, radius, [&](const Photon& photon, float d2) {
-    if (dot(photon.n, n_side) < kPhotonNormalCos) return;
-    const Vec3 wi = sp.frame.to_local(photon.wi);
-    const Rgb f = material.eval(sp.wo, wi);
-    if (f.is_black()) return;
-    // Photon density is per geometric area; shading normals see |wi.ns| / |wi.ng| of it.
-    const float cos_g = abs_dot(photon.wi, hit.ng);
-    if (!(cos_g > 0)) return;
-    sum += f * photon.flux * ((1.0f - d2 * inv_r2) * abs_cos_theta(wi) / cos_g);
-  });
-  return sum * (2.0f * inv_r2 / (kPi * float(map.emitted())));
+// The photons' estimate at a camera path's vertex `depth` segments from the
+// camera. Photons count only for paths the path tracer would also take: of
+// at most max_depth segments, light to camera (otherwise pm keeps light that
+// pt's truncation drops, 0.8% of an open pool of bright tiles at max_depth 12).
+Rgb PhotonMapper::lookup(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material, Sampler& sampler,
+                         const PhotonMap& map, float radius, uint32_t depth, Counters& counters) const {
+  GatherOptions o;
+  o.max_photon_depth = p_.max_depth() > depth ? p_.max_depth() - depth : 0;
+  if (p_.boundary_correction()) {
+    o.support = scene_.get();
+    o.rotation = sampler.next_1d();
+  }
+  return photon_density_estimate(hit, sp, material, map, radius, o, &counters);
 }
 
 }  // namespace snell

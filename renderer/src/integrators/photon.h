@@ -7,10 +7,11 @@
 // | photons_per_pass | uint  | 100000  | photons emitted per pass                                 |
 // | radius           | float | 0       | gather radius of pass 1; 0: 2% of the scene's bounding radius |
 // | alpha            | float | 0.6667  | r_k^2 = r_1^2 * prod_{i<k} (i + alpha) / (i + 1)         |
-// | max_depth        | uint  | 12      | longest photon path and longest camera path, in segments |
+// | max_depth        | uint  | 12      | longest path in segments, light to camera (as pt's)      |
 // | nee              | bool  | true    | direct light by next-event estimation instead of photons |
 // | final_gather     | bool  | false   | one BSDF bounce before the photon lookup                 |
 // | spp_per_pass     | uint  | 1       | camera samples per pixel in each pass                    |
+// | boundary_correction | bool | true   | kernel kept on its surface, renormalised at its edges    |
 //
 // The defaults live in scene.proto (PhotonParams); this table documents them.
 //
@@ -23,6 +24,12 @@
 // is unbiased and sharp where photons blur shadow edges, and the BSDF sample
 // keeps glossy surfaces from depending on light sampling alone. Photons then
 // carry only light that bounced at least once, which includes every caustic.
+//
+// Bias: a photon counts only for a path of at most max_depth segments, light
+// to camera, as in pt; the kernel is kept on the surface it is on and
+// renormalised where its disc leaves it (photon_kernel.h, which also says
+// what was measured and not kept). What remains is the kernel's blur, which
+// shrinks with the radius, r_k^2 ~ k^(alpha - 1).
 #pragma once
 
 #include <map>
@@ -31,6 +38,7 @@
 #include <tbb/collaborative_call_once.h>
 
 #include "integrators/common.h"
+#include "integrators/photon_kernel.h"
 #include "integrators/photon_map.h"
 
 namespace snell {
@@ -60,6 +68,8 @@ class PhotonMapper final : public Renderer {
   Rgb trace_camera(Ray ray, Sampler& sampler, const PhotonMap& map, float radius, Counters& counters) const;
   Rgb shade_first_hit(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material, Sampler& sampler,
                       const PhotonMap& map, float radius, uint32_t depth, Counters& counters) const;
+  Rgb lookup(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material, Sampler& sampler,
+             const PhotonMap& map, float radius, uint32_t depth, Counters& counters) const;
   struct ChainEnd {
     bool reached = false;  // a diffuse or glossy hit with room for another segment
     SurfaceHit hit;
@@ -78,15 +88,5 @@ class PhotonMapper final : public Renderer {
   std::mutex cache_mutex_;
   std::map<std::pair<uint64_t, uint32_t>, std::shared_ptr<CacheEntry>> cache_;
 };
-
-// Radiance toward sp.wo from the photons within `radius` of hit, with the
-// Epanechnikov kernel 2 / (pi r^2) (1 - d^2 / r^2).
-Rgb photon_density_estimate(const SurfaceHit& hit, const ShadingPoint& sp, const Material& material,
-                            const PhotonMap& map, float radius);
-
-// Photons count toward a point only when their surface faces within this
-// cosine of the point's: photons on a perpendicular wall of a corner, or on
-// the far side of a thin wall, are not light arriving at the point.
-inline constexpr float kPhotonNormalCos = 0.8f;
 
 }  // namespace snell

@@ -79,7 +79,7 @@ void trace_photon(const Scene& scene, const PhotonTraceOptions& o, uint64_t inde
 
     // Store it on diffuse and glossy surfaces; direct photons only when asked.
     if (!material.is_specular() && (bounces > 0 || o.store_direct))
-      out.push_back({hit.p, wo, sp.front ? hit.ng : -hit.ng, flux});
+      out.push_back({hit.p, wo, sp.front ? hit.ng : -hit.ng, flux, depth});
     if (depth >= o.max_depth) return;
 
     // Scatter with the adjoint BSDF: no eta^2 factor, shading-normal correction.

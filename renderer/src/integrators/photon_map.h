@@ -20,6 +20,7 @@ struct Photon {
   Vec3 wi;     // unit direction back toward where it came from
   Vec3 n;      // geometric normal on the side it arrived from
   Rgb flux;    // power, before dividing by the photons emitted
+  uint32_t depth = 1;  // segments from the light to here
 };
 
 struct PhotonTraceOptions {
