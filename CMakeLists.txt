@@ -26,6 +26,7 @@ find_package(gRPC CONFIG REQUIRED)
 find_package(GTest REQUIRED CONFIG)
 find_package(assimp REQUIRED CONFIG)
 find_package(CLI11 REQUIRED CONFIG)
+find_package(nlohmann_json 3.11 REQUIRED CONFIG)
 find_package(nanoflann REQUIRED CONFIG PATHS /usr/share/nanoflann/cmake)
 
 # OpenImageIO's exported config names /usr/include/opencv4, which Debian does not ship
@@ -49,6 +50,9 @@ endif()
 option(SNELL_BUILD_TESTS "build the renderer's GoogleTest suites" ON)
 if(SNELL_BUILD_TESTS)
   add_subdirectory(tests/renderer)
+  if(SNELL_BUILD_SERVICE)
+    add_subdirectory(tests/worker)
+  endif()
 endif()
 # Benchmark-only tools (snell-bench); run by `make bench`, never timed in `make test`.
 if(SNELL_BUILD_TESTS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/tests/bench/CMakeLists.txt)

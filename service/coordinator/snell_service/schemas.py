@@ -3,6 +3,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from .queue.records import MAX_TILE_SIZE
 from .queue.status import JobStatus
 
 Integrator = Literal["pt", "pm"]
@@ -24,15 +25,21 @@ class RenderCreate(BaseModel):
     params: dict[str, Any] = Field(default_factory=dict, description="integrator parameters, see /api/v1/params")
 
 
+EXAMPLE_JOB = {"scene": {"camera": {"width": 32, "height": 32},
+                         "shapes": [{"sphere": {"radius": 1}, "emission": {"radiance": [1, 1, 1]}}]},
+               "renders": [{"name": "pt", "integrator": "pt", "spp": 4}]}
+
+
 class JobCreate(BaseModel):
     """A scene and the renders to make of it. Over multipart, this is the `job` part."""
-    model_config = ConfigDict(extra="forbid", strict=True)
+    model_config = ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [EXAMPLE_JOB]})
     scene: dict[str, Any] | str = Field(description="snell.v1.Scene as JSON (object, or its text)")
     renders: list[RenderCreate] = Field(min_length=1)
     # 64: at 32 and below the fixed per-task cost (lease, report, merge: 5-7 ms)
     # is over 5% of a task's render time (tests/bench/results/summary.md).
-    tile_size: int = Field(64, ge=8, le=256)
+    tile_size: int = Field(64, ge=8, le=MAX_TILE_SIZE)
     seed: int = Field(0, ge=0, le=2**64 - 1)
+    name: str = Field("", max_length=64, description="a label for job lists, such as the scene's file name")
 
 
 class ErrorDetail(BaseModel):
@@ -63,10 +70,14 @@ class RenderPublic(BaseModel):
     elapsed_s: float
     rel_error: float | None
     achieved: Achieved | None
+    photon_maps_built: int = Field(description="photon maps built for this render, summed over workers (pm)")
+    photon_maps_per_pass: float | None = Field(
+        description="photon_maps_built over the passes done (pm; 1 when each map was built once)")
 
 
 class JobPublic(BaseModel):
     id: str
+    name: str
     owner: str
     status: JobStatus
     error: ErrorDetail | None
@@ -102,6 +113,8 @@ class WorkerPublic(BaseModel):
     tiles_done: int
     samples_per_s: float
     state: Literal["rendering", "idle", "lost"]
+    memory_budget_bytes: int = Field(description="what the worker's caches may hold (0: not reported)")
+    rss_bytes: int = Field(description="the worker's resident set size at its last call")
 
 
 class WorkersPublic(BaseModel):

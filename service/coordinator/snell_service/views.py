@@ -9,7 +9,7 @@ from .queue.records import Job, Render
 def job_public(job: Job, renders: list[Render], now: float | None = None) -> dict:
     now = time.time() if now is None else now
     error = {"field": job.error_field, "message": job.error_message} if job.status == "failed" else None
-    return {"id": job.id, "owner": job.owner, "status": job.status, "error": error, "created_at": job.created_at,
+    return {"id": job.id, "name": job.name, "owner": job.owner, "status": job.status, "error": error, "created_at": job.created_at,
             "width": job.width, "height": job.height, "tile_size": job.tile_size, "tiles_x": job.tiles_x,
             "tiles_y": job.tiles_y, "seed": job.seed, "renders": [render_public(r, now) for r in renders]}
 
@@ -26,4 +26,6 @@ def render_public(r: Render, now: float) -> dict:
             "budget": {r.budget_kind: budget_value}, "status": r.status, "passes_total": total,
             "passes_done": r.passes_done, "tiles_per_pass": r.tiles, "tiles_done_current_pass": current,
             "samples": r.schedule.units_after(r.passes_done), "elapsed_s": r.elapsed(now),
-            "rel_error": r.rel_error, "achieved": achieved}
+            "rel_error": r.rel_error, "achieved": achieved, "photon_maps_built": r.photon_maps_built,
+            "photon_maps_per_pass": r.photon_maps_built / r.passes_done
+            if r.integrator == "pm" and r.passes_done else None}
