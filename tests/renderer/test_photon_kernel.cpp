@@ -260,5 +260,68 @@ TEST(PhotonKernel, ThinStripClampsTheCoverage) {
   EXPECT_GT(clamped, 0) << "the strip should be narrow enough to reach the clamp";
 }
 
+// kPhotonPlaneSlack: photons on a parallel surface a gap g = gamma r behind
+// the query (facing the same way, so the normal filter passes them) count
+// only where |d.n| <= slack |d|, i.e. beyond a = gamma sqrt(1/slack^2 - 1) of
+// the query in the plane. The kernel's mass there is (1 - gamma^2/slack^2)^2
+// (the Epanechnikov kernel's mass between a and sqrt(1 - gamma^2), of r):
+// none from gamma = slack on; the plain kernel would take (1 - gamma^2)^2.
+TEST(PhotonKernel, ParallelSurfaceBehindDoesNotCount) {
+  auto scene = floor_scene(false);
+  const Query q = query(*scene, {-0.5f, 1, 0}, {0, -1, 0});
+  const int n = int(std::lround(0.2f / kSpacing));
+  for (double gamma : {0.02, 0.05, 0.09, 0.11, 0.3, 0.8}) {
+    const float y = -float(gamma * kRadius);
+    auto map = PhotonMap::from_photons(
+        grid({-0.6f, y, -0.1f}, {1, 0, 0}, {0, 0, 1}, n, n, {0, 1, 0}, normalize(Vec3{0.2f, 1, 0.1f})), 1);
+    const double slack = kPhotonPlaneSlack, ratio = gamma / slack;
+    const double want = ratio < 1 ? (1 - ratio * ratio) * (1 - ratio * ratio) : 0;
+    const double got = estimate(*scene, *map, q, false) / expected_radiance();
+    std::printf("parallel surface %.2f r behind: %.4f of a surface's density counts (expected %.4f; no filter %.4f)\n",
+                gamma, got, want, (1 - gamma * gamma) * (1 - gamma * gamma));
+    if (want == 0) {
+      EXPECT_EQ(got, 0.0) << "gap " << gamma << " r";
+    } else {
+      EXPECT_NEAR(got, want, 0.01) << "gap " << gamma << " r";  // the grid discretises the kernel: < 1%
+    }
+  }
+}
+
+// The same filter passes every photon of a curved surface: on a sphere the
+// chord between two points is perpendicular to the bisector of their normals.
+// Photons spread evenly over a sphere of radius 3 r (a Fibonacci lattice, so
+// 1% from the lattice), and the ball of radius r cuts a cap of area pi r^2
+// (Archimedes), so the plain kernel reads the density exactly, filter or not.
+TEST(PhotonKernel, CurvedSurfacePassesThePlaneFilter) {
+  const float sphere_r = 3 * kRadius;
+  auto scene = build(scene_from_json(std::string(R"({"shapes": [{"sphere": {"center": [0, 0, 0], "radius": )") +
+                                     std::to_string(sphere_r) + "}, " + kDiffuse + "}]}"));
+  const int count = 400000;
+  std::vector<Photon> photons;
+  const float golden = kPi * (3 - std::sqrt(5.0f));
+  for (int i = 0; i < count; ++i) {
+    const float z = 1 - 2 * (i + 0.5f) / count, s = std::sqrt(1 - z * z);
+    const Vec3 n{s * std::cos(golden * i), z, s * std::sin(golden * i)};
+    photons.push_back({n * sphere_r, n, n, Rgb(1)});  // arriving along the normal
+  }
+  auto map = PhotonMap::from_photons(photons, 1);
+  const double density = count / (4 * kPi * sphere_r * sphere_r);
+  for (Vec3 dir : {Vec3{0, -1, 0}, normalize(Vec3{0.3f, -0.5f, 0.8f})}) {
+    const Query q = query(*scene, dir * -1.0f, dir);
+    const Vec3 n = normalize(q.hit.p);
+    // Each photon adds f |cos_s| / |cos_g| = albedo / pi (a sphere's shading normal is its geometric one).
+    const double want = kAlbedo / kPi * density;
+    GatherOptions no_filter;
+    no_filter.plane_slack = 2;  // |d.b| <= 2 |d| always holds
+    const double filtered = estimate(*scene, *map, q, false) / want;
+    const double unfiltered =
+        photon_density_estimate(q.hit, q.sp, scene->material_of(q.hit), *map, kRadius, no_filter).r / want;
+    std::printf("sphere of 3 r at (%.2f, %.2f, %.2f): filtered %.4f, unfiltered %.4f of the density\n", n.x, n.y, n.z,
+                filtered, unfiltered);
+    EXPECT_EQ(filtered, unfiltered);
+    EXPECT_NEAR(filtered, 1.0, 0.01);  // the lattice discretises the kernel: < 1%
+  }
+}
+
 }  // namespace
 }  // namespace snell::test

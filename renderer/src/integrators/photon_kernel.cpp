@@ -13,6 +13,31 @@ bool is_barrier(const Scene& scene, const SurfaceHit& h, Vec3 n, float normal_co
   return scene.material_of(h).is_specular() || std::fabs(dot(h.ng, n)) < normal_cos;
 }
 
+// Whether p, a point of the query's tangent plane, lies on the query's own
+// quad or triangle (flat, so the plane is theirs): the surface is there, and
+// no ray need say so.
+bool on_own_primitive(const Scene& scene, const SurfaceHit& hit, Vec3 p) {
+  Vec3 corner, u, v;
+  if (hit.type == GeometryType::Quads) {
+    const QuadData& q = scene.quad(hit.prim);
+    corner = q.corner, u = q.edge_u, v = q.edge_v;
+  } else if (hit.type == GeometryType::Triangles) {
+    Vec3 p1, p2;
+    scene.triangle(hit.prim, &corner, &p1, &p2);
+    u = p1 - corner, v = p2 - corner;
+  } else {
+    return false;
+  }
+  // p - corner = a u + b v, by the normal equations of the 2 x 2 system.
+  const Vec3 d = p - corner;
+  const float uu = dot(u, u), uv = dot(u, v), vv = dot(v, v), du = dot(d, u), dv = dot(d, v);
+  const float det = uu * vv - uv * uv;
+  if (!(det > 0)) return false;
+  const float a = (du * vv - dv * uv) / det, b = (dv * uu - du * uv) / det;
+  if (hit.type == GeometryType::Quads) return a >= 0 && a <= 1 && b >= 0 && b <= 1;
+  return a >= 0 && b >= 0 && a + b <= 1;
+}
+
 // Whether the query's surface (a non-specular one facing like it) lies within
 // `depth` below o.
 bool surface_below(const Scene& scene, Vec3 o, Vec3 n, float depth, float normal_cos, uint32_t& rays) {
@@ -54,6 +79,14 @@ float wedge_mass(const KernelSupport& s, int j) {
   const float area = 0.5f * (c.ax * c.by - c.ay * c.bx);
   const float moment = area / 6.0f * (c.ax * c.ax + c.ay * c.ay + c.bx * c.bx + c.by * c.by + c.ax * c.bx + c.ay * c.by);
   return 2.0f / kPi * (area - moment);
+}
+
+// Whether a photon at offset d with normal n_photon lies on the query's
+// surface (normal n_query): photon_kernel.h, kPhotonPlaneSlack.
+bool on_query_surface(Vec3 d, Vec3 n_photon, Vec3 n_query, float slack) {
+  const Vec3 sum = n_photon + n_query;  // |sum| > 1.9 after the normal filter
+  const float half_angle_sin = 0.5f * length(n_photon - n_query);
+  return std::fabs(dot(d, sum)) <= (half_angle_sin + slack) * length(d) * length(sum);
 }
 
 struct Candidate {
@@ -101,12 +134,15 @@ KernelSupport kernel_support(const Scene& scene, const SurfaceHit& hit, Vec3 n, 
     // surface ended before: bisect for its free edge, keeping the last point
     // found on the surface (to reach / 2^kEdgeBisections), so that the support
     // never takes in bare space, only leaves a sliver of surface out.
+    const auto present = [&](float at) {
+      return on_own_primitive(scene, hit, hit.p + t * at) || surface_below(scene, o + t * at, n, depth, normal_cos, s.rays);
+    };
     const float end = reach * short_of_end;
-    if (!surface_below(scene, o + t * end, n, depth, normal_cos, s.rays)) {
+    if (!present(end)) {
       float lo = 0, hi = end;
       for (int b = 0; b < kEdgeBisections; ++b) {
         const float mid = 0.5f * (lo + hi);
-        (surface_below(scene, o + t * mid, n, depth, normal_cos, s.rays) ? lo : hi) = mid;
+        (present(mid) ? lo : hi) = mid;
       }
       reach = lo;
     }
@@ -131,6 +167,7 @@ Rgb photon_density_estimate(const SurfaceHit& hit, const ShadingPoint& sp, const
   map.for_each_within(hit.p, radius, [&](const Photon& photon, float d2) {
     if (dot(photon.n, n_side) < options.normal_cos) return;
     if (photon.depth > options.max_photon_depth) return;
+    if (!on_query_surface(photon.p - hit.p, photon.n, n_side, options.plane_slack)) return;
     const Vec3 wi = sp.frame.to_local(photon.wi);
     const Rgb f = material.eval(sp.wo, wi);
     if (f.is_black()) return;

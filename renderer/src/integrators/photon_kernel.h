@@ -15,6 +15,22 @@ namespace snell {
 // the far side of a thin wall, are not light arriving at the point.
 inline constexpr float kPhotonNormalCos = 0.8f;
 
+// Photons count toward a point only when they lie on its surface, not on
+// another one close behind or in front of it and facing the same way (a
+// panel 0.01 in front of a two-sided emitter borrowed the photons on the
+// emitter's face; a poster on a wall, a shelf above a floor). The test is
+// scale-free: with d the photon's offset and b the bisector of the two
+// normals, |d.b| <= (sin(theta / 2) + kPhotonPlaneSlack) |d|, theta the
+// angle between the normals. On a sphere or cylinder the chord between two
+// points is perpendicular to the bisector of their normals (d.b = 0 for any
+// curvature); across an edge of two facets theta apart |d.b| <= sin(theta/2)
+// |d|; the slack covers the facets of a tessellated surface, whose points lie
+// off the smooth surface their normals describe. A parallel surface a gap g
+// away counts only beyond g / kPhotonPlaneSlack of the query, so once the
+// radius is under 10 g it counts not at all (test_photon_kernel:
+// ParallelSurfaceBehindDoesNotCount shows the slack's size).
+inline constexpr float kPhotonPlaneSlack = 0.1f;
+
 // The kernel's support: the part of the disc of radius r around the query
 // that is the query's own surface, reachable along it. Probes in
 // kSupportProbes directions (rotated at random per lookup) find how far the
@@ -49,6 +65,7 @@ struct KernelSupport {
 // Options of one lookup; the defaults are the plain kernel over the whole ball.
 struct GatherOptions {
   float normal_cos = kPhotonNormalCos;
+  float plane_slack = kPhotonPlaneSlack;
   uint32_t max_photon_depth = UINT32_MAX;  // photons of more segments do not count (path length)
   const Scene* support = nullptr;          // restrict and normalise the kernel to its support in this scene
   float rotation = 0;                      // u in [0, 1): the probes' rotation, drawn per lookup
