@@ -109,22 +109,29 @@ BatchedRegions render_batched(const std::shared_ptr<const Scene>& scene, const s
     TileBuffer batch(full);
     renderer->render({full, uint64_t(b) * units_per_batch, units_per_batch, seed}, batch, out.record, 0, nullptr);
     all.merge(batch);
-    const ImageStats s = image_stats(batch);
-    for (int gy = 0; gy < grid_y; ++gy)
-      for (int gx = 0; gx < grid_x; ++gx) {
-        const Rect r{gx * w / grid_x, gy * h / grid_y, (gx + 1) * w / grid_x - gx * w / grid_x,
-                     (gy + 1) * h / grid_y - gy * h / grid_y};
-        means[size_t(gy) * grid_x + gx].push_back(region_mean(s, r).mean);
-      }
+    const std::vector<RegionMean> regions = grid_regions(image_stats(batch), grid_x, grid_y);
+    for (size_t i = 0; i < regions.size(); ++i) means[i].push_back(regions[i].mean);
   }
-  for (const auto& m : means) {
-    double mean = 0, var = 0;
-    for (double v : m) mean += v / double(m.size());
-    for (double v : m) var += (v - mean) * (v - mean) / double(m.size() - 1);
-    out.regions.push_back({mean, std::sqrt(var / double(m.size()))});
-  }
+  for (const auto& m : means) out.regions.push_back(mean_of_batches(m));
   out.image = image_stats(all);
   return out;
+}
+
+std::vector<RegionMean> grid_regions(const ImageStats& image, int grid_x, int grid_y) {
+  std::vector<RegionMean> out;
+  const int w = image.width, h = image.height;
+  for (int gy = 0; gy < grid_y; ++gy)
+    for (int gx = 0; gx < grid_x; ++gx)
+      out.push_back(region_mean(image, {gx * w / grid_x, gy * h / grid_y, (gx + 1) * w / grid_x - gx * w / grid_x,
+                                        (gy + 1) * h / grid_y - gy * h / grid_y}));
+  return out;
+}
+
+RegionMean mean_of_batches(const std::vector<double>& values) {
+  double mean = 0, var = 0;
+  for (double v : values) mean += v / double(values.size());
+  for (double v : values) var += (v - mean) * (v - mean) / double(values.size() - 1);
+  return {mean, std::sqrt(var / double(values.size()))};
 }
 
 namespace {

@@ -51,6 +51,10 @@ struct BatchedRegions {
   ImageStats image;                 // all batches together
   v1::RenderStats record;
 };
+// The regions of a grid_x x grid_y grid over the image, row-major.
+std::vector<RegionMean> grid_regions(const ImageStats& image, int grid_x, int grid_y);
+// The mean of independent batch estimates and its standard error, from their spread.
+RegionMean mean_of_batches(const std::vector<double>& values);
 BatchedRegions render_batched(const std::shared_ptr<const Scene>& scene, const std::string& integrator,
                               const std::vector<std::pair<std::string, std::string>>& params, int batches,
                               uint32_t units_per_batch, int grid_x, int grid_y, uint64_t seed = 7);

@@ -101,7 +101,7 @@ TEST(StrictJson, MalformedJsonSaysWhere) {
 }
 
 TEST(GoodScenes, ExamplesLoad) {
-  for (const char* name : {"cornell", "underwater", "underwater_reverse", "glass"}) {
+  for (const char* name : {"cornell", "underwater", "underwater_reverse", "glass", "caustic_corner"}) {
     std::string output;
     EXPECT_EQ(run_cli(std::string("info ") + source_path(std::string("renderer/scenes/") + name + ".json"), &output), 0)
         << output;
