@@ -71,6 +71,34 @@ TEST(PhotonMapper, RadiusShrinksAsKnausZwicker) {
   }
 }
 
+// The schedule converges (photon.h, Convergence): the radius goes to 0 as
+// k^((alpha - 1) / 2), so the kernel's blur does, while the photons a lookup
+// finds over k passes, proportional to sum_i r_i^2, grow as k^alpha, so the
+// variance of the running mean goes to 0 too. Read off the renderer's own
+// radii at passes 10^3 and 10^5: the radius's rate within 1% of its exponent
+// (its asymptotic form holds to O(1/k)), the photons' within 2% (the sum's
+// constant term is O(k^-alpha) of it: 1.1% at alpha 0.5).
+TEST(PhotonMapper, ScheduleConverges) {
+  auto scene = build(example_scene("cornell", 16, 16));
+  for (const char* alpha : {"0.5", "0.6667", "0.9"}) {
+    auto renderer = Renderer::create(scene, integrator_from_params("pm", {{"radius", "1"}, {"alpha", alpha}}));
+    auto& pm = dynamic_cast<PhotonMapper&>(*renderer);
+    const double a = std::stod(alpha);
+    const uint32_t k1 = 1000, k2 = 100000;
+    const double radius_rate = std::log(pm.radius(k2) / pm.radius(k1)) / std::log(double(k2) / k1);
+    double found1 = 0, found2 = 0;
+    for (uint32_t k = 0; k < k2; ++k) (k < k1 ? found1 : found2) += double(pm.radius(k)) * pm.radius(k);
+    found2 += found1;
+    const double found_rate = std::log(found2 / found1) / std::log(double(k2) / k1);
+    std::printf("alpha %s: r_k ~ k^%.4f (expected %.4f), photons found ~ k^%.4f (expected %.4f)\n", alpha,
+                radius_rate, (a - 1) / 2, found_rate, a);
+    EXPECT_NEAR(radius_rate, (a - 1) / 2, 0.01 * std::fabs(a - 1) / 2);
+    EXPECT_LT(radius_rate, 0);  // the blur vanishes
+    EXPECT_NEAR(found_rate, a, 0.02 * a);
+    EXPECT_GT(found_rate, 0);  // and the photons per lookup grow without bound
+  }
+}
+
 // Half the diagonal of the bounding box of a scene's inline geometry, read
 // from the scene description by the test (not from Scene::radius()).
 double bounding_radius(const v1::Scene& scene) {

@@ -26,10 +26,43 @@
 // carry only light that bounced at least once, which includes every caustic.
 //
 // Bias: a photon counts only for a path of at most max_depth segments, light
-// to camera, as in pt; the kernel is kept on the surface it is on and
-// renormalised where its disc leaves it (photon_kernel.h, which also says
-// what was measured and not kept). What remains is the kernel's blur, which
-// shrinks with the radius, r_k^2 ~ k^(alpha - 1).
+// to camera, as in pt; only photons on the query's own surface count (normal
+// and plane filters), and the kernel is kept on that surface and renormalised
+// where its disc leaves it (photon_kernel.h). What remains is the kernel's
+// blur, which shrinks with the radius, r_k^2 ~ k^(alpha - 1). At the final
+// preset (test_pm_bias; bench part pmbias at each preset) the worst 4x4
+// region of every example scene is 0.5-0.9% from pt and the means within
+// 0.1%; before, the bench's reference check found 10.7% on underwater_reverse.
+//
+// The remedies of issue 13 and what was kept:
+// - Normal filter (kept, kPhotonNormalCos): concave corners stop borrowing
+//   the other wall's photons.
+// - Restricting the kernel to its surface with boundary compensation (kept,
+//   boundary_correction): free edges, walls and water lines read the
+//   surface's own density up to the edge instead of up to 50% dark.
+// - Plane filter (kept, kPhotonPlaneSlack): a surface close behind, facing
+//   the same way, is not the query's (a panel in front of an emitter).
+// - Adaptive per-pixel radii (SPPM / Knaus-Zwicker statistics): not built.
+//   They make pass k's radius at a pixel depend on the photons its earlier
+//   passes found, so a pass is no longer a function of (scene, seed, k): the
+//   service renders passes on any worker, in any order, and merges their
+//   sums, which per-pixel state carried from pass to pass would break. The
+//   boundary bias they would adapt to is what the support removes.
+// - Final gather (final_gather, off by default): it moves the lookup one
+//   bounce away, where its blur matters less, at the cost of a BSDF ray and a
+//   lookup more per camera path; the bench part pmbias measures it beside the
+//   presets.
+//
+// Convergence: the estimate stays consistent, bias -> 0 as passes -> inf.
+// r_k -> 0 (r_k^2 ~ r_1^2 k^(alpha-1) / Gamma(1 + alpha)) while the photons
+// found per lookup, ~ r_k^2 k summed over passes, grow as k^alpha (alpha > 0):
+// Knaus and Zwicker's conditions. The filters pass every photon of the
+// query's own surface (the plane filter is scale-free and exact on spheres;
+// the normal filter passes the disc of a smooth surface once r is small
+// against its radius of curvature), and the support is the whole disc except
+// within r of an edge, a set whose area -> 0; at an edge the renormalised
+// kernel is exact for straight edges, and its error elsewhere is of the
+// order of r. test_photon: ScheduleConverges checks the schedule's rates.
 #pragma once
 
 #include <map>
