@@ -50,8 +50,10 @@
 //   boundary bias they would adapt to is what the support removes.
 // - Final gather (final_gather, off by default): it moves the lookup one
 //   bounce away, where its blur matters less, at the cost of a BSDF ray and a
-//   lookup more per camera path; the bench part pmbias measures it beside the
-//   presets.
+//   lookup more per camera path. With the filters and the support, the first
+//   hit's own lookup is already within 1% at the final preset, so the default
+//   does not pay that cost; a user whose scene has sharp caustics seen
+//   directly may still turn it on.
 //
 // Convergence: the estimate stays consistent, bias -> 0 as passes -> inf.
 // r_k -> 0 (r_k^2 ~ r_1^2 k^(alpha-1) / Gamma(1 + alpha)) while the photons
