@@ -1,6 +1,6 @@
 """Smoke run of the benchmark harness (make test): tiny images, tiny budgets,
 no Mitsuba, no service. It runs the trade part (reference, PT and PM sweep,
-equal-time analysis, CSV, markdown), the throughput part (snell-bench) and
+equal-time analysis, CSV, markdown), the pmbias part, the throughput part (snell-bench) and
 the viewer part end to end in a few seconds, and checks what they wrote."""
 import csv
 import math
@@ -47,7 +47,7 @@ def test_equal_time_interpolation_is_exact_on_power_laws():
 
 @pytest.mark.needs_built(BUILD / "renderer" / "snell", SNELL_BENCH, PEAK_RSS)
 def test_harness_end_to_end(tmp_path):
-    parts = "trade,throughput,viewer"
+    parts = "trade,pmbias,throughput,viewer"
     out = tmp_path / "results"
     p = subprocess.run([sys.executable, "-m", "harness.bench", "--smoke", "--build", str(BUILD), "--out", str(out),
                         "--parts", parts], cwd=BENCH, capture_output=True, text=True, timeout=300)
@@ -76,3 +76,9 @@ def test_harness_end_to_end(tmp_path):
     viewer = list(csv.DictReader(open(out / "viewer.csv")))
     assert viewer[0]["decoder"] == "workers" and int(viewer[0]["errors"]) == 0 and int(viewer[0]["tiles_applied"]) > 0
     assert "## 5. Viewer responsiveness" in summary
+    # The pm bias at each preset and of the remedies, against pt; the final preset's target row.
+    bias = list(csv.DictReader(open(out / "pm_bias.csv")))
+    assert [r["preset"] for r in bias] == ["draft", "preview", "final", "final, boundary_correction=false"]
+    for r in bias:
+        assert 0 <= float(r["worst_region"]) < 1 and float(r["pm_region_noise"]) > 0
+    assert "## 1b. Photon-mapping bias at each preset" in summary and "pm at the final preset" in summary

@@ -4,6 +4,7 @@
 
 Parts (issue 6; `refs` alone only builds the cached references, `report` only
 rewrites summary.md from results/parts/): trade (references, PT and PM sweeps, equal-time table),
+pmbias (the photon mapper's bias against pt at each quality preset, issue 13),
 throughput (renderer vs raw Embree ceiling, PM rates, peak RSS with triangle
 count), peer (Mitsuba 3 vs Snell on the Cornell box), service (worker scaling
 and overhead), queue (simulated workers against one and two coordinators).
@@ -23,7 +24,7 @@ from .common import EXAMPLES, REPO, Env, machine, scene_variant
 from .refs import reference
 from .sweep import sweep_scene, write_csv
 
-PARTS = ("trade", "throughput", "peer", "service", "queue", "api", "viewer")
+PARTS = ("trade", "pmbias", "throughput", "peer", "service", "queue", "api", "viewer")
 
 
 def part_trade(env: Env, results: dict) -> None:
@@ -45,6 +46,13 @@ def part_refs(env: Env, results: dict) -> None:
     for name in EXAMPLES[:1] if env.smoke else EXAMPLES:
         reference(env, name, scene_variant(name, env.work, 24, 24) if env.smoke else scene_variant(name, env.work))
     reference(env, "cornell-depth8", *reference_scene(env))
+
+
+def part_pmbias(env: Env, results: dict) -> None:
+    from . import pm_bias
+    env.say("pmbias: the photon mapper against pt at each preset")
+    results["pmbias"] = out = pm_bias.measure(env)
+    write_csv(env.out / "pm_bias.csv", out["rows"], list(out["rows"][0].keys()))
 
 
 def part_throughput(env: Env, results: dict) -> None:
@@ -146,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         env.say(f"== {part}")
         try:
-            {"refs": part_refs, "trade": part_trade, "throughput": part_throughput, "peer": part_peer,
+            {"refs": part_refs, "trade": part_trade, "pmbias": part_pmbias, "throughput": part_throughput,
+             "peer": part_peer,
              "service": part_service, "queue": part_queue, "api": part_api, "viewer": part_viewer}[part](env, results)
         except Exception as e:  # one part failing must not lose the others' results
             import traceback

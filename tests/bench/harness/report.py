@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 
+from . import pm_bias
 from .metrics import EPS
 
 PRESET_TARGETS = {"draft": 0.1, "preview": 0.01, "final": 0.001}  # relMSE
@@ -137,6 +138,9 @@ def targets(results: dict) -> list[list]:
         r = uw["pm_time_ratio"]
         rows.append(["underwater: PM reaches PT's equal-time error in at most 1/3 of the time",
                      f"PM time / PT time = {fmt(r)} (need <= 0.333)", "yes" if r and r <= 1 / 3 else "no"])
+    bias = pm_bias.target_row(results.get("pmbias"))
+    if bias:
+        rows.append(bias)
     view = (results.get("viewer") or {}).get("rows") or []
     if view:
         v = view[0]
@@ -234,6 +238,7 @@ def summary(results: dict) -> str:
                 "the fits (unresolved).", "",
                 table(["preset", "target relMSE", "pt spp", "pt spp per scene", "pm passes", "pm passes per scene"],
                       prow), ""]
+    out += pm_bias.report_section(results.get("pmbias") or {})
     tp = results.get("throughput")
     if tp:
         out += ["## 2. Throughput against the ceiling", "",
