@@ -30,9 +30,11 @@
 // and plane filters), and the kernel is kept on that surface and renormalised
 // where its disc leaves it (photon_kernel.h). What remains is the kernel's
 // blur, which shrinks with the radius, r_k^2 ~ k^(alpha - 1). At the final
-// preset (test_pm_bias; bench part pmbias at each preset) the worst 4x4
-// region of every example scene is 0.5-0.9% from pt and the means within
-// 0.1%; before, the bench's reference check found 10.7% on underwater_reverse.
+// preset the worst 4x4 region of every example scene is within 1% of pt and
+// the means within 0.1% (test_pm_bias: 0.50-0.86%; bench part pmbias, which
+// also gives draft and preview: 0.22-1.00%); the kernel over its whole disc
+// is 0.4-1.6% off in its worst region and up to -0.34% in the mean
+// (underwater: the pool's rim and walls).
 //
 // The remedies of issue 13 and what was kept:
 // - Normal filter (kept, kPhotonNormalCos): concave corners stop borrowing

@@ -148,7 +148,8 @@ def report_section(part: dict) -> list[str]:
            "worst region and mean) and the reference's are given beside them, so a figure is bias where it is "
            f"several of them. Targets at final (issue 13): worst region <= {100 * TARGET_REGION:g}%, mean within "
            f"{100 * TARGET_MEAN:g}%. The last row of each scene is the kernel over its whole disc at the final "
-           "preset's budget (boundary_correction=false: the kernel before issue 13, one seed).",
+           "preset's budget (boundary_correction=false; the normal, plane and path-length rules still apply; one "
+           "seed, so no standard error: the final row's is its size).",
            ""]
     body = []
     for r in rows:
