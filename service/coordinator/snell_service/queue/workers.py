@@ -13,13 +13,13 @@ from .spec import JobSpec
 
 FORGET_AFTER_S = 3600.0  # workers not seen for an hour drop off the list
 
-# Bytes a photon map takes per photon emitted: the Photon record (48 bytes) times
-# the photons stored per photon emitted, plus the kd-tree. `snell info --integrator
-# pm` measures 13.6 (glass), 60.9 (cornell) and 92.3 (underwater) on the example
-# scenes, whose stored/emitted ratios are 0.23, 1.05 and 1.59; this allows a scene
-# that stores 1.65 photons per photon emitted. tests/service/test_workers.py checks
-# it against snell info.
-PHOTON_MAP_BYTES_PER_PHOTON = 96
+# Bytes a photon map takes per photon emitted: the Photon record (52 bytes, with
+# its path depth) times the photons stored per photon emitted, plus the kd-tree.
+# `snell info --integrator pm` measures 14.5 (glass), 65.1 (cornell) and 98.7
+# (underwater) on the example scenes, whose stored/emitted ratios are 0.23, 1.05
+# and 1.59; this allows a scene that stores 1.67 photons per photon emitted.
+# tests/service/test_photon_budget.py checks it against snell info.
+PHOTON_MAP_BYTES_PER_PHOTON = 104
 
 
 def photon_map_bytes(photons_per_pass: int) -> int:
