@@ -160,10 +160,6 @@ class RedisServer:
         self.proc = Process(f"redis-{self.port}-{self.starts}", self.argv, self.log_dir, netns=self.netns)
         wait_until(self._pings, START_TIMEOUT_S, "redis-server")
 
-    def restart(self) -> None:
-        self.proc.stop()
-        self.start()
-
     def _pings(self) -> bool:
         if not self.proc.alive():
             raise RuntimeError(f"redis-server exited:\n{self.proc.log_text()}")
@@ -176,6 +172,20 @@ class RedisServer:
         import redis
         return redis.Redis.from_url(self.url, **({"ssl_ca_certs": str(self.tls[2])} if self.tls else {}),
                                     socket_timeout=5)
+
+    def restart(self, down=None) -> None:
+        """Stop Redis keeping its data (SHUTDOWN SAVE writes a snapshot even with saving
+        off, and fsyncs an AOF), run down() while it is gone, then start it again on the
+        same port and directory."""
+        try:
+            self.client().shutdown(save=True)
+        except Exception:  # the connection drops as Redis exits, whatever redis-py makes of it
+            pass
+        self.proc.popen.wait(30)
+        self.proc.stop()
+        if down:
+            down()
+        self.start()
 
     def stop(self, kill: bool = False) -> None:
         """SIGTERM (Redis fsyncs its AOF and exits), or SIGKILL (no last fsync); start() again
@@ -309,6 +319,7 @@ class Cluster:
         return self.coordinator.url
 
     def add_coordinator(self, **settings) -> Coordinator:
+        settings.setdefault("tokens_file", self.tokens_file)
         self.coordinators.append(Coordinator(self.redis.url, self.log_dir, **settings))
         return self.coordinators[-1]
 
@@ -342,11 +353,14 @@ class Cluster:
         if files:
             parts = [("job", (None, json.dumps(job), "application/json"))]
             parts += [("files", (name, data, "application/octet-stream")) for name, data in files.items()]
-            return httpx.post(url, files=parts, timeout=30, headers=self.headers(who))
-        return httpx.post(url, json=job, timeout=30, headers=self.headers(who))
+            return httpx.post(url, files=parts, timeout=30, headers=self.headers(who),
+                              verify=self.coordinator.verify)
+        return httpx.post(url, json=job, timeout=30, headers=self.headers(who),
+                          verify=self.coordinator.verify)
 
     def job(self, job_id: str, url: str | None = None, who: str = "alice") -> dict:
-        r = httpx.get(f"{url or self.url}/api/v1/jobs/{job_id}", timeout=30, headers=self.headers(who))
+        r = httpx.get(f"{url or self.url}/api/v1/jobs/{job_id}", timeout=30, headers=self.headers(who),
+                      verify=self.coordinator.verify)
         r.raise_for_status()
         return r.json()
 
@@ -357,12 +371,14 @@ class Cluster:
         return wait_until(final, timeout, f"job {job_id} to end", interval=0.1)
 
     def exr(self, job_id: str, render: str, path: Path | None = None, who: str = "alice") -> dict:
-        r = httpx.get(f"{self.url}/api/v1/jobs/{job_id}/renders/{render}.exr", timeout=30, headers=self.headers(who))
+        r = httpx.get(f"{self.url}/api/v1/jobs/{job_id}/renders/{render}.exr", timeout=30,
+                      headers=self.headers(who), verify=self.coordinator.verify)
         r.raise_for_status()
         return exr_from_bytes(r.content, self.log_dir)
 
     def metrics(self) -> dict[str, float]:
-        text = httpx.get(f"{self.url}/metrics", timeout=10, headers=self.headers("admin")).text
+        text = httpx.get(f"{self.url}/metrics", timeout=10, headers=self.headers("admin"),
+                         verify=self.coordinator.verify).text
         return parse_metrics(text)
 
 

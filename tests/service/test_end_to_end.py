@@ -79,15 +79,27 @@ def test_a_worker_killed_mid_job_loses_no_tile_and_counts_none_twice(make_cluste
     assert cluster.metrics()["snell_tasks_reclaimed_total"] >= len(held) >= 1
 
 
+def held_leases(r, worker_name: str) -> list[keys.TaskRef]:
+    """The tasks a worker holds a lease on now (every lease is in keys.LEASES; its
+    record names the holder of the current attempt)."""
+    held = []
+    for task_id in r.zrange(keys.LEASES, 0, -1):
+        attempt = r.hget(keys.task(task_id.decode()), "attempt")
+        holder = attempt and r.hget(keys.task(task_id.decode()), keys.holder_field(int(attempt)))
+        if holder and holder.decode().endswith("|" + worker_name):
+            held.append(keys.parse_task_id(task_id.decode()))
+    return held
+
+
 def freeze_holding_a_lease(cluster, worker, timeout: float = 60) -> list:
-    """SIGSTOP the worker at a moment it holds a lease (a pending entry), so that
-    killing it then certainly loses a tile in flight; returns its pending entries."""
+    """SIGSTOP the worker at a moment it holds a lease, so that killing it then
+    certainly loses a tile in flight; returns the tasks it holds."""
     r = cluster.redis.client()
 
     def frozen_with_lease():
         worker.proc.popen.send_signal(signal.SIGSTOP)
         time.sleep(0.15)  # let an RPC already sent finish on the coordinator
-        held = r.xpending_range(keys.TASKS, keys.GROUP, "-", "+", 10, worker.name)
+        held = held_leases(r, worker.name)
         if not held:
             worker.proc.popen.send_signal(signal.SIGCONT)
             time.sleep(0.05)
@@ -117,7 +129,8 @@ def test_two_coordinators_on_one_redis_serve_one_job(make_cluster, references):
     done = cluster.wait_job(job["id"], 120, url=b.url)
     assert done["status"] == "done", done["error"]
     compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 24, seed=3))
-    tiles = {w["worker_id"]: w["tiles_done"] for w in httpx.get(f"{b.url}/api/v1/workers", headers=cluster.headers("admin")).json()["workers"]}
+    tiles = {w["worker_id"]: w["tiles_done"]
+             for w in httpx.get(f"{b.url}/api/v1/workers", headers=cluster.headers("admin")).json()["workers"]}
     assert all(tiles[w.name] > 0 for w in cluster.workers), tiles
 
 
@@ -148,16 +161,17 @@ def test_cancel_stops_the_work(make_cluster):
     worker = cluster.add_worker()
     job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 100000}], tile_size=64))
     wait_until(lambda: leased_pass(cluster, worker) >= 6, 60, "a long pass (64 spp) to start")
-    assert httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}", headers=cluster.headers()).json()["status"] == "cancelled"
+    assert httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}", headers=cluster.headers()).json()["status"] \
+        == "cancelled"
     # stopped mid-tile at its next heartbeat (300 ms), not at the end of the pass (~2 s)
-    wait_until(lambda: "job cancelled" in worker.proc.log_text(), 1.5, "the worker to stop the tile")
+    wait_until(lambda: "cancelled by the user" in worker.proc.log_text(), 1.5, "the worker to stop the tile")
     r = cluster.redis.client()
     leases = int(r.hget(keys.job(job["id"]), "leases"))
     other = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 4}], size=32))
     assert cluster.wait_job(other["id"], 60)["status"] == "done"  # the worker moved on
     assert int(r.hget(keys.job(job["id"]), "leases")) == leases  # no tile of the cancelled job leased since
-    assert r.hlen(keys.job_entries(job["id"])) == 0
-    assert all(f[b"job"].decode() != job["id"] for _, f in r.xrange(keys.TASKS))
+    assert r.scard(keys.job_leases(job["id"])) == 0
+    assert not [k for k in r.scan_iter(match=keys.pass_stream(job["id"], "*", "*")) if r.type(k) == b"stream"]
     m = cluster.metrics()
     assert m["snell_tasks_leased"] == 0 and m["snell_tasks_queued"] == 0 and m['snell_jobs{status="cancelled"}'] == 1
 
@@ -187,14 +201,16 @@ def test_scenes_the_renderer_rejects_fail_only_their_own_jobs(make_cluster):
 
 def test_sigterm_hands_back_a_long_tile_and_exits_cleanly(make_cluster, references):
     cluster = make_cluster(task_paths=1 << 20)  # one 64x64 tile, passes doubling up to 256 spp
-    worker = cluster.add_worker(extra=["--grace-s", "0.3"])
+    # One task per lease, so the worker holds the long pass alone (a batch would hand back both).
+    worker = cluster.add_worker(extra=["--grace-s", "0.3", "--max-tasks", "1"])
     job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 100}], seed=4,
                                    tile_size=64))
     wait_until(lambda: leased_pass(cluster, worker) >= 6, 60, "the long last pass (37 spp) to start")
     worker.proc.popen.send_signal(signal.SIGTERM)  # it has just begun: it cannot end within the grace
     assert worker.proc.popen.wait(10) == 0
-    assert "handing back" in worker.proc.log_text()
-    assert cluster.metrics()["snell_tasks_released_total"] == 1
+    handed_back = worker.proc.log_text().count("handing back")  # every lease it held: the long tile, and any
+    assert handed_back >= 1                                        # batched with it (the next pass of that tile)
+    assert cluster.metrics()["snell_tasks_released_total"] == handed_back
     cluster.add_worker()
     done = cluster.wait_job(job["id"], 120)
     assert done["status"] == "done", done["error"]
@@ -210,10 +226,5 @@ def test_sigterm_between_tiles_exits_at_once(make_cluster):
 
 
 def leased_pass(cluster, worker) -> int:
-    """The pass of the task the worker holds now (-1 if none)."""
-    r = cluster.redis.client()
-    for entry in r.xpending_range(keys.TASKS, keys.GROUP, "-", "+", 10, worker.name):
-        fields = r.xrange(keys.TASKS, entry["message_id"], entry["message_id"])
-        if fields:
-            return int(fields[0][1][b"pass"])
-    return -1
+    """The latest pass of the tasks the worker holds now (-1 if none)."""
+    return max((t.pass_index for t in held_leases(cluster.redis.client(), worker.name)), default=-1)

@@ -4,11 +4,15 @@ tests need no renderer and check only leasing, reclaiming and committing."""
 import threading
 import time
 
+import grpc
 import httpx
+import numpy as np
 import pytest
+import queue_pb2
+from cluster import Process, wait_until
 from queue_client import QueueClient
 
-from snell_service.queue import keys
+from snell_service.queue import keys, workers
 
 LEASE_TIMEOUT_S = 1.0
 SCENE = {"camera": {"width": 64, "height": 64}, "shapes": [{"sphere": {"radius": 1}}]}
@@ -23,11 +27,26 @@ def cluster(make_cluster):
     return make_cluster(lease_timeout_s=LEASE_TIMEOUT_S, heartbeat_ms=200, max_tries=3)
 
 
+def worker(cluster, name: str, coordinator=None) -> QueueClient:
+    """A stand-in worker with the cluster's worker token."""
+    return QueueClient((coordinator or cluster.coordinator).grpc_address, name, token=cluster.tokens["worker"])
+
+
 @pytest.fixture
 def client(cluster):
-    c = QueueClient(cluster.coordinator.grpc_address, "py-a")
+    c = worker(cluster, "py-a")
     yield c
     c.close()
+
+
+def task_of(task) -> str:
+    """The task a lease is of (a lease id is new on every delivery)."""
+    return keys.parse_lease_id(task.lease_id)[0].id
+
+
+def queued_streams(r, job_id: str) -> list:
+    """The job's pass streams still in Redis."""
+    return [k for k in r.scan_iter(match=keys.pass_stream(job_id, "*", "*")) if r.type(k) == b"stream"]
 
 
 def submit(cluster, body=None) -> dict:
@@ -40,10 +59,10 @@ def test_a_lease_not_heartbeated_is_reclaimed_with_the_next_attempt_and_the_late
     job = submit(cluster)
     first = client.lease()
     assert first.attempt == 1
-    other = QueueClient(cluster.coordinator.grpc_address, "py-b")
+    other = worker(cluster, "py-b")
     time.sleep(LEASE_TIMEOUT_S + 0.2)
     again = other.lease()
-    assert (again.lease_id, again.attempt) == (first.lease_id, 2)
+    assert (task_of(again), again.attempt) == (task_of(first), 2)
     assert not client.heartbeat(first).keep_going  # the old lease knows it lost
     late = client.report(first)
     assert not late.accepted and "stale" in late.reason
@@ -60,15 +79,15 @@ def test_a_lease_not_heartbeated_is_reclaimed_with_the_next_attempt_and_the_late
 def test_heartbeats_keep_a_lease_past_the_timeout(cluster, client):
     submit(cluster)
     held = client.lease()
-    other = QueueClient(cluster.coordinator.grpc_address, "py-b")
+    other = worker(cluster, "py-b")
     seen = []
     for _ in range(int(3 * LEASE_TIMEOUT_S / 0.2)):
         assert client.heartbeat(held).keep_going
         task = other.lease(wait_ms=100)
         if task:
-            seen.append(task.lease_id)
+            seen.append(task_of(task))
         time.sleep(0.1)
-    assert held.lease_id not in seen
+    assert task_of(held) not in seen
     assert client.report(held).accepted
     other.close()
 
@@ -94,7 +113,8 @@ def test_every_tiles_pass_k_is_leased_before_any_tiles_pass_k_plus_1(cluster, cl
     assert [(t.first, t.count) for t in tasks[::4]] == [(0, 1), (1, 2), (3, 4), (7, 8), (15, 16), (31, 32)]
     done = cluster.wait_job(job["id"], 30)["renders"][0]
     assert (done["passes_done"], done["samples"]) == (6, 63)
-    history = httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt/history", headers=cluster.headers()).json()["points"]
+    history = httpx.get(f"{cluster.url}/api/v1/jobs/{job['id']}/renders/pt/history",
+                        headers=cluster.headers()).json()["points"]
     assert [p["samples"] for p in history] == [1, 3, 7, 15, 31, 63]
 
 
@@ -132,7 +152,7 @@ def test_a_transient_failure_requeues_the_task_and_costs_a_try(cluster, client):
     task = client.lease()
     client.fail(task, "", "out of memory", transient=True)
     again = client.lease(wait_ms=200)
-    assert (again.lease_id, again.attempt) == (task.lease_id, 2)
+    assert (task_of(again), again.attempt) == (task_of(task), 2)
 
 
 def test_fail_fails_only_its_job_with_the_field_made_relative_to_the_request(cluster, client):
@@ -144,8 +164,7 @@ def test_fail_fails_only_its_job_with_the_field_made_relative_to_the_request(clu
     assert failed["status"] == "failed"
     assert failed["error"] == {"field": "scene.shapes[0].mesh.indices[2]", "message": "vertex 9 does not exist"}
     r = cluster.redis.client()
-    assert r.hlen(keys.job_entries(bad["id"])) == 0
-    assert all(f[b"job"].decode() != bad["id"] for _, f in r.xrange(keys.TASKS))
+    assert queued_streams(r, bad["id"]) == [] and r.scard(keys.job_leases(bad["id"])) == 0
     assert {t.job_id for t in client.drain()} == {good["id"]}
     assert cluster.wait_job(good["id"], 30)["status"] == "done"
 
@@ -170,7 +189,7 @@ def test_cancel_drops_queued_tasks_and_stops_leases(cluster, client):
     assert client.lease(wait_ms=300) is None
     assert not client.report(held).accepted
     assert int(r.hget(keys.job(job["id"]), "leases")) == leases_before
-    assert r.xlen(keys.TASKS) == 0 and r.hlen(keys.job_entries(job["id"])) == 0
+    assert queued_streams(r, job["id"]) == [] and r.scard(keys.job_leases(job["id"])) == 0
     m = cluster.metrics()
     assert m["snell_tasks_queued"] == 0 and m["snell_tasks_leased"] == 0 and m["snell_tasks_dropped_total"] == 8
 
@@ -178,7 +197,7 @@ def test_cancel_drops_queued_tasks_and_stops_leases(cluster, client):
 def test_any_coordinator_takes_any_call(cluster, client):
     second = cluster.add_coordinator(lease_timeout_s=LEASE_TIMEOUT_S, heartbeat_ms=200)
     job = submit(cluster)
-    there = QueueClient(second.grpc_address, "py-b")
+    there = worker(cluster, "py-a", second)  # the same worker, through the other coordinator
     task = client.lease()
     assert there.heartbeat(task).keep_going
     assert there.report(task).accepted
@@ -188,9 +207,9 @@ def test_any_coordinator_takes_any_call(cluster, client):
 
 
 def test_concurrent_reports_of_one_render_all_commit(cluster):
-    """Eight clients race on one render's hashes: optimistic transactions retry, none is lost."""
+    """Eight clients race on one render's hashes: every commit is one script, none is lost."""
     job = submit(cluster, job_body(spp=127))
-    clients = [QueueClient(cluster.coordinator.grpc_address, f"py-{i}") for i in range(8)]
+    clients = [worker(cluster, f"py-{i}") for i in range(8)]
     threads = [threading.Thread(target=c.drain, kwargs={"wait_ms": 500}) for c in clients]
     for t in threads:
         t.start()
@@ -200,3 +219,292 @@ def test_concurrent_reports_of_one_render_all_commit(cluster):
     assert set(cluster.exr(job["id"], "pt")["samples"].ravel()) == {127.0}
     for c in clients:
         c.close()
+
+
+# --- batched leases, pass affinity, merging order -------------------------------------------------------
+
+def pm_body(passes: int, size: int = 64, tile: int = 32, photons: int = 1000) -> dict:
+    return {"scene": {**SCENE, "camera": {"width": size, "height": size}},
+            "renders": [{"name": "pm", "integrator": "pm", "passes": passes,
+                         "params": {"photons_per_pass": photons}}], "tile_size": tile}
+
+
+def test_a_batched_lease_hands_out_up_to_max_tasks_and_heartbeats_keep_them_all(make_cluster):
+    cluster = make_cluster(lease_timeout_s=LEASE_TIMEOUT_S, heartbeat_ms=200, lease_batch_max=3)
+    job = submit(cluster, job_body(spp=7))  # 4 tiles, passes of 1, 2 and 4 spp, 2 passes queued
+    a, b = worker(cluster, "batch-a"), worker(cluster, "batch-b")
+    batch = a.lease_many(max_tasks=10)
+    assert len(batch) == 3 and len({task_of(t) for t in batch}) == 3  # capped by lease_batch_max
+    assert [getattr(t, "pass") for t in batch] == [0, 0, 0] and {t.attempt for t in batch} == {1}
+    for _ in range(int(2.5 * LEASE_TIMEOUT_S / 0.2)):  # heartbeats of the whole batch keep it past the timeout
+        assert all(s.keep_going for s in a.heartbeat_all(batch))
+        for t in b.lease_many(2, wait_ms=100):
+            assert task_of(t) not in {task_of(x) for x in batch}
+            assert b.report(t).accepted
+        time.sleep(0.1)
+    assert all(a.report(t).accepted for t in batch)
+    a.drain(max_tasks=3)
+    b.drain(max_tasks=3)
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    assert set(cluster.exr(job["id"], "pt")["samples"].ravel()) == {7.0}
+    a.close()
+    b.close()
+
+
+def test_heartbeat_answers_each_lease_in_order_with_its_reason(cluster, client):
+    job = submit(cluster)
+    held, done, lost = client.lease_many(3)
+    assert client.report(done).accepted
+    time.sleep(LEASE_TIMEOUT_S + 0.2)
+    other = worker(cluster, "py-b")
+    stolen = other.lease_many(3)
+    assert {task_of(t) for t in stolen} >= {task_of(lost)}  # held and lost expired too: both reclaimed
+    forged_task = queue_pb2.TileTask()
+    forged_task.CopyFrom(held)
+    forged_task.lease_id = keys.lease_id(task_of(held), "f" * 32)
+    states = client.heartbeat_all([lost, done, forged_task])
+    assert [s.keep_going for s in states] == [False, False, False]
+    assert states[0].reason.startswith("lease lost: attempt 2") and states[1].reason.startswith("done")
+    assert states[2].reason.startswith("lease lost")
+    assert [s.lease_id for s in states] == [lost.lease_id, done.lease_id, forged_task.lease_id]
+    httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}", headers=cluster.headers())
+    assert [s.reason.split(" ")[0] for s in other.heartbeat_all(stolen)] == ["cancelled"] * len(stolen)
+    other.close()
+
+
+def test_photon_mapping_passes_go_to_the_worker_that_holds_their_map(make_cluster):
+    """Pass affinity with two workers: each takes a pass of its own and keeps to it;
+    a worker with nothing of its own takes a pass nobody builds, and only then
+    steals. The window fits the workers (2 + 1 passes), and the photon maps the
+    results say were built are counted per render."""
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, lease_batch_max=2)
+    a, b = worker(cluster, "pm-a"), worker(cluster, "pm-b")
+    a.lease_many(1, wait_ms=10), b.lease_many(1, wait_ms=10)  # both registered: 2 live workers
+    job = submit(cluster, pm_body(passes=6))  # 4 tiles per pass
+    r = cluster.redis.client()
+    assert int(r.hget(keys.render(job["id"], "pm"), "enqueued")) == 3
+    first_a = a.lease_many(2)
+    first_b = b.lease_many(2)
+    assert {getattr(t, "pass") for t in first_a} == {0} and {getattr(t, "pass") for t in first_b} == {1}
+
+    def report(c, tasks, built):
+        for i, t in enumerate(tasks):
+            res = c.result(t)
+            res.stats.photon_maps_built = 1 if (i == 0 and built) else 0
+            assert c.report(t, result=res).accepted
+
+    report(a, first_a, True)
+    report(b, first_b, True)
+    maps = lambda tasks: [(t.job_id, t.render_name, getattr(t, "pass")) for t in tasks]  # noqa: E731
+    second_a = a.lease_many(2, photon_maps=maps(first_a))
+    second_b = b.lease_many(2, photon_maps=maps(first_b))
+    assert {getattr(t, "pass") for t in second_a} == {0} and {getattr(t, "pass") for t in second_b} == {1}
+    report(a, second_a, False)  # pass 0 complete: pass 3 queued
+    report(b, second_b, False)  # pass 1 complete: pass 4 queued
+    third_a = a.lease_many(2, photon_maps=maps(first_a))  # pass 0 has nothing left: the oldest pass nobody builds
+    assert {getattr(t, "pass") for t in third_a} == {2}
+    third_b = b.lease_many(2)
+    assert {getattr(t, "pass") for t in third_b} == {3}
+    report(a, third_a, True)
+    report(b, third_b, True)
+    steal = b.lease_many(2, photon_maps=maps(third_b))  # b's pass 3 first
+    assert {getattr(t, "pass") for t in steal} == {3}
+    report(b, steal, False)
+    fresh = b.lease_many(2, photon_maps=maps(third_b))  # pass 3 has nothing left: pass 4, which nobody builds
+    assert {getattr(t, "pass") for t in fresh} == {4}
+    report(b, fresh, True)
+    more = b.lease_many(2)
+    assert {getattr(t, "pass") for t in more} == {4}  # its own pass again
+    report(b, more, False)
+    stolen = b.lease_many(2)  # only a's pass 2 is left (pass 5 waits for pass 2): b steals rather than wait
+    assert {getattr(t, "pass") for t in stolen} == {2}
+    report(b, stolen, True)
+    a.drain(max_tasks=2)
+    b.drain(max_tasks=2)
+    done = cluster.wait_job(job["id"], 30)
+    assert done["status"] == "done"
+    render = done["renders"][0]
+    assert render["photon_maps_built"] == 6  # a: passes 0 and 2; b: 1, 3, 4 and 2 again (the drain says none)
+    assert render["photon_maps_per_pass"] == pytest.approx(1.0)
+    a.close()
+    b.close()
+
+
+def test_a_tiles_passes_merge_in_pass_order_whatever_order_they_arrive_in(make_cluster):
+    """Double addition is not associative: ((0.1 + 0.2) + 0.3) != (0.3 + 0.2) + 0.1.
+    Passes of one tile committed in reverse are merged as if in order, so the
+    merged sums equal the in-order ones bit for bit."""
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, pass_window=3)
+    one_tile = {"scene": {**SCENE, "camera": {"width": 16, "height": 16}},
+                "renders": [{"name": "pt", "integrator": "pt", "spp": 7}], "tile_size": 16}
+    w = worker(cluster, "order")
+    sums = {}
+    for order in ("forward", "reverse"):
+        job = submit(cluster, one_tile)
+        tasks = w.lease_many(3)
+        assert [getattr(t, "pass") for t in tasks] == [0, 1, 2]
+        for t in (tasks if order == "forward" else tasks[::-1]):
+            res = w.result(t)
+            value = (0.1, 0.2, 0.3)[getattr(t, "pass")]
+            res.sum = np.full(3 * 256, value, "<f8").tobytes()
+            assert w.report(t, result=res).accepted
+        assert cluster.wait_job(job["id"], 30)["status"] == "done"
+        acc = cluster.redis.client().hget(keys.accumulators(job["id"], "pt"), keys.acc_field(0))
+        sums[order] = np.frombuffer(acc[:24 * 256], "<f8")
+    assert sums["forward"][0] == (0.1 + 0.2) + 0.3 != (0.3 + 0.2) + 0.1
+    assert np.array_equal(sums["forward"], sums["reverse"])
+    w.close()
+
+
+# --- cancel, expiry, budgets, outages --------------------------------------------------------------------
+
+def redis_commands(r) -> int:
+    return sum(v["calls"] for k, v in r.info("commandstats").items())
+
+
+def test_cancel_of_a_huge_job_is_a_bounded_amount_of_work(make_cluster):
+    """A 4096^2 job of 8 renders has 65536 tasks queued. Cancel is one script whose
+    work does not grow with them (measured here in Redis commands, not in time: the
+    bench times it), and a heartbeat says 'cancelled' at once."""
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, quota_work=0)  # 1.3e11 pixel-samples: no quota
+    big = {"scene": {**SCENE, "camera": {"width": 4096, "height": 4096}}, "tile_size": 64,
+           "renders": [{"name": f"r{i}", "integrator": "pt", "spp": 1000} for i in range(8)]}
+    job = submit(cluster, big)
+    w = worker(cluster, "huge")
+    held = w.lease_many(4)
+    r = cluster.redis.client()
+    assert cluster.metrics()["snell_tasks_queued"] == 8 * 2 * 4096 - 4
+    before = redis_commands(r)
+    cancelled = httpx.delete(f"{cluster.url}/api/v1/jobs/{job['id']}", headers=cluster.headers(), timeout=30)
+    assert cancelled.json()["status"] == "cancelled"
+    assert redis_commands(r) - before < 300  # 65536 tasks: it is not per task
+    assert all(s.reason.startswith("cancelled") and not s.keep_going for s in w.heartbeat_all(held))
+    assert not w.report(held[0]).accepted
+    assert queued_streams(r, job["id"]) == [] and w.lease_many(4, wait_ms=100) == []
+    m = cluster.metrics()
+    assert m["snell_tasks_queued"] == 0 and m["snell_tasks_leased"] == 0
+    assert m["snell_tasks_dropped_total"] == 8 * 2 * 4096
+    w.close()
+
+
+def test_scenes_and_blobs_live_as_long_as_the_longest_lived_job_that_uses_them(make_cluster):
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, job_retention_s=600, blob_unreferenced_ttl_s=60)
+    r = cluster.redis.client()
+    obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+    sha = httpx.post(f"{cluster.url}/api/v1/blobs", content=obj, headers=cluster.headers()).json()["sha256"]
+    assert 0 < r.ttl(keys.blob(sha)) <= 60  # uploaded, used by no job: it expires
+    mesh = {**job_body(spp=3), "scene": {**SCENE, "shapes": [{"mesh": {"blob": sha}}]}}
+    first, second = submit(cluster, mesh), submit(cluster, mesh)
+    scene_id = r.hget(keys.job(first["id"]), "scene_id").decode()
+    assert r.ttl(keys.blob(sha)) == -1 and r.ttl(keys.scene(scene_id)) == -1  # in use: kept
+    httpx.delete(f"{cluster.url}/api/v1/jobs/{first['id']}", headers=cluster.headers())
+    assert r.ttl(keys.blob(sha)) == -1 and r.ttl(keys.scene(scene_id)) == -1  # the second still uses them
+    assert 0 < r.ttl(keys.job(first["id"])) <= 600
+    httpx.delete(f"{cluster.url}/api/v1/jobs/{second['id']}", headers=cluster.headers())
+    assert 590 < r.ttl(keys.blob(sha)) <= 600 and 590 < r.ttl(keys.scene(scene_id)) <= 600
+    httpx.post(f"{cluster.url}/api/v1/blobs", content=obj, headers=cluster.headers())
+    assert r.ttl(keys.blob(sha)) > 590  # uploading it again never shortens its life
+    missing = {**mesh, "scene": {**SCENE, "shapes": [{"mesh": {"blob": "e" * 64}}]}}
+    refused = cluster.submit(missing)
+    assert refused.status_code == 422 and refused.json()["detail"]["field"] == "scene.shapes[0].mesh.blob"
+
+
+def test_a_photon_map_no_registered_worker_can_hold_is_refused_at_submit(make_cluster):
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200)
+    small = QueueClient(cluster.coordinator.grpc_address, "small", token=cluster.tokens["worker"],
+                        memory_budget_bytes=64 << 20)
+    large = QueueClient(cluster.coordinator.grpc_address, "large", token=cluster.tokens["worker"],
+                        memory_budget_bytes=8 << 30)
+    small.lease(wait_ms=10), large.lease(wait_ms=10)
+    listed = {w["worker_id"]: w for w in httpx.get(f"{cluster.url}/api/v1/workers",
+                                                      headers=cluster.headers("admin")).json()["workers"]}
+    assert listed["small"]["memory_budget_bytes"] == 64 << 20 and listed["small"]["rss_bytes"] == 1 << 20
+    too_big = workers.PHOTON_MAP_BYTES_PER_PHOTON and (64 << 20) // workers.PHOTON_MAP_BYTES_PER_PHOTON + 1
+    body = pm_body(passes=2, photons=too_big)
+    body["renders"].insert(0, {"name": "pt", "integrator": "pt", "spp": 1})
+    refused = cluster.submit(body)
+    assert refused.status_code == 422, refused.text
+    assert refused.json()["detail"]["field"] == "renders[1].params.photons_per_pass"
+    assert cluster.submit(pm_body(passes=2, photons=too_big - 1)).status_code == 201
+    small.close()
+    large.close()
+
+
+def test_a_redis_outage_is_unavailable_and_the_coordinator_comes_back(make_cluster):
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200)
+    w = worker(cluster, "outage")
+    submit(cluster)
+    task = w.lease()
+    cluster.redis.proc.stop()
+    for call in (lambda: w.lease(wait_ms=100), lambda: w.heartbeat(task), lambda: w.report(task),
+                 lambda: w.release(task), lambda: w.get_scene(task), lambda: w.fail(task, "", "x")):
+        with pytest.raises(grpc.RpcError) as e:
+            call()
+        assert e.value.code() == grpc.StatusCode.UNAVAILABLE, e.value.details()
+    cluster.redis.proc = Process(cluster.redis.proc.name + "-again", cluster.redis.proc.argv, cluster.log_dir)
+    wait_until(cluster.redis._pings, 30, "redis to come back")
+    job = submit(cluster)  # this Redis kept nothing (no persistence here): a new job goes through
+    assert len(w.drain()) == 12  # 4 tiles, passes of 1, 2 and 4 spp
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    w.close()
+
+
+def test_load_jobs_reads_any_number_of_jobs_in_two_round_trips(cluster):
+    import asyncio
+
+    from redis.asyncio import Redis
+
+    from snell_service.queue import store
+    ids = [submit(cluster)["id"] for _ in range(3)] + ["0" * 16]  # the last is gone
+
+    async def load():
+        r = Redis.from_url(cluster.redis.url)
+        sync = cluster.redis.client()
+        sync.config_resetstat()
+        jobs = await store.load_jobs(r, ids)
+        stats = sync.info("commandstats")
+        await r.aclose()
+        return jobs, stats["cmdstat_hgetall"]["calls"]
+    jobs, commands = asyncio.run(load())
+    assert [j.id for j, _ in jobs] == ids[:3] and all([x.name for x in rs] == ["pt"] for _, rs in jobs)
+    assert commands == len(ids) + 3  # one HGETALL per job and one per render, in two pipelines
+
+
+def test_commits_of_one_tile_through_two_coordinators_merge_every_pass(make_cluster):
+    """Each coordinator keeps the tile sums it wrote as a hint; when another one wrote
+    since, the commit script sees the tile's state moved and the merge is redone."""
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, pass_window=3)
+    second = cluster.add_coordinator(lease_timeout_s=5.0, heartbeat_ms=200, pass_window=3)
+    one_tile = {"scene": {**SCENE, "camera": {"width": 16, "height": 16}},
+                "renders": [{"name": "pt", "integrator": "pt", "spp": 15}], "tile_size": 16}  # passes 1 2 4 8
+    a, b = worker(cluster, "two-a"), worker(cluster, "two-a", second)  # one worker, both coordinators
+    job = submit(cluster, one_tile)
+    tasks = a.lease_many(3)
+    assert a.report(tasks[0], 0.5).accepted   # via the first: it caches the tile
+    assert b.report(tasks[1], 0.5).accepted   # via the second
+    assert a.report(tasks[2], 0.5).accepted   # the first's hint is stale now
+    last = a.lease_many(1)
+    assert a.report(last[0], 0.5).accepted
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    image = cluster.exr(job["id"], "pt")
+    assert set(image["samples"].ravel()) == {15.0} and set(image["rgb"].ravel()) == {0.5}
+    a.close()
+    b.close()
+
+
+def test_a_batch_is_at_most_a_fair_share_of_what_is_left(make_cluster):
+    """At the end of a job a worker must not sit on tasks another could render: a batch
+    is at most ceil(queued / live workers), however many the worker asks for."""
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, lease_batch_max=16)
+    a, b = worker(cluster, "fair-a"), worker(cluster, "fair-b")
+    a.lease_many(1, wait_ms=10), b.lease_many(1, wait_ms=10)  # both live
+    job = submit(cluster, {**job_body(spp=1)})  # 4 tiles, one pass
+    first = a.lease_many(16)    # 4 queued, 2 live: 2
+    second = b.lease_many(16)   # 2 queued: 1
+    second += b.lease_many(16)  # 1 queued: 1
+    assert (len(first), len(second)) == (2, 2)
+    for c, tasks in ((a, first), (b, second)):
+        assert all(c.report(t).accepted for t in tasks)
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    a.close()
+    b.close()

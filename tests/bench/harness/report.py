@@ -325,27 +325,45 @@ def summary(results: dict) -> str:
                        "service/CLI process", "image tiles/s",
                        "tasks/s", "Msamples/s", "speed-up vs 1x1", "efficiency", "CLI speed-up vs 1 thread",
                        "first tile event s",
-                       "first tile visible s"],
-                      [[r["layout"], r["tile_size"], r["tiles"], r["tile_events"], r["end_to_end_s"], r["cli_seconds"],
-                        r["overhead_vs_cli"], r["overhead_vs_cli_process"], r["tiles_per_s"], r["tasks_per_s"], r["msamples_per_s"],
+                       "first tile visible s", "coordinator CPU ms/task"],
+                      [[r["layout"], r["tile_size"], r["tiles"], r.get("tasks", r["tile_events"]), r["end_to_end_s"],
+                        r["cli_seconds"], r["overhead_vs_cli"], r["overhead_vs_cli_process"], r["tiles_per_s"],
+                        r["tasks_per_s"], r["msamples_per_s"],
                         r.get("speedup_over_1x1"), r.get("efficiency"), r.get("cli_speedup_over_1t"),
                         r["first_tile_event_s"],
-                        r["first_tile_visible_s"]] for r in svc["rows"]]), ""]
+                        r["first_tile_visible_s"], r.get("coordinator_cpu_ms_per_task")] for r in svc["rows"]]), ""]
+        if svc.get("pm"):
+            out += ["Photon mapping, 256x256, 16 passes of 100000 photons, tile 64: 2 workers x 1 thread over 1 x 1. "
+                    "Maps per pass: photon maps built (RenderStats.photon_maps_built, summed over workers) over the "
+                    "passes (1 = each built once).", "",
+                    table(["scene", "layout", "end-to-end s", "passes/s", "speed-up vs 1x1", "maps per pass",
+                           "tasks", "coordinator CPU ms/task"],
+                          [[r["scene"], r["layout"], r["end_to_end_s"], r["passes_per_s"], r.get("speedup_over_1x1"),
+                            r["photon_maps_per_pass"], r["tasks"], r["coordinator_cpu_ms_per_task"]]
+                           for r in svc["pm"]]), ""]
     elif svc:
         out += ["## 4. Worker scaling", "", f"Skipped: {svc.get('skipped')}", ""]
+    if results.get("queue"):
+        from .queue_sim import report_section
+        out += report_section(results["queue"])
     out += api_section(results.get("api"))
     view = results.get("viewer")
     if view and view.get("rows"):
         r = view["rows"][0]
         out += ["## 5. Viewer responsiveness", "",
                 f"web/bench.html in Debian's Chromium: two {r['size']}x{r['size']} renders, {r['tile_updates_per_s']} "
-                "tile updates per second (real 32x32 EXRs decoded in workers), then an exposure drag (a full "
-                "re-tone-map of both images per frame). Baseline, same run: the same page with no updates.", "",
+                "tile updates per second (real 32x32 EXRs decoded in workers) and both histograms recomputed "
+                "every 500 ms as the job view does, then an exposure drag (a full re-tone-map of both images per "
+                "frame); the page runs under the viewer's CSP. Baseline, same run: the same page with no updates. "
+                "Frame intervals of a CPU-starved browser say more about the machine's load (in the header) than "
+                "about the viewer.", "",
                 table(["decoder", "tiles applied", "errors", "idle frame p95 ms", "live frame p95 ms", "live/idle",
-                       "live draw ms/frame", "drag frame p95 ms", "drag/idle", "drag draw ms/frame", "decode ms/tile"],
+                       "live draw ms/frame", "drag frame p95 ms", "drag/idle", "drag draw ms/frame", "decode ms/tile",
+                       "histograms ms"],
                       [[r["decoder"], r["tiles_applied"], r["errors"], r["idle_frame_ms_p95"], r["live_frame_ms_p95"],
                         r["live_frame_p95_vs_idle"], r["live_draw_ms_mean"], r["drag_frame_ms_p95"],
-                        r["drag_frame_p95_vs_idle"], r["drag_draw_ms_mean"], r["decode_ms_mean"]]]), ""]
+                        r["drag_frame_p95_vs_idle"], r["drag_draw_ms_mean"], r["decode_ms_mean"],
+                        r.get("histogram_ms_mean")]]), ""]
     return "\n".join(out) + "\n"
 
 

@@ -7,7 +7,6 @@ from redis.asyncio import Redis
 from ... import limits
 from ...errors import InputError
 from ...queue import control, keys, store
-from ...queue.records import Job, Render
 from ...schemas import ErrorPublic, JobPublic, JobsPublic
 from ...views import job_public
 from ..deps import JobDep, OffloadDep, PrincipalDep, RedisDep, SettingsDep
@@ -61,22 +60,8 @@ async def check_blob_refs(r: Redis, principal, refs: list[tuple[str, str]]) -> N
 async def list_jobs(*, r: RedisDep, principal: PrincipalDep) -> Any:
     """The most recent jobs, newest first: the caller's own, or every job for an admin."""
     owner = None if principal.is_admin else principal.name
-    jobs = await load_jobs(r, await store.recent_job_ids(r, LIST_LIMIT, owner=owner))
+    jobs = await store.load_jobs(r, await store.recent_job_ids(r, LIST_LIMIT, owner=owner))
     return {"jobs": [job_public(job, renders) for job, renders in jobs]}
-
-
-async def load_jobs(r: Redis, job_ids: list[str]) -> list[tuple[Job, list[Render]]]:
-    """Jobs and their renders in two pipelined round trips, whatever their number."""
-    async with r.pipeline(transaction=False) as pipe:
-        for job_id in job_ids:
-            pipe.hgetall(keys.job(job_id))
-        jobs = [Job.from_redis(f) for f in await pipe.execute() if f]
-    async with r.pipeline(transaction=False) as pipe:
-        for job in jobs:
-            for name in job.renders:
-                pipe.hgetall(keys.render(job.id, name))
-        rows = iter(await pipe.execute())
-    return [(job, [Render.from_redis(next(rows)) for _ in job.renders]) for job in jobs]
 
 
 @router.get("/{job_id}", response_model=JobPublic, responses={404: {"model": ErrorPublic}})
