@@ -405,7 +405,8 @@ def read_exr(path: Path) -> dict:
     pick = lambda *ch: np.stack([data[..., names.index(c)] for c in ch], axis=-1)  # noqa: E731
     return {"rgb": pick("R", "G", "B"), "variance": pick("variance.R", "variance.G", "variance.B"),
             "samples": data[..., names.index("samples")], "x": spec.x, "y": spec.y,
-            "full_width": spec.full_width, "full_height": spec.full_height, "channels": names}
+            "full_width": spec.full_width, "full_height": spec.full_height, "channels": names,
+            "meta": {a.name: a.value for a in spec.extra_attribs if a.name.startswith("snell:")}}
 
 
 def exr_from_bytes(data: bytes, tmp_dir: Path) -> dict:

@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -30,7 +31,21 @@ struct RenderArgs {
   std::string output = "out.exr";
   std::string stats;
   bool quiet = false;
+  bool samples_set = false;  // --spp/--passes given: with a budget, the most to render
+  double target_error = 0;   // --target-error: stop at this rel. error (sqrt relMSE) estimate
+  double time_budget = 0;    // --time-budget: stop at this many seconds from the start
 };
+
+// The error estimate as the EXR's attributes and the summary line print it.
+ImageMetadata error_metadata(const ErrorEstimate& e, bool biased) {
+  ImageMetadata m;
+  m.numbers = {{"snell:rel_error", e.rel_error()},
+               {"snell:rel_error_low", std::sqrt(e.rel_mse_low)},
+               {"snell:rel_error_high", std::sqrt(e.rel_mse_high)},
+               {"snell:replicas", double(kReplicas)}};
+  m.text = {{"snell:error_kind", biased ? "variance only" : "variance (unbiased estimator)"}};
+  return m;
+}
 
 std::vector<std::pair<std::string, std::string>> split_params(const std::vector<std::string>& params) {
   std::vector<std::pair<std::string, std::string>> out;
@@ -71,19 +86,40 @@ int run_render(const RenderArgs& a) {
   options.threads = a.threads;
   options.tile_size = a.tile_size;
   if (!a.quiet) options.on_progress = [&](const ImageProgress& p) { progress.update(p); };
+  const bool open_ended = a.target_error > 0 || a.time_budget > 0;
+  // An open-ended render without --spp may go on for long: its cap is high.
+  if (open_ended && !a.samples_set) options.samples = uint64_t(1) << 20;
+  RenderBudget budget;
+  budget.start = t0;  // the budget is the command's wall time, scene loading included
+  budget.target_rel_error = a.target_error;
+  budget.time_budget_s = a.time_budget;
+  if (!open_ended) budget.target_rel_error = budget.time_budget_s = 0;
   v1::RenderStats stats;
-  const TileBuffer image = render_image(*renderer, options, stats);
+  // A fixed render is one round of every unit; an open-ended one, rounds until its terms are met.
+  BudgetResult result;
+  if (open_ended) {
+    result = render_to_budget(*renderer, options, budget, stats);
+  } else {
+    result.image = render_image(*renderer, options, stats);
+    result.estimate = error_estimate(result.image);
+    result.samples = options.samples;
+  }
   progress.finish(stats.seconds());
-  write_image(a.output, image);
+  write_image(a.output, result.image, error_metadata(result.estimate, renderer->biased()));
   if (!a.stats.empty()) {
     std::ofstream(a.stats) << to_json(stats) << "\n";
   }
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if (!a.quiet)
+  if (!a.quiet) {
     std::fprintf(stderr, "%s: %dx%d, %llu %s, %.2fs render (%.2fs total), %.1f Mrays/s, %llu NaN/Inf samples dropped\n",
-                 a.output.c_str(), w, h, (unsigned long long)a.samples, a.integrator == "pm" ? "passes" : "spp",
+                 a.output.c_str(), w, h, (unsigned long long)result.samples, a.integrator == "pm" ? "passes" : "spp",
                  stats.seconds(), total, stats.rays_per_second() * 1e-6,
                  (unsigned long long)stats.nonfinite_samples());
+    const ErrorEstimate& e = result.estimate;
+    std::fprintf(stderr, "rel. error %.4g (95%% interval %.4g to %.4g, from %u replicas)%s\n", e.rel_error(),
+                 std::sqrt(e.rel_mse_low), std::sqrt(e.rel_mse_high), kReplicas,
+                 renderer->biased() ? ", variance only: the bias of pm's radius is not in it" : "");
+  }
   return 0;
 }
 
@@ -149,9 +185,15 @@ int main(int argc, char** argv) {
   auto* render = app.add_subcommand("render", "render a scene to EXR (or a PNG preview)");
   render->add_option("scene", r.scene, "scene JSON (the protobuf JSON mapping of snell.v1.Scene)")->required();
   render->add_option("--integrator", r.integrator, "pt (path tracer) or pm (photon mapper)")->capture_default_str();
-  render->add_option("--spp,--passes", r.samples, "samples per pixel (pt) or passes (pm)")
+  auto* spp = render->add_option("--spp,--passes", r.samples,
+                                 "samples per pixel (pt) or passes (pm); with a budget, the most to render")
       ->capture_default_str()
       ->check(CLI::Range(uint64_t(1), uint64_t(1) << 32));
+  render->add_option("--target-error", r.target_error,
+                     "stop as soon as the estimated relative error sqrt(relMSE) is at most this (from 16 units on)")
+      ->check(CLI::Range(1e-6, 1.0));
+  render->add_option("--time-budget", r.time_budget, "stop within this many seconds of the command's start")
+      ->check(CLI::Range(1e-3, 1e7));
   render->add_option("--threads", r.threads, "render threads; 0 uses every core")->capture_default_str();
   render->add_option("--seed", r.seed, "random seed; the image depends only on scene, seed and samples")
       ->capture_default_str();
@@ -180,6 +222,7 @@ int main(int argc, char** argv) {
     return code == 0 ? 0 : 2;
   }
   try {
+    r.samples_set = spp->count() > 0;
     if (*render) return run_render(r);
     return run_info(i);
   } catch (const InputError& e) {

@@ -136,6 +136,7 @@ v1::TileResult Worker::result_of(const v1::TileTask& task, const Rendered& rende
   set_little_endian(*result.mutable_sum(), rendered.buffer.sum());
   set_little_endian(*result.mutable_sum_sq(), rendered.buffer.sum_sq());
   set_little_endian(*result.mutable_samples(), rendered.buffer.samples());
+  set_little_endian(*result.mutable_replica_sum(), rendered.buffer.replica_sum());
   *result.mutable_stats() = rendered.stats;
   return result;
 }

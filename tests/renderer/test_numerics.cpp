@@ -469,7 +469,7 @@ TEST(LongRuns, VaryingSamplesKeepTheMean) {
   const uint64_t n = 10'000'000;
   for (uint64_t i = 0; i < n; ++i) {
     const float v = std::pow(10.0f, 6.0f * sampler.at_index(i).next_1d() - 3.0f);
-    buffer.add(0, 0, v, v, v);
+    buffer.add(0, 0, i, v, v, v);
     reference += v;
   }
   const long double exact = reference / n;

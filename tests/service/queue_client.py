@@ -8,6 +8,7 @@ import numpy as np
 import queue_pb2
 import queue_pb2_grpc
 import scene_pb2
+from snell_service.queue.estimate import replica_counts
 
 
 class QueueClient:
@@ -57,6 +58,7 @@ class QueueClient:
             sum=np.full(3 * pixels, value * n, "<f8").tobytes(),
             sum_sq=np.full(3 * pixels, value * value * n, "<f8").tobytes(),
             samples=np.full(pixels, n, "<u4").tobytes(),
+            replica_sum=np.tile(3 * value * replica_counts(task.first, n), pixels).astype("<f8").tobytes(),
             stats=scene_pb2.RenderStats(seconds=0.001), worker_id=self.me.worker_id, **{"pass": getattr(task, "pass")})
 
     def report(self, task, value: float = 0.5, attempt: int | None = None, result=None):

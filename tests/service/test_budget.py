@@ -1,40 +1,45 @@
-"""Issue 6 §5: a render given a target error or a time budget instead of spp.
+"""Issue 13: renders given a target error or a time budget meet their terms.
 
 Target error. For each example scene (32x32, path tracer) the service renders
-until its estimate rel_error = sqrt(mean over pixels of var_of_mean/(mean^2+eps))
-falls below the target t (trusted from 16 spp on). The achieved relMSE is then
-measured against a CLI reference of REF_SPP spp rendered once per session with
-another seed; the reference's own noise adds its relMSE to the measurement
-(independent errors), so that is subtracted, using the reference's variance
-channels. The result must lie in [t^2 / 20, 2 t^2]. Where the factors come from:
-  upper, 2: the stop rule guarantees estimate <= t, but the estimate is itself
-    a sample statistic: at the low sample counts where these renders stop
-    (31-255 spp), a pixel whose rare paths (caustics through glass or water)
-    have not shown up yet reports too small a variance. Measured: glass 0.55 t^2
-    at 31 spp (1.4 t^2 when it was allowed to stop at 15). The factor 2
-    (sqrt 2 in rel_error) is the allowance.
-  lower, 1/20: the estimate is conservative in ways that multiply: the last
-    pass may overshoot the samples needed by up to 2x (passes double); the
-    sampler is Owen-scrambled Sobol, whose error falls faster than the i.i.d.
-    variance/n the estimate assumes (estimate^2 / measured relMSE: 7.9 on the
-    Cornell box, 3 on underwater); and the channel average's variance is bounded
-    by the average channel variance (equal for grey pixels). 2 x 8 = 16 < 20.
-Photon mapping is biased (the gather radius), which the variance cannot see, so
-the target test is the path tracer's; a pm render accepts the same budgets.
+until its estimate rel_error = sqrt(relMSE estimate) is at most the target t,
+where the estimate is the spread of independent replicas (queue/estimate.py,
+renderer/include/snell/tile_buffer.h), trusted from 16 spp on. The achieved
+relMSE is measured against a CLI reference of REF_SPP spp rendered once per
+session with another seed; the reference's own noise adds its relMSE to the
+measurement (independent errors), so it is subtracted, using the reference's
+own estimate (its EXR's snell:rel_error). The issue's terms: the measured
+relMSE lies in [0.5, 2] x t^2. Where the room in that goes:
+  - the estimate's own noise: a mean over 1024 pixels' terms (its 95% interval,
+    printed, is a few percent wide at these counts, wider on the caustic scenes);
+  - the last pass: the plan cuts it to the samples the target needs at error ~
+    1/sqrt(n) (schedule._target_total), which is pessimistic under QMC, so the
+    render ends at or a little under t;
+  - the measured relMSE's noise, like the estimate's.
+Photon mapping's estimate is the variance only (its bias is not in it), so the
+target test is the path tracer's; a pm render accepts the same budgets and says
+"variance only" in error_kind.
+
+Time budget. The clock is the test's: from the submission to the moment the job
+is seen done (polled every 20 ms), and must be within +-5% of the budget. The
+plan queues passes at the rate measured after the first pass (the scene's fetch
+and build are in that one) and cuts the last to what fits.
 """
+import re
+import time
 
 import numpy as np
 import pytest
-from cluster import CLI_BIN, WORKER_BIN, Cluster, cli_render, mesh_files, scene_at
+from cluster import CLI_BIN, REPO, WORKER_BIN, Cluster, cli_render, mesh_files, scene_at
 
-from snell_service.queue.estimate import EPS, rel_mse
+from snell_service.queue.estimate import REPLICAS, rel_mse
 
 pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
 
 SIZE = 32
-REF_SPP = 1024
+REF_SPP = 4096
 TARGET = 0.1
-SCENE_NAMES = ("cornell", "underwater", "glass")
+SCENE_NAMES = ("cornell", "glass", "underwater", "underwater_reverse")
+BUDGET_S = 6.0
 
 
 @pytest.fixture(scope="module")
@@ -54,49 +59,70 @@ def scenes(tmp_path_factory):
     return made
 
 
-def reference_rel_mse(ref: dict) -> float:
-    """The reference's own expected relMSE, from its variance channels (same estimator)."""
-    m = ref["rgb"].reshape(-1, 3).mean(axis=1).astype(np.float64)
-    v = ref["variance"].reshape(-1, 3).mean(axis=1).astype(np.float64)
-    return float(np.mean(v / (m * m + EPS)))
+def test_replica_count_is_the_renderers():
+    """The coordinator's REPLICAS is the renderer's kReplicas (one fact, two languages)."""
+    header = (REPO / "renderer/include/snell/tile_buffer.h").read_text()
+    assert int(re.search(r"kReplicas = (\d+);", header)[1]) == REPLICAS
 
 
-def render(cluster, scene: dict, files: dict, seed: int, **budget) -> tuple[dict, dict]:
+def submit(cluster, scene: dict, files: dict, seed: int, **budget) -> str:
     r = cluster.submit({"scene": scene, "renders": [{"name": "pt", "integrator": "pt", **budget}],
                         "tile_size": 16, "seed": seed}, files)
     assert r.status_code == 201, r.text
-    job = cluster.wait_job(r.json()["id"], 300)
-    assert job["status"] == "done", job["error"]
-    return job["renders"][0], cluster.exr(job["id"], "pt")
+    return r.json()["id"]
 
 
 @pytest.mark.parametrize("name", SCENE_NAMES)
 def test_target_error_is_reached_within_the_stated_factor(cluster, scenes, name, capsys):
     scene, files, ref = scenes[name]
-    status, image = render(cluster, scene, files, seed=1, target_rel_error=TARGET)
-    measured = rel_mse(image["rgb"], ref["rgb"]) - reference_rel_mse(ref)
+    job = cluster.wait_job(submit(cluster, scene, files, seed=1, target_rel_error=TARGET), 300)
+    assert job["status"] == "done", job["error"]
+    status, image = job["renders"][0], cluster.exr(job["id"], "pt")
+    measured = rel_mse(image["rgb"], ref["rgb"]) - ref["meta"]["snell:rel_error"] ** 2
     achieved = status["achieved"]
-    assert achieved["rel_error"] <= TARGET and status["passes_total"] is None
+    low, high = achieved["rel_error_interval"]
     with capsys.disabled():
-        print(f"\n  {name} {SIZE}x{SIZE}: target {TARGET}, estimate {achieved['rel_error']:.4f} at "
-              f"{status['samples']} spp in {achieved['time_s']:.2f} s; measured relMSE {measured:.5f} = "
-              f"{measured / TARGET ** 2:.2f} x target^2 (estimate^2 / measured {achieved['rel_error'] ** 2 / measured:.1f})")
-    assert TARGET ** 2 / 20 <= measured <= 2 * TARGET ** 2
+        print(f"\n  {name} {SIZE}x{SIZE}: target {TARGET}, estimate {achieved['rel_error']:.4f} "
+              f"[{low:.4f}, {high:.4f}] at {status['samples']} spp; measured relMSE {measured:.5f} = "
+              f"{measured / TARGET ** 2:.2f} x target^2 (estimate^2 / measured {achieved['rel_error'] ** 2 / measured:.2f})")
+    assert status["passes_total"] is not None or achieved["rel_error"] <= TARGET
+    assert low <= achieved["rel_error"] <= high and status["error_kind"] == "variance"
+    # the EXR carries the same estimate
+    assert image["meta"]["snell:rel_error"] == pytest.approx(achieved["rel_error"], rel=1e-6)
+    assert image["meta"]["snell:error_kind"] == "variance"
+    assert 0.5 * TARGET ** 2 <= measured <= 2 * TARGET ** 2
 
 
-def test_time_budget_is_used_and_reported(cluster, scenes, capsys):
-    """Passes are queued while they end within the budget at the rate measured over
-    the finished passes, and the first that would not is cut to the samples that
-    fit. The rate includes the first pass's start-up (scene fetch and build), so
-    it is pessimistic early, and the last decision is made one pass ahead: at
-    least 60% of the budget is used. It overruns only if throughput drops after
-    that decision, by at most about the last pass: 1.5 x the budget, plus 0.5 s."""
+def test_time_budget_is_met_by_the_clock(cluster, scenes, capsys):
     scene, files, _ = scenes["cornell"]
-    budget = 4.0
-    status, image = render(cluster, scene, files, seed=2, time_budget_s=budget)
-    time_s = status["achieved"]["time_s"]
+    start = time.monotonic()
+    job_id = submit(cluster, scene, files, seed=2, time_budget_s=BUDGET_S)
+    while True:
+        job = cluster.job(job_id)
+        if job["status"] in ("done", "failed", "cancelled"):
+            break
+        assert time.monotonic() - start < 4 * BUDGET_S
+        time.sleep(0.02)
+    wall = time.monotonic() - start
+    assert job["status"] == "done", job["error"]
+    status = job["renders"][0]
     with capsys.disabled():
-        print(f"\n  cornell {SIZE}x{SIZE}: time budget {budget} s, used {time_s:.2f} s, {status['samples']} spp")
-    assert 0.6 * budget <= time_s <= 1.5 * budget + 0.5
+        print(f"\n  cornell {SIZE}x{SIZE}: time budget {BUDGET_S} s, {wall:.3f} s by the test's clock "
+              f"({status['achieved']['time_s']:.3f} s by the service's), {status['samples']} spp")
+    assert 0.95 * BUDGET_S <= wall <= 1.05 * BUDGET_S
+    image = cluster.exr(job_id, "pt")
     assert set(image["samples"].ravel()) == {float(status["samples"])}
-    assert status["budget"] == {"time_budget_s": budget} and status["achieved"]["rel_error"] is not None
+    assert status["budget"] == {"time_budget_s": BUDGET_S} and status["achieved"]["rel_error"] is not None
+
+
+def test_pm_says_variance_only(cluster, scenes):
+    scene, files, _ = scenes["cornell"]
+    r = cluster.submit({"scene": scene, "renders": [{"name": "pm", "integrator": "pm", "passes": 16,
+                                                     "params": {"photons_per_pass": 5000}}],
+                        "tile_size": 16, "seed": 3}, files)
+    assert r.status_code == 201, r.text
+    job = cluster.wait_job(r.json()["id"], 300)
+    assert job["status"] == "done", job["error"]
+    status = job["renders"][0]
+    assert status["error_kind"] == "variance only" and status["rel_error"] is not None
+    assert cluster.exr(job["id"], "pm")["meta"]["snell:error_kind"] == "variance only"

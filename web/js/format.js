@@ -20,3 +20,16 @@ export function formatSeconds(s) {
 export function formatError(e) {
   return e === null || e === undefined || !Number.isFinite(e) ? '–' : e.toExponential(2);
 }
+
+/**
+ * A render's error estimate as the service reports it: rel_error with its 95%
+ * interval, and "variance only" when the integrator is biased (pm), so that the
+ * number is not read as the whole error.
+ */
+export function formatEstimate(r) {
+  if (!r || r.rel_error === null || r.rel_error === undefined || !Number.isFinite(r.rel_error)) return '–';
+  const band = Array.isArray(r.rel_error_interval) && r.rel_error_interval.length === 2
+    ? ` [${formatError(r.rel_error_interval[0])}, ${formatError(r.rel_error_interval[1])}]` : '';
+  const kind = r.error_kind === 'variance only' ? ' (variance only)' : '';
+  return `${formatError(r.rel_error)}${band}${kind}`;
+}

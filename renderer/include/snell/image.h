@@ -3,16 +3,24 @@
 #pragma once
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "snell/tile_buffer.h"
 
 namespace snell {
 
+// Attributes an EXR carries besides its channels (the error estimate).
+struct ImageMetadata {
+  std::vector<std::pair<std::string, double>> numbers;
+  std::vector<std::pair<std::string, std::string>> text;
+};
+
 // Write a full-image buffer: R, G, B (the mean), variance.R/G/B (variance of
-// the mean) and samples, as 32-bit float EXR. A .png path writes an sRGB
-// preview of the mean instead. Throws InputError("output") on failure.
-void write_image(const std::string& path, const TileBuffer& image);
+// the mean) and samples, as 32-bit float EXR, with `metadata` as header
+// attributes. A .png path writes an sRGB preview of the mean instead. Throws
+// InputError("output") on failure.
+void write_image(const std::string& path, const TileBuffer& image, const ImageMetadata& metadata = {});
 
 // Throw InputError("output") now, before a render, if write_image could not
 // write this path (unknown type, missing directory).

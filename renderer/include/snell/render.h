@@ -8,6 +8,7 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -100,6 +101,9 @@ class Renderer {
   // True when a sample unit is a pass over the whole image (photon mapping):
   // whole images are then rendered pass by pass rather than tile by tile.
   virtual bool passes_span_image() const { return false; }
+  // True when the estimator is biased (photon mapping's gather radius): its
+  // error estimate (ErrorEstimate) is then the variance only, blind to the bias.
+  virtual bool biased() const { return false; }
   // Build what sample units [first, first + count) share across tiles (the
   // photon maps of those passes) with the threads of the calling arena, so
   // that tiles rendered one thread each afterwards find it ready. Stops early
@@ -129,6 +133,7 @@ struct ImageProgress {
 };
 
 struct ImageOptions {
+  uint64_t first = 0;     // the first sample unit: a progressive render continues where it stopped
   uint64_t samples = 16;  // sample units per pixel: spp for pt, passes for pm
   uint64_t seed = 0;
   int threads = 0;        // 0: all cores
@@ -138,6 +143,41 @@ struct ImageOptions {
 
 // Render the whole image, tiles in parallel; stats gets time, rays and rays/s.
 TileBuffer render_image(Renderer& renderer, const ImageOptions& options, v1::RenderStats& stats);
+
+// An open-ended render: at most options.samples units, stopping as soon as the
+// error estimate reaches target_rel_error (sqrt of the relMSE estimate, from
+// kMinTrustedSamples units on) or the time since `start` reaches
+// time_budget_s (0: no such limit).
+struct RenderBudget {
+  double target_rel_error = 0;
+  double time_budget_s = 0;
+  std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
+};
+// Below this many sample units the replicas' spread is not trusted to stop a
+// render: a pixel whose rare paths (caustics) have not shown up yet looks
+// converged (the service's MIN_UNITS_FOR_TARGET for pt is the same, measured).
+inline constexpr uint64_t kMinTrustedSamples = 16;
+struct BudgetResult {
+  TileBuffer image;
+  ErrorEstimate estimate;
+  uint64_t samples = 0;  // units rendered
+};
+// Rounds of units over the whole image: each round at most doubles the units
+// done, aims at the units the target needs (extrapolated at the convergence
+// rate measured between rounds) and at what fits the time left (at the rate of
+// the last round). The image is the one a fixed render of that many units gives.
+BudgetResult render_to_budget(Renderer& renderer, const ImageOptions& options, const RenderBudget& budget,
+                              v1::RenderStats& stats);
+// The units of the next round (0: stop), given the units done, the estimate
+// after them and after the previous round, and the time left and per unit.
+struct RoundState {
+  uint64_t done = 0, max = 0;
+  double rel_mse = 0, previous_rel_mse = 0;
+  uint64_t previous_done = 0;
+  double seconds_left = 0, seconds_per_unit = 0;  // seconds_left < 0: no time budget
+  double target_rel_mse = 0;                       // 0: no target
+};
+uint64_t next_round(const RoundState& s);
 
 // Add the counters of `from` to `into` (times add up, photon-map memory is the larger).
 void accumulate_stats(v1::RenderStats& into, const v1::RenderStats& from);

@@ -14,6 +14,8 @@
 
 #include <cstdint>
 
+#include "snell/tile_buffer.h"
+
 namespace snell {
 
 struct Vec2f {
@@ -172,6 +174,23 @@ class Sampler {
   uint64_t index_;  // sample index
   uint32_t dim_ = 0;
 };
+
+// The camera stream of sample `sample` of a pixel. Samples are dealt to
+// kReplicas independent replicas (snell/tile_buffer.h): sample i is sample
+// i / kReplicas of replica i % kReplicas, whose scramble is seeded by (seed,
+// pixel, replica). Every replica is then a full Owen-scrambled Sobol prefix at
+// any spp, and their spread is an honest estimate of the error (randomised
+// QMC); a function of (seed, pixel, sample) only, so images stay the same over
+// threads, tiles, workers and batch boundaries.
+inline uint64_t replica_key(uint64_t pixel_key, uint32_t replica) { return hash_combine(pixel_key, replica); }
+// Sample `index` of a pixel's replica `replica`.
+inline Sampler replica_sampler(uint64_t seed, uint64_t pixel, uint32_t replica, uint64_t index) {
+  const uint64_t pixel_key = Sampler(seed, Stream::Camera, pixel, 0).scramble_key();
+  return Sampler::resume(replica_key(pixel_key, replica), index, 0);
+}
+inline Sampler camera_sampler(uint64_t seed, uint64_t pixel, uint64_t sample) {
+  return replica_sampler(seed, pixel, replica_of(sample), sample / kReplicas);
+}
 
 // Exposed for tests: the building blocks of the sequence.
 uint32_t sobol_2d_component(uint32_t index, int axis);

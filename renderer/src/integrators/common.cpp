@@ -65,7 +65,7 @@ void for_each_pixel_sample(const TileSpec& spec, TileBuffer& out, int threads, c
             ++nonfinite;
             v = Rgb{};
           }
-          out.add(x, y, v.r, v.g, v.b);
+          out.add(x, y, i, v.r, v.g, v.b);
         }
     }
     local.nonfinite += nonfinite;

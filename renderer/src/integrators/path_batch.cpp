@@ -18,6 +18,7 @@ struct PathBatch::Rings {
     int32_t x = 0, y = 0;
     uint32_t first_slot = 0;  // ring index of the sample's slot 0
     uint32_t open = 0;        // first-bounce rays of the sample still in flight
+    uint32_t replica = 0;     // the sample's replica (snell/tile_buffer.h)
   };
   std::vector<Record> records;
   std::vector<Rgb> slots;
@@ -105,21 +106,22 @@ bool PathBatch::admit(const BatchWork& work) {
   while (!cursor_done_ && reserved_ + split <= capacity_ && r.has_room(split)) {
     const uint32_t rec_index = uint32_t(r.tail++ & r.record_mask);
     Rings::Record& rec = r.record(rec_index);
-    rec = {cursor_x_, cursor_y_, uint32_t(r.slot_tail & r.slot_mask), split};
+    rec = {cursor_x_, cursor_y_, uint32_t(r.slot_tail & r.slot_mask), split, replica_of(cursor_i_)};
     for (uint32_t k = 0; k < split; ++k) r.slot(rec, k) = Rgb{};
     r.slot_tail += split;
 
     const uint32_t lane = active_++;
     reserved_ += split;
     PathLanes& l = lanes_;
-    // The sampler's key is the pixel's: hashed once per pixel, not per sample.
+    // The sampler's key is the pixel's replica's (core/sampler.h camera_sampler):
+    // the pixel's part hashed once per pixel, not per sample.
     if (!pixel_key_valid_) {
       const uint64_t pixel = uint64_t(cursor_y_) * uint64_t(camera.width()) + uint64_t(cursor_x_);
       pixel_key_ = Sampler(seed_, Stream::Camera, pixel, 0).scramble_key();
       pixel_key_valid_ = true;
     }
-    l.key[lane] = pixel_key_;
-    l.index[lane] = cursor_i_;
+    l.key[lane] = replica_key(pixel_key_, replica_of(cursor_i_));
+    l.index[lane] = cursor_i_ / kReplicas;
     l.dim[lane] = 0;
     l.record[lane] = rec_index;
     l.slot[lane] = 0;
@@ -417,7 +419,7 @@ void PathBatch::retire(TileBuffer& out) {
       ++counters_->nonfinite;
       v = Rgb{};
     }
-    out.add(rec.x, rec.y, v.r, v.g, v.b);
+    out.add(rec.x, rec.y, rec.replica, v.r, v.g, v.b);
     ++r.head;
     r.slot_head += split;
   }

@@ -13,7 +13,7 @@ void ReferencePathTracer::render(const TileSpec& spec, TileBuffer& out, int thre
 
 Rgb ReferencePathTracer::sample_pixel(int x, int y, uint64_t index, uint64_t seed, Counters& counters) const {
   const Camera& camera = scene_.camera();
-  Sampler sampler(seed, Stream::Camera, uint64_t(y) * uint64_t(camera.width()) + uint64_t(x), index);
+  Sampler sampler = camera_sampler(seed, uint64_t(y) * uint64_t(camera.width()) + uint64_t(x), index);
   const Vec2f jitter = sampler.next_2d();
   ++counters.camera_paths;
   std::vector<Rgb> slots(settings_.split);

@@ -202,7 +202,10 @@ Rgb PhotonMapper::sample_pass(int x, int y, uint32_t pass, uint64_t seed, const 
   const uint32_t spp = p_.spp_per_pass();
   Rgb sum;
   for (uint32_t j = 0; j < spp; ++j) {
-    Sampler sampler(seed, Stream::Camera, pixel, uint64_t(pass) * spp + j);
+    // A pass is one sample unit of the pixel, so it belongs to replica pass mod
+    // kReplicas (TileBuffer); its camera paths must draw from that replica's
+    // scramble, or replicas would share one and their spread would lie.
+    Sampler sampler = replica_sampler(seed, pixel, replica_of(pass), uint64_t(pass / kReplicas) * spp + j);
     const Vec2f jitter = sampler.next_2d();
     ++counters.camera_paths;
     sum += trace_camera(camera.generate(float(x) + jitter.x, float(y) + jitter.y), sampler, map, radius, counters);

@@ -2,6 +2,7 @@
 // distributed render is compared with.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <mutex>
 
 #include <tbb/parallel_for.h>
@@ -57,10 +58,11 @@ TileBuffer render_image(Renderer& renderer, const ImageOptions& options, v1::Ren
   };
   run_in_arena(options.threads, [&] {
     for (uint64_t round = 0; round < rounds; ++round) {
-      if (pass_major) renderer.prepare(options.seed, round, 1, stats);
+      const uint64_t pass = options.first + round;
+      if (pass_major) renderer.prepare(options.seed, pass, 1, stats);
       tbb::parallel_for(size_t(0), tiles.size(), [&](size_t i) {
-        if (pass_major) render_tile(tiles[i], round, 1);
-        else render_tile(tiles[i], 0, options.samples);
+        if (pass_major) render_tile(tiles[i], pass, 1);
+        else render_tile(tiles[i], options.first, options.samples);
       });
     }
   });
@@ -73,6 +75,73 @@ TileBuffer render_image(Renderer& renderer, const ImageOptions& options, v1::Ren
   stats.set_rays_per_second(seconds > 0 ? double(stats.rays()) / seconds : 0);
   *stats.mutable_build() = build_report(renderer.scene());
   return image;
+}
+
+uint64_t next_round(const RoundState& s) {
+  if (s.done >= s.max) return 0;
+  const bool trusted = s.done >= kMinTrustedSamples;
+  if (s.target_rel_mse > 0 && trusted && s.rel_mse <= s.target_rel_mse) return 0;
+  // Double until the estimate is trusted; then aim at the target.
+  uint64_t units = std::max<uint64_t>(s.done, 1);
+  if (!trusted) units = std::max<uint64_t>(1, std::min(units, kMinTrustedSamples - s.done));
+  if (s.target_rel_mse > 0 && trusted && s.rel_mse > 0) {
+    // relMSE ~ n^-a: a = 1 for independent samples, up to 2 and beyond for
+    // smooth integrands under QMC. Measured between rounds and kept in [1, 2],
+    // so the next round neither stalls nor flies far past the target.
+    double a = 1;
+    if (s.previous_done > 0 && s.previous_rel_mse > s.rel_mse && s.done > s.previous_done)
+      a = std::clamp(std::log(s.previous_rel_mse / s.rel_mse) / std::log(double(s.done) / double(s.previous_done)),
+                     1.0, 2.0);
+    const double needed = double(s.done) * std::pow(s.rel_mse / s.target_rel_mse, 1 / a);
+    const uint64_t need = uint64_t(std::ceil(std::min(needed, 1e18)));
+    units = std::min<uint64_t>(units, need > s.done ? need - s.done : 1);
+  }
+  if (s.seconds_left >= 0) {
+    if (s.seconds_per_unit <= 0) return std::min<uint64_t>(units, s.max - s.done);
+    const double fit = std::floor(s.seconds_left / s.seconds_per_unit);
+    if (fit < 1) return 0;
+    units = std::min<uint64_t>(units, uint64_t(fit));
+  }
+  return std::min<uint64_t>(units, s.max - s.done);
+}
+
+BudgetResult render_to_budget(Renderer& renderer, const ImageOptions& options, const RenderBudget& budget,
+                              v1::RenderStats& stats) {
+  const int width = image_width(renderer.scene()), height = image_height(renderer.scene());
+  BudgetResult out{TileBuffer(Rect{0, 0, width, height}), {}, 0};
+  RoundState state;
+  state.max = options.samples;
+  state.target_rel_mse = budget.target_rel_error * budget.target_rel_error;
+  auto seconds_left = [&] {
+    if (budget.time_budget_s <= 0) return -1.0;
+    return budget.time_budget_s - std::chrono::duration<double>(std::chrono::steady_clock::now() - budget.start).count();
+  };
+  state.seconds_left = seconds_left();
+  double seconds = 0;
+  for (uint64_t units = next_round(state); units > 0; units = next_round(state)) {
+    ImageOptions round = options;
+    round.first = state.done;
+    round.samples = units;
+    v1::RenderStats part;
+    out.image.merge(render_image(renderer, round, part));
+    accumulate_stats(stats, part);
+    seconds += part.seconds();
+    state.previous_done = state.done;
+    state.previous_rel_mse = state.rel_mse;
+    state.done += units;
+    out.estimate = error_estimate(out.image);
+    state.rel_mse = out.estimate.rel_mse;
+    state.seconds_per_unit = part.seconds() / double(units);
+    state.seconds_left = seconds_left();
+  }
+  out.samples = state.done;
+  stats.set_integrator(integrator_name(renderer.config()));
+  stats.set_seconds(seconds);
+  stats.set_samples(state.done);
+  stats.set_nonfinite_samples(out.image.nonfinite());
+  stats.set_rays_per_second(seconds > 0 ? double(stats.rays()) / seconds : 0);
+  *stats.mutable_build() = build_report(renderer.scene());
+  return out;
 }
 
 }  // namespace snell

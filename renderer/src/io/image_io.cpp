@@ -26,12 +26,14 @@ std::string lower_extension(const std::string& path) {
   return ext;
 }
 
-void write_exr(const std::string& path, const ImageStats& s, int x0, int y0) {
+void write_exr(const std::string& path, const ImageStats& s, int x0, int y0, const ImageMetadata& metadata) {
   OIIO::ImageSpec spec(s.width, s.height, int(kChannels.size()), OIIO::TypeDesc::FLOAT);
   spec.x = x0;
   spec.y = y0;
   spec.channelnames = kChannels;
   spec.attribute("compression", "zip");
+  for (const auto& [name, value] : metadata.numbers) spec.attribute(name, float(value));
+  for (const auto& [name, value] : metadata.text) spec.attribute(name, value);
   std::vector<float> pixels(size_t(s.width) * s.height * kChannels.size());
   for (size_t i = 0; i < size_t(s.width) * s.height; ++i) {
     float* p = &pixels[i * kChannels.size()];
@@ -88,10 +90,10 @@ void check_output_path(const std::string& path) {
     throw InputError("output", "directory '" + dir.string() + "' does not exist");
 }
 
-void write_image(const std::string& path, const TileBuffer& image) {
+void write_image(const std::string& path, const TileBuffer& image, const ImageMetadata& metadata) {
   const ImageStats s = image_stats(image);
   const std::string ext = lower_extension(path);
-  if (ext == ".exr") return write_exr(path, s, image.rect().x, image.rect().y);
+  if (ext == ".exr") return write_exr(path, s, image.rect().x, image.rect().y, metadata);
   if (ext == ".png") return write_png(path, s);
   throw InputError("output", "unsupported image type '" + ext + "' (use .exr or .png)");
 }

@@ -33,8 +33,9 @@ from .core.redis import connect
 from .errors import InputError
 from .job_request import JobSpec
 from .limits import TooMany
-from .queue import images
-from .queue.records import Job
+from .queue import images, keys
+from .queue.estimate import REPLICAS, error_kind
+from .queue.records import Job, Render
 
 log = logging.getLogger("snell.offload")
 T = TypeVar("T")
@@ -66,14 +67,15 @@ def render_exr_file(settings: Settings, job: Job, name: str) -> str:
     async def pixels():
         r = connect(settings, "http")
         try:
-            return await images.render_pixels(r, job, name)
+            return await images.render_pixels(r, job, name), Render.from_redis(await r.hgetall(keys.render(job.id, name)))
         finally:
             await r.aclose()
-    data = asyncio.run(pixels())
+    data, render = asyncio.run(pixels())
+    meta = exr.error_metadata(render.rel_error, render.rel_error_interval, error_kind(render.integrator), REPLICAS)
     fd, path = tempfile.mkstemp(prefix="snell-", suffix=".exr")
     os.close(fd)
     try:
-        exr.write(data, path)
+        exr.write(data, path, metadata=meta)
     except BaseException:
         os.unlink(path)
         raise

@@ -54,6 +54,8 @@ class ErrorPublic(BaseModel):
 class Achieved(BaseModel):
     time_s: float
     rel_error: float | None
+    rel_error_interval: list[float] | None = Field(
+        None, description="95% confidence interval [low, high] of rel_error (queue/estimate.py)")
 
 
 class RenderPublic(BaseModel):
@@ -68,7 +70,12 @@ class RenderPublic(BaseModel):
     tiles_done_current_pass: int
     samples: int
     elapsed_s: float
-    rel_error: float | None
+    rel_error: float | None = Field(description="estimated relative error sqrt(relMSE), from the spread of "
+                                                "independent replicas (queue/estimate.py)")
+    rel_error_interval: list[float] | None = Field(None, description="its 95% confidence interval [low, high]")
+    error_kind: str = Field("variance", description="'variance' for an unbiased integrator (the estimate is the "
+                                                    "whole error); 'variance only' when the integrator is biased "
+                                                    "(pm) and the bias is not in the estimate")
     achieved: Achieved | None
     photon_maps_built: int = Field(description="photon maps built for this render, summed over workers (pm)")
     photon_maps_per_pass: float | None = Field(

@@ -144,7 +144,7 @@ def read_exr(path: Path) -> dict:
     import cluster
     image = cluster.read_exr(path)
     return {"rgb": image["rgb"].astype(np.float64), "variance": image["variance"].astype(np.float64),
-            "samples": image["samples"]}
+            "samples": image["samples"], "meta": image["meta"]}
 
 
 def write_exr(path: Path, rgb: np.ndarray) -> None:

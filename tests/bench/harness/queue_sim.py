@@ -245,6 +245,7 @@ async def simulate(args) -> dict:
     import queue_pb2
     import queue_pb2_grpc
     import scene_pb2
+    from snell_service.queue.estimate import REPLICAS, replica_counts
     metadata = [("authorization", f"Bearer {args.token}")]
     lease_ms, errors, payloads, state = [], [0], {}, {"stop": False, "measure": False, "started": 0}
     files = {name: args.out.with_suffix("." + name) for name in ("ready", "measure", "stop")}
@@ -260,13 +261,15 @@ async def simulate(args) -> dict:
 
     def result_for(task):
         pixels, n = task.tile.width * task.tile.height, task.count
-        if (pixels, n) not in payloads:
-            payloads[(pixels, n)] = (np.full(3 * pixels, 0.5 * n, "<f8").tobytes(),
-                                     np.full(3 * pixels, 0.25 * n, "<f8").tobytes(), np.full(pixels, n, "<u4").tobytes())
-        s, q, k = payloads[(pixels, n)]
+        if (pixels, n, task.first % REPLICAS) not in payloads:
+            payloads[(pixels, n, task.first % REPLICAS)] = (
+                np.full(3 * pixels, 0.5 * n, "<f8").tobytes(), np.full(3 * pixels, 0.25 * n, "<f8").tobytes(),
+                np.full(pixels, n, "<u4").tobytes(),
+                np.tile(1.5 * replica_counts(task.first, n), pixels).astype("<f8").tobytes())
+        s, q, k, rs = payloads[(pixels, n, task.first % REPLICAS)]
         return queue_pb2.TileResult(lease_id=task.lease_id, job_id=task.job_id, render_name=task.render_name,
                                     tile=task.tile, first=task.first, count=n, attempt=task.attempt, sum=s, sum_sq=q,
-                                    samples=k, stats=scene_pb2.RenderStats(seconds=0.0), **{"pass": getattr(task, "pass")})
+                                    samples=k, replica_sum=rs, stats=scene_pb2.RenderStats(seconds=0.0), **{"pass": getattr(task, "pass")})
 
     async def worker(channel, i: int) -> None:
         stub = queue_pb2_grpc.TileQueueStub(channel)

@@ -216,11 +216,15 @@ def summary(results: dict) -> str:
                 for config, top in tops.items():
                     eff_rows.append([scene, integrator, config, top["units"], f"{top['seconds']:.2f}",
                                      fmt(top["relmse"]), fmt(top["smape"]), fmt(top.get("flip")),
-                                     fmt(top["efficiency"]), fmt(top["efficiency"] / base if base else None)])
+                                     fmt(top["efficiency"]), fmt(top["efficiency"] / base if base else None),
+                                     fmt(top.get("est_ratio"))])
         out += ["Efficiency at the budget every configuration was rendered at (pt 32 spp, pm 32 passes), relative "
                 "to the integrator's defaults:", "",
                 table(["scene", "int.", "config", "spp/passes", "s", "relMSE", "SMAPE", "FLIP", "efficiency",
-                       "vs default"], eff_rows), ""]
+                       "vs default", "estimate / measured"], eff_rows), "",
+                "'estimate / measured': the render's own relMSE estimate (from its independent replicas, as the "
+                "service and the CLI report it) over its measured relMSE, both on the per-pixel channel average; "
+                "near 1 is honest. pm's estimate is the variance only, so a ratio under 1 there is its bias.", ""]
         rank_rows = []
         for integrator in ("pt", "pm"):
             for config, gm, per in config_ranking(trade, integrator):

@@ -40,7 +40,7 @@ PT_DEFAULTS = {"split": 4, "rr_depth": 5, "max_depth": 12}
 PM_DEFAULTS = {"photons_per_pass": 100000, "radius_factor": 0.02, "alpha": 0.6667, "max_depth": 12}
 COLUMNS = ["scene", "integrator", "config", "split", "rr_depth", "max_depth", "photons_per_pass", "radius_factor",
            "radius", "alpha", "units", "seconds", "wall_seconds", "cpu_seconds", "camera_paths", "rays", "relmse", "relmse_raw", "rmse", "smape",
-           "flip", "efficiency"]
+           "flip", "efficiency", "est_relmse", "avg_relmse", "est_ratio"]
 
 
 def grid(env: Env) -> tuple[list, list, list, list]:
@@ -64,12 +64,13 @@ def sweep_scene(env: Env, name: str, scene: Path, ref: dict) -> list[dict]:
         stats = render(env, scene, integrator, units, exr, threads=THREADS, seed=1 + len(rows), params=params)
         image = read_exr(exr)
         m = all_metrics(image["rgb"], ref["pt"], with_flip)
+        est = estimate_against(image, ref["pt"])
         exr.unlink()
         exr.with_suffix(".stats.json").unlink()
         t = max(stats["cpu_seconds"] - startup, 1e-3) / THREADS
         row.update(scene=name, integrator=integrator, config=config, units=units, seconds=t,
                    wall_seconds=stats["seconds"], cpu_seconds=stats["cpu_seconds"],
-                   camera_paths=stats["camera_paths"], rays=stats["rays"], **m,
+                   camera_paths=stats["camera_paths"], rays=stats["rays"], **m, **est,
                    efficiency=1.0 / (m["relmse"] * t) if m["relmse"] > 0 and t > 0 else float("nan"))
         rows.append(row)
 
@@ -90,6 +91,18 @@ def sweep_scene(env: Env, name: str, scene: Path, ref: dict) -> list[dict]:
         env.say(f"  {name} pm {config:20s} relMSE {rows[-1]['relmse']:.3g} at {rows[-1]['seconds']:.2f} s "
                 f"(eff {rows[-1]['efficiency']:.3g})")
     return rows
+
+
+def estimate_against(image: dict, ref: dict) -> dict:
+    """The render's own error estimate (its EXR's snell:rel_error, from independent
+    replicas) against its measured error on the same definition (relMSE of the
+    per-pixel channel average, the reference's own estimate subtracted): est_ratio
+    near 1 is an honest estimate; pm's is the variance only, so its ratio shows the bias."""
+    from snell_service.queue.estimate import rel_mse
+    measured = rel_mse(image["rgb"], ref["rgb"]) - ref["meta"].get("snell:rel_error", 0.0) ** 2
+    estimate = image["meta"].get("snell:rel_error", float("nan")) ** 2
+    return {"est_relmse": estimate, "avg_relmse": measured,
+            "est_ratio": estimate / measured if measured > 0 else float("nan")}
 
 
 def write_csv(path: Path, rows: list[dict], columns: list[str] = COLUMNS) -> None:

@@ -7,7 +7,7 @@ import { TileFeed } from '../tiles.js';
 import { RenderProgress } from '../progress.js';
 import { relMse } from '../metrics.js';
 import { isFinal } from '../status.js';
-import { formatSeconds, formatError } from '../format.js';
+import { formatSeconds, formatError, formatEstimate } from '../format.js';
 import { $, el, showError } from './dom.js';
 import { state } from './state.js';
 import { fillPickers, applyControls, needsExtras, refreshReadout } from './controls.js';
@@ -115,7 +115,10 @@ function onTile(ev) {
   if (r && ev.elapsed_s !== undefined) {
     // Elapsed time and the estimate are the render's; samples are the tile's.
     r.elapsed_s = ev.elapsed_s;
-    if (ev.rel_error !== undefined && ev.rel_error !== null) r.rel_error = ev.rel_error;
+    if (ev.rel_error !== undefined && ev.rel_error !== null) {
+      r.rel_error = ev.rel_error;
+      r.rel_error_interval = ev.rel_error_interval ?? null;
+    }
   }
   state.chart.add(ev.render, { elapsed_s: ev.elapsed_s, rel_error: ev.rel_error, samples: progress?.view.samples });
   scheduleDetails();
@@ -207,7 +210,7 @@ function renderProgress(job) {
     el('td', {}, r.name), el('td', {}, r.integrator), el('td', {}, r.status),
     el('td', {}, r.passes_total ? `${v.passes_done}/${r.passes_total}` : String(v.passes_done)),
     el('td', {}, r.tiles_per_pass && !(v.passes_done >= r.passes_total) ? `${v.tiles_done_current_pass}/${r.tiles_per_pass} tiles` : '–'),
-    el('td', {}, samples), el('td', {}, formatSeconds(r.elapsed_s)), el('td', {}, formatError(r.rel_error)));
+    el('td', {}, samples), el('td', {}, formatSeconds(r.elapsed_s)), el('td', {}, formatEstimate(r)));
   }));
 }
 

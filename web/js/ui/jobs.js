@@ -4,7 +4,7 @@
 // button swapped out between mouse-down and mouse-up loses the click.
 import * as api from '../api.js';
 import { isFinal } from '../status.js';
-import { formatSeconds, formatError } from '../format.js';
+import { formatSeconds, formatEstimate } from '../format.js';
 import { $, el, showError } from './dom.js';
 import { state } from './state.js';
 
@@ -13,7 +13,7 @@ let timer = null;
 
 function progressText(r) {
   const passes = r.passes_total ? `${r.passes_done}/${r.passes_total}` : `${r.passes_done}`;
-  return `${r.name}: ${r.status} · pass ${passes} · ${r.samples ?? 0} samples · ${formatSeconds(r.elapsed_s)} · err ${formatError(r.rel_error)}`;
+  return `${r.name}: ${r.status} · pass ${passes} · ${r.samples ?? 0} samples · ${formatSeconds(r.elapsed_s)} · err ${formatEstimate(r)}`;
 }
 
 function fraction(r) {

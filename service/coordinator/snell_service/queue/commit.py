@@ -31,7 +31,7 @@ from redis.asyncio import Redis
 from ..core.config import Settings
 from ..proto import queue_pb2
 from . import keys, lua, progress
-from .estimate import Accumulator, error_sum, packed_size
+from .estimate import REPLICAS, Accumulator, error_sum, packed_size
 from .lease import Caller
 from .records import tile_rect
 
@@ -119,7 +119,7 @@ class Merge:
     delta_field: str    # where the delta goes ('' when merged)
     delta: bytes
     folded: list[str]   # delta fields merged now
-    error: str          # the tile's new error share: '-' unchanged, '' unknown, else a float
+    error: str          # the tile's new error share: '-' unchanged, '' unknown, else "terms squares"
     samples: int        # samples per pixel of the merged tile now
     old_acc: bytes | None = None  # the accumulator it started from
 
@@ -175,12 +175,12 @@ def check_result(res: queue_pb2.TileResult, ref: keys.TaskRef, rect: tuple[int, 
     if getattr(res, "pass") != ref.pass_index:
         raise Malformed(f"pass: {getattr(res, 'pass')} is not the task's pass {ref.pass_index}")
     pixels = rect[2] * rect[3]
-    for name, per_pixel in (("sum", 24), ("sum_sq", 24), ("samples", 4)):
+    for name, per_pixel in (("sum", 24), ("sum_sq", 24), ("samples", 4), ("replica_sum", 8 * REPLICAS)):
         if len(getattr(res, name)) != per_pixel * pixels:
             raise Malformed(f"{name}: {len(getattr(res, name))} bytes for a tile of {pixels} pixels "
                             f"({per_pixel} per pixel)")
-    acc = Accumulator.from_parts(res.sum, res.sum_sq, res.samples)
-    if not (np.isfinite(acc.sum).all() and np.isfinite(acc.sum_sq).all()):
+    acc = Accumulator.from_parts(res.sum, res.sum_sq, res.samples, res.replica_sum)
+    if not (np.isfinite(acc.sum).all() and np.isfinite(acc.sum_sq).all() and np.isfinite(acc.replicas).all()):
         raise Malformed("sum: NaN or infinite values (a worker must count and zero them where it splats)")
     return acc
 
@@ -214,4 +214,4 @@ async def merge(r: Redis, ref: keys.TaskRef, result: Accumulator, pixels: int,
     new_next = next_pass + 1 + len(chain)
     err = error_sum(acc)
     return Merge(state, acc.to_bytes(), keys.acc_state(new_next, [p for p in pending if p > new_next]), "", b"",
-                 folded, "" if err is None else repr(err), int(acc.samples.max()), acc_bytes)
+                 folded, "" if err is None else f"{err[0]!r} {err[1]!r}", int(acc.samples.max()), acc_bytes)

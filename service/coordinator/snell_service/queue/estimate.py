@@ -1,20 +1,36 @@
-"""Tile accumulators and the relative-error estimate from the variance channels.
+"""Tile accumulators and the relative-error estimate from independent replicas.
 
-A tile's accumulator is three arrays: sum and sum_sq (3 float64 per pixel) and
-samples (1 uint32 per pixel), merged from results by plain addition, in pass
-order whatever order the results arrive in (queue/commit.py), so the merged
-sums of a tile do not depend on which worker committed what when. The estimate follows the usual relMSE with eps = 1e-2:
-    relMSE_est = mean over pixels of var_of_mean / (mean^2 + 1e-2)
-on the per-pixel channel average, where var_of_mean = (sum_sq/n - mean^2)/(n - 1)
-(computed as max(0, (sum_sq - sum * mean)/(n - 1))/n, like the renderer).
-The channel average's variance is taken as the average of the channels'
-variances (exact when the channels are fully correlated, as they mostly are).
+A tile's accumulator is four arrays: sum and sum_sq (3 float64 per pixel),
+samples (1 uint32 per pixel) and replicas (REPLICAS float64 per pixel: the
+channel sums r + g + b of each replica's samples), merged from results by plain
+addition, in pass order whatever order the results arrive in
+(queue/commit.py), so the merged sums of a tile do not depend on which worker
+committed what when.
+
+The samples are randomised QMC (Owen-scrambled Sobol), so the per-pixel sample
+variance, which assumes independent samples, overstates the error several
+times. The renderer deals the samples of each pixel to REPLICAS replicas with
+independent scrambles (sample i to replica i mod REPLICAS; renderer/include/
+snell/tile_buffer.h), and the estimate is the spread of the replicas' means,
+on the per-pixel channel average m with n samples, n_r of them in replica r:
+    var_of_mean = sum_r n_r (m_r - m)^2 / ((K - 1) n)     (K replicas with samples)
+    relMSE_est  = mean over pixels of var_of_mean / (m^2 + 1e-2)
+the renderer's ErrorEstimate, whose comment says why. The 95% interval is over
+pixels (independent terms): relMSE_est +- 1.96 sd(terms) / sqrt(pixels), so a
+tile's error share is the sum of its pixels' terms and the sum of their squares.
+For photon mapping it is the variance only: the bias of the radius is not in it.
 """
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 EPS = 1e-2
+REPLICAS = 2  # kReplicas of renderer/include/snell/tile_buffer.h (tests/service/test_budget.py checks)
+Z95 = 1.96
+# Integrators whose estimator is biased, so that the estimate is the variance only.
+BIASED = frozenset({"pm"})
+PER_PIXEL = 24 + 24 + 4 + 8 * REPLICAS  # packed bytes: sum, sum_sq, samples, replicas
 
 
 @dataclass
@@ -22,15 +38,18 @@ class Accumulator:
     sum: np.ndarray      # float64, 3 per pixel
     sum_sq: np.ndarray   # float64, 3 per pixel
     samples: np.ndarray  # uint32, 1 per pixel
+    replicas: np.ndarray  # float64, REPLICAS per pixel
 
     @classmethod
     def zeros(cls, pixels: int) -> "Accumulator":
-        return cls(np.zeros(3 * pixels), np.zeros(3 * pixels), np.zeros(pixels, np.uint32))
+        return cls(np.zeros(3 * pixels), np.zeros(3 * pixels), np.zeros(pixels, np.uint32),
+                   np.zeros(REPLICAS * pixels))
 
     @classmethod
-    def from_parts(cls, sum_: bytes, sum_sq: bytes, samples: bytes) -> "Accumulator":
+    def from_parts(cls, sum_: bytes, sum_sq: bytes, samples: bytes, replicas: bytes) -> "Accumulator":
         """Views of little-endian bytes as they travel in a TileResult (no copy)."""
-        return cls(np.frombuffer(sum_, "<f8"), np.frombuffer(sum_sq, "<f8"), np.frombuffer(samples, "<u4"))
+        return cls(np.frombuffer(sum_, "<f8"), np.frombuffer(sum_sq, "<f8"), np.frombuffer(samples, "<u4"),
+                   np.frombuffer(replicas, "<f8"))
 
     @classmethod
     def from_bytes(cls, data: bytes | None, pixels: int) -> "Accumulator":
@@ -41,21 +60,25 @@ class Accumulator:
         if len(data) != packed_size(pixels):
             raise ValueError(f"accumulator of {len(data)} bytes for {pixels} pixels")
         view = memoryview(data)  # slices without copies
-        return cls.from_parts(view[:n], view[n:2 * n], view[2 * n:])
+        c = 2 * n + 4 * pixels
+        return cls.from_parts(view[:n], view[n:2 * n], view[2 * n:c], view[c:])
 
     def to_bytes(self) -> bytes:
-        """sum, sum_sq (float64 x 3 per pixel) and samples (uint32 per pixel), little-endian, concatenated."""
+        """sum, sum_sq (float64 x 3 per pixel), samples (uint32 per pixel) and replicas
+        (float64 x REPLICAS per pixel), little-endian, concatenated."""
         return b"".join((self.sum.astype("<f8", copy=False).tobytes(), self.sum_sq.astype("<f8", copy=False).tobytes(),
-                         self.samples.astype("<u4", copy=False).tobytes()))
+                         self.samples.astype("<u4", copy=False).tobytes(),
+                         self.replicas.astype("<f8", copy=False).tobytes()))
 
     def plus(self, other: "Accumulator") -> "Accumulator":
         """A new accumulator: this one's sums with another's added (merging is sample-weighted:
         sums and counts add)."""
-        return Accumulator(self.sum + other.sum, self.sum_sq + other.sum_sq, self.samples + other.samples)
+        return Accumulator(self.sum + other.sum, self.sum_sq + other.sum_sq, self.samples + other.samples,
+                           self.replicas + other.replicas)
 
 
 def packed_size(pixels: int) -> int:
-    return 52 * pixels
+    return PER_PIXEL * pixels
 
 
 def mean_and_variance(sum_: np.ndarray, sum_sq: np.ndarray, samples: np.ndarray):
@@ -68,25 +91,44 @@ def mean_and_variance(sum_: np.ndarray, sum_sq: np.ndarray, samples: np.ndarray)
     return mean, var
 
 
-def error_sum(acc: Accumulator) -> float | None:
-    """The tile's sum over pixels of var_of_mean / (mean^2 + eps); None if a pixel has < 2 samples."""
-    if acc.samples.size == 0:
+def replica_variance(replicas: np.ndarray, samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel: the channel average's mean and the variance of that mean from the
+    replicas' spread (0 below 2 samples), the renderer's replica_variance."""
+    n = samples.astype(np.float64)
+    rs = replicas.reshape(-1, REPLICAS)
+    r = np.arange(REPLICAS)
+    nr = (samples[:, None] // REPLICAS + (r[None, :] < (samples % REPLICAS)[:, None])).astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mean = np.where(n > 0, rs.sum(axis=1) / (3 * n), 0.0)
+        d = np.where(nr > 0, rs / (3 * nr) - mean[:, None], 0.0)
+        k = np.minimum(samples, REPLICAS).astype(np.float64)
+        var = np.where(k > 1, (nr * d * d).sum(axis=1) / ((k - 1) * n), 0.0)
+    return mean, var
+
+
+def replica_counts(first: int, count: int) -> np.ndarray:
+    """Samples of each replica among sample indices [first, first + count)."""
+    r = np.arange(REPLICAS)
+    return ((first + count - 1 - r) // REPLICAS - (first - 1 - r) // REPLICAS).astype(np.int64)
+
+
+def error_sum(acc: Accumulator) -> tuple[float, float] | None:
+    """The tile's sums over pixels of the relMSE terms var_of_mean / (mean^2 + eps) and of
+    their squares; None if a pixel has < 2 samples."""
+    if acc.samples.size == 0 or int(acc.samples.min()) < 2:
         return None
-    lo, hi = int(acc.samples.min()), int(acc.samples.max())
-    if lo < 2:
-        return None
-    if lo == hi:  # every pixel of a tile has the same count: a scalar n, fewer and in-place operations
-        n = float(lo)
-        mean = acc.sum / n
-        var = acc.sum_sq - acc.sum * mean
-        np.maximum(var, 0.0, out=var)
-        var /= (n - 1) * n
-    else:
-        mean, var = mean_and_variance(acc.sum, acc.sum_sq, acc.samples)
-    # channel sums m3 = 3 m and v3 = 3 v: v / (m^2 + eps) = 3 v3 / (m3^2 + 9 eps)
-    m3 = mean[0::3] + mean[1::3] + mean[2::3]  # strided adds: far cheaper than a reduction over a short axis
-    v3 = var[0::3] + var[1::3] + var[2::3]
-    return 3.0 * float(np.sum(v3 / (m3 * m3 + 9 * EPS)))
+    mean, var = replica_variance(acc.replicas, acc.samples)
+    terms = var / (mean * mean + EPS)
+    return float(np.sum(terms)), float(np.dot(terms, terms))
+
+
+def interval(err_sum: float, err_sq: float, pixels: int) -> tuple[float, float, float]:
+    """rel_error = sqrt(relMSE estimate) and its 95% interval (low, high) from the sums of
+    the pixels' terms and of their squares (central limit theorem over pixels)."""
+    est = max(err_sum, 0.0) / pixels
+    var = max(0.0, (err_sq - err_sum * est) / (pixels - 1)) if pixels > 1 else 0.0
+    half = Z95 * math.sqrt(var / pixels)
+    return math.sqrt(est), math.sqrt(max(0.0, est - half)), math.sqrt(est + half)
 
 
 def rel_mse(image: np.ndarray, reference: np.ndarray) -> float:
@@ -105,3 +147,7 @@ def pixels(acc: Accumulator, width: int, height: int) -> np.ndarray:
     out[..., 3:6] = var.reshape(height, width, 3)
     out[..., 6] = acc.samples.reshape(height, width)
     return out
+
+
+def error_kind(integrator: str) -> str:
+    return "variance only" if integrator in BIASED else "variance"

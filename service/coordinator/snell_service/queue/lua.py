@@ -395,19 +395,30 @@ else
   redis.call('HSET', ak, ARGV[12], ARGV[13], K_acc_state_field(tile), ARGV[11])
 end
 
--- the render's error estimate: replace the tile's share
+-- a float's text negated as text, so that taking a share back is exact
+local function negated(v)
+  if string.sub(v, 1, 1) == '-' then return string.sub(v, 2) end
+  return '-' .. v
+end
+-- the render's error estimate: replace the tile's share "terms squares" (sums over
+-- its pixels of the relMSE terms and their squares, for the interval)
 local err = ARGV[at]
 if err ~= '-' then
   local ek = K_tile_errors(job, name)
   local old = redis.call('HGET', ek, tile)
   if old and old ~= '' then
-    if string.sub(old, 1, 1) == '-' then redis.call('HINCRBYFLOAT', rk, 'err_sum', string.sub(old, 2))
-    else redis.call('HINCRBYFLOAT', rk, 'err_sum', '-' .. old) end
+    local t, q = string.match(old, '^(%S+) (%S+)$')
+    redis.call('HINCRBYFLOAT', rk, 'err_sum', negated(t))
+    redis.call('HINCRBYFLOAT', rk, 'err_sq', negated(q))
   else
     redis.call('HINCRBY', rk, 'err_unknown', -1)
   end
   if err == '' then redis.call('HINCRBY', rk, 'err_unknown', 1)
-  else redis.call('HINCRBYFLOAT', rk, 'err_sum', err) end
+  else
+    local t, q = string.match(err, '^(%S+) (%S+)$')
+    redis.call('HINCRBYFLOAT', rk, 'err_sum', t)
+    redis.call('HINCRBYFLOAT', rk, 'err_sq', q)
+  end
   redis.call('HSET', ek, tile, err)
 end
 
@@ -432,12 +443,20 @@ if redis.call('EXISTS', wk) == 1 then
 end
 if tonumber(ARGV[at + 4]) > 0 then redis.call('HINCRBY', rk, 'photon_maps_built', ARGV[at + 4]) end
 
-local r = redis.call('HMGET', rk, 'tiles', 'passes_done', 'started_at', 'err_sum', 'err_unknown', 'pixels')
--- the tile event, when the tile's merged sums changed
+local r = redis.call('HMGET', rk, 'tiles', 'passes_done', 'started_at', 'err_sum', 'err_unknown', 'pixels', 'err_sq')
+-- the tile event, when the tile's merged sums changed; the estimate and its
+-- interval as queue/estimate.py interval() has them
 if ARGV[10] ~= '' then
   local ev = cjson.decode(ARGV[at + 6])
   ev['elapsed_s'] = now - num(r[3], now)
-  if num(r[5], 1) == 0 and num(r[6], 0) > 0 then ev['rel_error'] = math.sqrt(math.max(num(r[4], 0), 0) / num(r[6], 1))
+  local n = num(r[6], 0)
+  if num(r[5], 1) == 0 and n > 0 then
+    local est = math.max(num(r[4], 0), 0) / n
+    local var = 0
+    if n > 1 then var = math.max(0, (num(r[7], 0) - num(r[4], 0) * est) / (n - 1)) end
+    local half = 1.96 * math.sqrt(var / n)
+    ev['rel_error'] = math.sqrt(est)
+    ev['rel_error_interval'] = {math.sqrt(math.max(0, est - half)), math.sqrt(est + half)}
   else ev['rel_error'] = cjson.null end
   add_event(job, 'tile', cjson.encode(ev))
 end

@@ -6,7 +6,9 @@ coordinator that committed then plans at once. If it dies before it does, the
 mark stays, and any coordinator's recovery loop (replan_due) plans it a moment
 later, so no render stalls on a lost step. Applying is guarded by the
 passes_done the plan was made for, so a plan is applied at most once."""
+import json
 import time
+from dataclasses import replace
 
 from redis.asyncio import Redis
 
@@ -26,14 +28,17 @@ async def advance(r: Redis, s: Settings, job_id: str, name: str) -> None:
             pipe.hgetall(keys.render(job_id, name))
             pipe.time()
             pipe.zcount(keys.WORKERS, workers.live_after(s, time.time()), "+inf")
-            fields, (sec, usec), live = await pipe.execute()
+            pipe.lindex(keys.history(job_id, name), 0)
+            fields, (sec, usec), live, first_point = await pipe.execute()
         if not fields:
             return
         render = Render.from_redis(fields)
         if render.planned == render.passes_done:
             return
         now = sec + usec / 1e6
-        p = plan(render.budget_kind, render.budget_value, render.schedule, render.progress(now),
+        progress = render.progress(now)
+        progress = replace(progress, rate=rate_after_first_pass(render, progress, first_point))
+        p = plan(render.budget_kind, render.budget_value, render.schedule, progress,
                  window(render, s, live), max_units(render, s), MIN_UNITS_FOR_TARGET[render.integrator])
         rel = render.rel_error
         applied = await lua.apply_plan(
@@ -42,6 +47,17 @@ async def advance(r: Redis, s: Settings, job_id: str, name: str) -> None:
             render.schedule.units_after(render.passes_done), "1" if builds_photon_maps(render) else "0")
         if applied:
             return
+
+
+def rate_after_first_pass(render: Render, p, first_point: bytes | None) -> float | None:
+    """Sample units per second since the first pass ended (its history point), or None
+    before a later pass has ended: a time budget's plan then sees the steady rate."""
+    if not first_point:
+        return None
+    point = json.loads(first_point)
+    units = render.schedule.units_after(render.passes_done) - point["samples"]
+    seconds = p.elapsed_s - point["elapsed_s"]
+    return units / seconds if units > 0 and seconds > 0 else None
 
 
 async def replan_due(r: Redis, s: Settings, limit: int = 16) -> int:

@@ -4,6 +4,7 @@ import math
 from dataclasses import dataclass, field
 
 from . import keys
+from .estimate import interval
 from .schedule import FIXED, Progress, Schedule
 from .status import FINAL, JobStatus  # noqa: F401  (FINAL re-exported)
 
@@ -114,6 +115,7 @@ class Render:
     total_units: int | None = None  # a time budget's final sample count, once the plan decides it
     planned: int = 0       # the passes_done the last plan was made for
     photon_maps_built: int = 0  # summed over workers, from the results' RenderStats
+    err_sq: float = 0.0    # sum of the squares of the pixels' terms of err_sum (for the interval)
 
     @property
     def schedule(self) -> Schedule:
@@ -128,6 +130,13 @@ class Render:
         if self.err_unknown or not self.pixels:
             return None
         return math.sqrt(max(self.err_sum, 0.0) / self.pixels)
+
+    @property
+    def rel_error_interval(self) -> tuple[float, float] | None:
+        if self.err_unknown or not self.pixels:
+            return None
+        _, low, high = interval(self.err_sum, self.err_sq, self.pixels)
+        return low, high
 
     def elapsed(self, now: float) -> float:
         if self.started_at is None:
@@ -159,7 +168,7 @@ class Render:
                    maybe(f, "finished_at"), number(f, "err_sum"), int(number(f, "err_unknown")),
                    int(number(f, "pixels")), maybe(f, "achieved_time_s"), maybe(f, "achieved_rel_error"),
                    _int_or_none(maybe(f, "total_units")), int(number(f, "planned")),
-                   int(number(f, "photon_maps_built")))
+                   int(number(f, "photon_maps_built")), number(f, "err_sq"))
 
 
 def _int_or_none(v: float | None) -> int | None:

@@ -60,6 +60,7 @@ class Progress:
     enqueued: int            # passes queued so far (0..enqueued-1)
     elapsed_s: float         # since the render's first lease
     rel_error: float | None  # estimate after passes_done passes; None while unknown
+    rate: float | None = None  # sample units per second after the first pass (start-up excluded)
 
 
 @dataclass(frozen=True)
@@ -101,14 +102,32 @@ def plan(kind: str, value: float, sched: Schedule, p: Progress, window: int, max
         until += 1
     if until == p.passes_done and not reached and sched.first(until) < max_units:
         until += 1  # nothing in flight and the estimate says not yet, whatever the prediction said
-    return Plan(until, until == p.passes_done)
+    return Plan(until, until == p.passes_done, _target_total(value, sched, p, until, min_units))
+
+
+def _target_total(target: float, sched: Schedule, p: Progress, until: int, min_units: int) -> int | None:
+    """Where a target render should end if the pass just queued (until - 1) overshoots the
+    samples the target needs: passes double, so stopping only at pass ends would overshoot
+    by up to 2x (measured relMSE down to ~0.4 t^2 under QMC). The prediction takes the
+    error as 1/sqrt(n), pessimistic under QMC, so the render ends at or under the target;
+    only a pass not queued before may be cut (tasks of queued passes may be leased)."""
+    k = until - 1
+    done_units = sched.units_after(p.passes_done)
+    if k < p.enqueued or k < 0 or p.rel_error is None or not math.isfinite(p.rel_error) \
+            or done_units < min_units or p.rel_error <= target:
+        return None
+    needed = math.ceil(done_units * (p.rel_error / target) ** 2)
+    return needed if sched.first(k) < needed < sched.first(k + 1) else None
 
 
 def _plan_time(budget: float, sched: Schedule, p: Progress, limit: int, max_units: int) -> Plan:
     if p.passes_done == 0:  # nothing measured yet: fill the window
         return Plan(max(p.enqueued, limit), False)
     done_units = sched.units_after(p.passes_done)
-    rate = done_units / max(p.elapsed_s, 1e-6)  # sample units per second, start-up included
+    # Sample units per second: measured after the first pass when it can be (the
+    # first pass carries the scene's fetch and build, which do not recur), else
+    # over the whole render, start-up included (pessimistic).
+    rate = p.rate if p.rate else done_units / max(p.elapsed_s, 1e-6)
 
     def start_of(k: int) -> float:
         return p.elapsed_s + (sched.first(k) - done_units) / rate

@@ -34,7 +34,7 @@ def last_event_id(value: str | None) -> str:
 
 @router.get("/events", response_class=StreamingResponse, responses={
     200: {"content": {"text/event-stream": {}}, "description":
-          "event `tile` {render, index, x, y, width, height, pass, samples, elapsed_s, rel_error}; "
+          "event `tile` {render, index, x, y, width, height, pass, samples, elapsed_s, rel_error, rel_error_interval}; "
           "event `status` and `end` with the JobPublic; ids are stream ids (Last-Event-ID resumes); "
           "a comment line at least every sse_keepalive_s while nothing happens"},
     400: {"model": ErrorPublic}, 404: {"model": ErrorPublic}})
