@@ -1,5 +1,6 @@
 // The `snell` command: render a scene to EXR or PNG, or report what a scene
 // uses and what was built for it. Bad input exits with code 2.
+#include <time.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -7,6 +8,8 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <iterator>
+#include <sstream>
 
 #include <CLI/CLI.hpp>
 #include <google/protobuf/util/json_util.h>
@@ -35,6 +38,25 @@ struct RenderArgs {
   double target_error = 0;   // --target-error: stop at this rel. error (sqrt relMSE) estimate
   double time_budget = 0;    // --time-budget: stop at this many seconds from the start
 };
+
+// How long ago this process started, by the kernel's clock: the dynamic
+// loading and static set-up before main take most of a second on a loaded
+// machine (measured: `snell --help` 0.6-0.9 s), and a time budget is the
+// command's wall time. 0 where /proc cannot say.
+double process_age_seconds() {
+  std::ifstream in("/proc/self/stat");
+  std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t paren = stat.rfind(')');  // the command name may hold spaces
+  if (paren == std::string::npos) return 0;
+  std::istringstream fields(stat.substr(paren + 2));
+  std::string field;
+  for (int i = 3; i < 22 && fields >> field; ++i) {}  // fields 3..21
+  unsigned long long start_ticks = 0;
+  timespec now{};
+  if (!(fields >> start_ticks) || clock_gettime(CLOCK_BOOTTIME, &now) != 0) return 0;
+  const double age = double(now.tv_sec) + now.tv_nsec * 1e-9 - double(start_ticks) / double(sysconf(_SC_CLK_TCK));
+  return age > 0 && age < 60 ? age : 0;
+}
 
 // The error estimate as the EXR's attributes and the summary line print it.
 ImageMetadata error_metadata(const ErrorEstimate& e, bool biased) {
@@ -90,7 +112,9 @@ int run_render(const RenderArgs& a) {
   // An open-ended render without --spp may go on for long: its cap is high.
   if (open_ended && !a.samples_set) options.samples = uint64_t(1) << 20;
   RenderBudget budget;
-  budget.start = t0;  // the budget is the command's wall time, scene loading included
+  // The budget is the command's wall time: process start-up and scene loading included.
+  budget.start = t0 - std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                          std::chrono::duration<double>(process_age_seconds()));
   budget.target_rel_error = a.target_error;
   budget.time_budget_s = a.time_budget;
   if (!open_ended) budget.target_rel_error = budget.time_budget_s = 0;

@@ -62,12 +62,15 @@ def test_target_error_is_met(scenes, name, tmp_path, capsys):
     assert 0.5 * TARGET ** 2 <= measured <= 2 * TARGET ** 2
 
 
-@pytest.mark.parametrize("integrator, budget", [("pt", 3.0), ("pm", 3.0)])
-def test_time_budget_is_met_by_the_clock(scenes, integrator, budget, tmp_path, capsys):
+# pm's unit is a pass with its photon map: fewer photons make it short beside the
+# budget, since the end is within half a unit of it.
+@pytest.mark.parametrize("integrator, budget, params", [("pt", 3.0, []), ("pm", 4.0, ["photons_per_pass=10000"])])
+def test_time_budget_is_met_by_the_clock(scenes, integrator, budget, params, tmp_path, capsys):
     path, _ = scenes["cornell"]
     out = tmp_path / "out.exr"
     start = time.monotonic()
-    p = snell(str(path), "--integrator", integrator, "--time-budget", str(budget), "--threads", "2", "-o", str(out))
+    p = snell(str(path), "--integrator", integrator, "--time-budget", str(budget), "--threads", "2", "-o", str(out),
+              *[a for v in params for a in ("--param", v)])
     wall = time.monotonic() - start
     assert p.returncode == 0, p.stderr
     image = read_exr(out)

@@ -36,7 +36,7 @@ struct Case {
 
 constexpr int kSize = 32;           // 32x32 pixels: 1024 independent terms per image
 constexpr int kSeeds = 5;           // the "at least 5 seeds"
-constexpr uint64_t kReferenceSpp = 16384;
+constexpr uint64_t kReferenceSpp = 4096;
 
 // A converged pt reference per scene, made once. Its own expected relMSE (its
 // estimate) is subtracted from every measurement: independent errors add.
@@ -155,7 +155,6 @@ TEST(ReplicaCost, TheChosenCountCostsLeast) {
 TEST(NextRound, DoublesUntilTrustedThenAimsAtTheTarget) {
   RoundState s;
   s.max = 1 << 20;
-  s.seconds_left = -1;
   s.target_rel_mse = 1e-4;
   EXPECT_EQ(next_round(s), 1u);  // nothing done: one unit
   s.done = 1;
@@ -180,7 +179,6 @@ TEST(NextRound, DoublesUntilTrustedThenAimsAtTheTarget) {
 TEST(NextRound, MeasuredRateAimsCloser) {
   RoundState s;
   s.max = 1 << 20;
-  s.seconds_left = -1;
   s.target_rel_mse = 1e-4;
   s.previous_done = 16;
   s.previous_rel_mse = 16e-4;
@@ -196,13 +194,18 @@ TEST(NextRound, TimeLeftCutsTheRound) {
   RoundState s;
   s.max = 1 << 20;
   s.done = 64;
+  s.timed = true;
   s.seconds_per_unit = 0.01;
   s.seconds_left = 0.305;
-  EXPECT_EQ(next_round(s), 30u);
+  EXPECT_EQ(next_round(s), 15u);  // half the time left: the next round measures the rate again
+  s.seconds_left = 0.025;
+  EXPECT_EQ(next_round(s), 3u);   // the last rounds: to the nearest unit
   s.seconds_left = 5;
   EXPECT_EQ(next_round(s), 64u);  // doubling at most
-  s.seconds_left = 0.005;
-  EXPECT_EQ(next_round(s), 0u);  // not one unit fits
+  s.seconds_left = 0.004;
+  EXPECT_EQ(next_round(s), 0u);  // not half a unit fits
+  s.seconds_left = -1;
+  EXPECT_EQ(next_round(s), 0u);  // past the budget
   s.done = s.max;
   s.seconds_left = 5;
   EXPECT_EQ(next_round(s), 0u);

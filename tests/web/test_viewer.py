@@ -364,3 +364,27 @@ def test_difference_of_pt_against_pt_without_eta_scaling_is_large_under_water(cl
     assert math.isclose(shown, per_pixel[y, x], rel_tol=1e-4, abs_tol=1e-6), (shown, per_pixel[y, x])
     shot(page, "#panels", "underwater-diff-eta.png")
     page.screenshot(path=artifact("underwater-diff-page.png"), full_page=True)
+
+
+def js_exp(x: float) -> str:
+    """x as JavaScript's x.toExponential(2) writes it: 1.23e-2."""
+    mantissa, exponent = f"{x:.2e}".split("e")
+    return f"{mantissa}e{int(exponent):+d}"
+
+
+def test_progress_shows_the_estimate_with_its_interval_and_variance_only_for_pm(cornell_run, cluster, page):
+    """Issue 13: the viewer's rel. error is the service's replica estimate with its 95%
+    interval, and says "variance only" for pm, whose bias the estimate cannot see."""
+    job_id = cornell_run["job_id"]
+    open_viewer(page, cluster, job_id)
+    wait_synced(page, job_id)
+    api = {r["name"]: r for r in cluster.job(job_id)["renders"]}
+    rows = page.locator("#progress").evaluate(
+        "t => [...t.tBodies[0].rows].map(r => ({...r.dataset, error: r.cells[r.cells.length - 1].textContent}))")
+    for row in rows:
+        r = api[row["render"]]
+        low, high = r["rel_error_interval"]
+        assert json.loads(row["relErrorInterval"]) == [low, high] and low <= r["rel_error"] <= high
+        assert row["error"].startswith(f"{js_exp(r['rel_error'])} [{js_exp(low)}, {js_exp(high)}]"), row["error"]
+        assert row["errorKind"] == r["error_kind"]
+        assert row["error"].endswith("(variance only)") == (r["integrator"] == "pm")

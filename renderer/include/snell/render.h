@@ -174,7 +174,8 @@ struct RoundState {
   uint64_t done = 0, max = 0;
   double rel_mse = 0, previous_rel_mse = 0;
   uint64_t previous_done = 0;
-  double seconds_left = 0, seconds_per_unit = 0;  // seconds_left < 0: no time budget
+  bool timed = false;                              // a time budget: seconds_left counts
+  double seconds_left = 0, seconds_per_unit = 0;
   double target_rel_mse = 0;                       // 0: no target
 };
 uint64_t next_round(const RoundState& s);

@@ -96,11 +96,15 @@ uint64_t next_round(const RoundState& s) {
     const uint64_t need = uint64_t(std::ceil(std::min(needed, 1e18)));
     units = std::min<uint64_t>(units, need > s.done ? need - s.done : 1);
   }
-  if (s.seconds_left >= 0) {
+  if (s.timed) {
     if (s.seconds_per_unit <= 0) return std::min<uint64_t>(units, s.max - s.done);
-    const double fit = std::floor(s.seconds_left / s.seconds_per_unit);
-    if (fit < 1) return 0;
-    units = std::min<uint64_t>(units, uint64_t(fit));
+    // Half the time left while that is several units, so that the rounds close
+    // in on the budget, each at the rate the round before measured: on a shared
+    // machine a rate from long ago overran by a whole round. The last round is
+    // rounded to the nearest unit: the end is within half a unit of the budget.
+    const double fit = s.seconds_left / s.seconds_per_unit;
+    if (fit < 0.5) return 0;
+    units = std::min<uint64_t>(units, fit >= 4 ? uint64_t(fit / 2) : uint64_t(std::llround(fit)));
   }
   return std::min<uint64_t>(units, s.max - s.done);
 }
@@ -112,8 +116,8 @@ BudgetResult render_to_budget(Renderer& renderer, const ImageOptions& options, c
   RoundState state;
   state.max = options.samples;
   state.target_rel_mse = budget.target_rel_error * budget.target_rel_error;
+  state.timed = budget.time_budget_s > 0;
   auto seconds_left = [&] {
-    if (budget.time_budget_s <= 0) return -1.0;
     return budget.time_budget_s - std::chrono::duration<double>(std::chrono::steady_clock::now() - budget.start).count();
   };
   state.seconds_left = seconds_left();

@@ -205,7 +205,8 @@ function renderProgress(job) {
     return el('tr', {
       dataset: { render: r.name, status: r.status, passesDone: String(v.passes_done), tilesDone: String(v.tiles_done_current_pass),
         tilesPerPass: String(r.tiles_per_pass), samples: String(v.samples),
-        relError: r.rel_error === null || r.rel_error === undefined ? '' : String(r.rel_error) },
+        relError: r.rel_error === null || r.rel_error === undefined ? '' : String(r.rel_error),
+        relErrorInterval: JSON.stringify(r.rel_error_interval ?? null), errorKind: r.error_kind ?? '' },
     },
     el('td', {}, r.name), el('td', {}, r.integrator), el('td', {}, r.status),
     el('td', {}, r.passes_total ? `${v.passes_done}/${r.passes_total}` : String(v.passes_done)),
