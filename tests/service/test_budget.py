@@ -37,7 +37,7 @@ pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
 
 SIZE = 32
 REF_SPP = 4096
-TARGET = 0.1
+TARGET = 0.05  # every example scene needs well over the 16 spp the estimate is trusted from
 SCENE_NAMES = ("cornell", "glass", "underwater", "underwater_reverse")
 BUDGET_S = 6.0
 
@@ -93,8 +93,10 @@ def test_target_error_is_reached_within_the_stated_factor(cluster, scenes, name,
     assert 0.5 * TARGET ** 2 <= measured <= 2 * TARGET ** 2
 
 
-def test_time_budget_is_met_by_the_clock(cluster, scenes, capsys):
-    scene, files, _ = scenes["cornell"]
+def test_time_budget_is_met_by_the_clock(cluster, tmp_path, capsys):
+    """64x64, so that the budget ends before the open-ended cap of samples (max_spp)."""
+    scene, _ = scene_at("cornell", tmp_path, 64, 64)
+    files = mesh_files(scene, tmp_path)
     start = time.monotonic()
     job_id = submit(cluster, scene, files, seed=2, time_budget_s=BUDGET_S)
     while True:
@@ -107,7 +109,7 @@ def test_time_budget_is_met_by_the_clock(cluster, scenes, capsys):
     assert job["status"] == "done", job["error"]
     status = job["renders"][0]
     with capsys.disabled():
-        print(f"\n  cornell {SIZE}x{SIZE}: time budget {BUDGET_S} s, {wall:.3f} s by the test's clock "
+        print(f"\n  cornell 64x64: time budget {BUDGET_S} s, {wall:.3f} s by the test's clock "
               f"({status['achieved']['time_s']:.3f} s by the service's), {status['samples']} spp")
     assert 0.95 * BUDGET_S <= wall <= 1.05 * BUDGET_S
     image = cluster.exr(job_id, "pt")

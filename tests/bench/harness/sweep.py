@@ -99,8 +99,8 @@ def estimate_against(image: dict, ref: dict) -> dict:
     per-pixel channel average, the reference's own estimate subtracted): est_ratio
     near 1 is an honest estimate; pm's is the variance only, so its ratio shows the bias."""
     from snell_service.queue.estimate import rel_mse
-    measured = rel_mse(image["rgb"], ref["rgb"]) - ref["meta"].get("snell:rel_error", 0.0) ** 2
-    estimate = image["meta"].get("snell:rel_error", float("nan")) ** 2
+    measured = rel_mse(image["rgb"], ref["rgb"]) - ref.get("meta", {}).get("snell:rel_error", 0.0) ** 2
+    estimate = image.get("meta", {}).get("snell:rel_error", float("nan")) ** 2
     return {"est_relmse": estimate, "avg_relmse": measured,
             "est_ratio": estimate / measured if measured > 0 else float("nan")}
 

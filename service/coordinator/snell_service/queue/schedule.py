@@ -110,13 +110,18 @@ def _target_total(target: float, sched: Schedule, p: Progress, until: int, min_u
     samples the target needs: passes double, so stopping only at pass ends would overshoot
     by up to 2x (measured relMSE down to ~0.4 t^2 under QMC). The prediction takes the
     error as 1/sqrt(n), pessimistic under QMC, so the render ends at or under the target;
-    only a pass not queued before may be cut (tasks of queued passes may be leased)."""
+    only a pass not queued before may be cut (tasks of queued passes may be leased), so
+    the cut is decided from the estimate a pass before it is trusted to stop the render
+    (passes in flight would have taken the pass past the point otherwise: measured 0.5 t^2
+    on the Cornell box), but never below min_units."""
     k = until - 1
     done_units = sched.units_after(p.passes_done)
-    if k < p.enqueued or k < 0 or p.rel_error is None or not math.isfinite(p.rel_error) \
-            or done_units < min_units or p.rel_error <= target:
+    # From half of min_units on: passes double, so the pass queued then is the one that
+    # crosses min_units (from 7 spp the estimate cut the Cornell box at 18 spp: 2.8 t^2).
+    if k < p.enqueued or k < 0 or 2 * done_units < min_units or p.rel_error is None \
+            or not math.isfinite(p.rel_error) or p.rel_error <= target:
         return None
-    needed = math.ceil(done_units * (p.rel_error / target) ** 2)
+    needed = max(math.ceil(done_units * (p.rel_error / target) ** 2), min_units)
     return needed if sched.first(k) < needed < sched.first(k + 1) else None
 
 
