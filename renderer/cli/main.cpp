@@ -1,11 +1,15 @@
 // The `snell` command: render a scene to EXR or PNG, or report what a scene
 // uses and what was built for it. Bad input exits with code 2.
+#include <time.h>
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <iterator>
+#include <sstream>
 
 #include <CLI/CLI.hpp>
 #include <google/protobuf/util/json_util.h>
@@ -30,7 +34,40 @@ struct RenderArgs {
   std::string output = "out.exr";
   std::string stats;
   bool quiet = false;
+  bool samples_set = false;  // --spp/--passes given: with a budget, the most to render
+  double target_error = 0;   // --target-error: stop at this rel. error (sqrt relMSE) estimate
+  double time_budget = 0;    // --time-budget: stop at this many seconds from the start
 };
+
+// How long ago this process started, by the kernel's clock: the dynamic
+// loading and static set-up before main take most of a second on a loaded
+// machine (measured: `snell --help` 0.6-0.9 s), and a time budget is the
+// command's wall time. 0 where /proc cannot say.
+double process_age_seconds() {
+  std::ifstream in("/proc/self/stat");
+  std::string stat((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t paren = stat.rfind(')');  // the command name may hold spaces
+  if (paren == std::string::npos) return 0;
+  std::istringstream fields(stat.substr(paren + 2));
+  std::string field;
+  for (int i = 3; i < 22 && fields >> field; ++i) {}  // fields 3..21
+  unsigned long long start_ticks = 0;
+  timespec now{};
+  if (!(fields >> start_ticks) || clock_gettime(CLOCK_BOOTTIME, &now) != 0) return 0;
+  const double age = double(now.tv_sec) + now.tv_nsec * 1e-9 - double(start_ticks) / double(sysconf(_SC_CLK_TCK));
+  return age > 0 && age < 60 ? age : 0;
+}
+
+// The error estimate as the EXR's attributes and the summary line print it.
+ImageMetadata error_metadata(const ErrorEstimate& e, bool biased) {
+  ImageMetadata m;
+  m.numbers = {{"snell:rel_error", e.rel_error()},
+               {"snell:rel_error_low", std::sqrt(e.rel_mse_low)},
+               {"snell:rel_error_high", std::sqrt(e.rel_mse_high)},
+               {"snell:replicas", double(kReplicas)}};
+  m.text = {{"snell:error_kind", biased ? "variance only" : "variance (unbiased estimator)"}};
+  return m;
+}
 
 std::vector<std::pair<std::string, std::string>> split_params(const std::vector<std::string>& params) {
   std::vector<std::pair<std::string, std::string>> out;
@@ -71,19 +108,42 @@ int run_render(const RenderArgs& a) {
   options.threads = a.threads;
   options.tile_size = a.tile_size;
   if (!a.quiet) options.on_progress = [&](const ImageProgress& p) { progress.update(p); };
+  const bool open_ended = a.target_error > 0 || a.time_budget > 0;
+  // An open-ended render without --spp may go on for long: its cap is high.
+  if (open_ended && !a.samples_set) options.samples = uint64_t(1) << 20;
+  RenderBudget budget;
+  // The budget is the command's wall time: process start-up and scene loading included.
+  budget.start = t0 - std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                          std::chrono::duration<double>(process_age_seconds()));
+  budget.target_rel_error = a.target_error;
+  budget.time_budget_s = a.time_budget;
+  if (!open_ended) budget.target_rel_error = budget.time_budget_s = 0;
   v1::RenderStats stats;
-  const TileBuffer image = render_image(*renderer, options, stats);
+  // A fixed render is one round of every unit; an open-ended one, rounds until its terms are met.
+  BudgetResult result;
+  if (open_ended) {
+    result = render_to_budget(*renderer, options, budget, stats);
+  } else {
+    result.image = render_image(*renderer, options, stats);
+    result.estimate = error_estimate(result.image);
+    result.samples = options.samples;
+  }
   progress.finish(stats.seconds());
-  write_image(a.output, image);
+  write_image(a.output, result.image, error_metadata(result.estimate, renderer->biased()));
   if (!a.stats.empty()) {
     std::ofstream(a.stats) << to_json(stats) << "\n";
   }
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if (!a.quiet)
+  if (!a.quiet) {
     std::fprintf(stderr, "%s: %dx%d, %llu %s, %.2fs render (%.2fs total), %.1f Mrays/s, %llu NaN/Inf samples dropped\n",
-                 a.output.c_str(), w, h, (unsigned long long)a.samples, integrator_facts(a.integrator).unit().c_str(),
+                 a.output.c_str(), w, h, (unsigned long long)result.samples, integrator_facts(a.integrator).unit().c_str(),
                  stats.seconds(), total, stats.rays_per_second() * 1e-6,
                  (unsigned long long)stats.nonfinite_samples());
+    const ErrorEstimate& e = result.estimate;
+    std::fprintf(stderr, "rel. error %.4g (95%% interval %.4g to %.4g, from %u replicas)%s\n", e.rel_error(),
+                 std::sqrt(e.rel_mse_low), std::sqrt(e.rel_mse_high), kReplicas,
+                 renderer->biased() ? ", variance only: the bias of pm's radius is not in it" : "");
+  }
   return 0;
 }
 
@@ -150,9 +210,16 @@ int main(int argc, char** argv) {
   render->add_option("scene", r.scene, "scene JSON (the protobuf JSON mapping of snell.v1.Scene)")->required();
   render->add_option("--integrator", r.integrator, "one of " + integrator_names() + " (see below)")
       ->capture_default_str();
-  render->add_option("--spp,--passes", r.samples, "the budget, in the integrator's unit (see below)")
+  auto* spp = render->add_option("--spp,--passes", r.samples,
+                                 "the budget, in the integrator's unit (see below); with a target or time budget, "
+                                 "the most to render")
       ->capture_default_str()
       ->check(CLI::Range(uint64_t(1), uint64_t(1) << 32));
+  render->add_option("--target-error", r.target_error,
+                     "stop as soon as the estimated relative error sqrt(relMSE) is at most this (from 16 units on)")
+      ->check(CLI::Range(1e-6, 1.0));
+  render->add_option("--time-budget", r.time_budget, "stop within this many seconds of the command's start")
+      ->check(CLI::Range(1e-3, 1e7));
   render->add_option("--threads", r.threads, "render threads; 0 uses every core")->capture_default_str();
   render->add_option("--seed", r.seed, "random seed; the image depends only on scene, seed and samples")
       ->capture_default_str();
@@ -181,6 +248,7 @@ int main(int argc, char** argv) {
     return code == 0 ? 0 : 2;
   }
   try {
+    r.samples_set = spp->count() > 0;
     if (*render) return run_render(r);
     return run_info(i);
   } catch (const InputError& e) {
