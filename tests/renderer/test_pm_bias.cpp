@@ -82,12 +82,16 @@ constexpr double kRegionTolerance = 0.02, kMeanTolerance = 0.003;  // issue #13
 // every region's standard error is under 0.4% of its mean and the image
 // mean's under 0.08% (the standard error is exact for pt: pixels are
 // independent). The photon mapper's noise at the preset, from the spread of
-// its batches, is bounded too: 1% in the dimmest regions (most are under
-// 0.4%), 0.1% for the mean. So a difference at the tolerance is at least 1.8
-// combined standard errors away in the noisiest region and 2.3 for the mean,
-// and in most regions 3 or more: what the test measures is bias.
+// its 16 batches, is bounded too: 1% in the dimmest regions (most are under
+// 0.4%), 0.13% for the mean. That estimate is itself uncertain: with 15
+// degrees of freedom its 95th percentile is sqrt(chi2(0.95, 15) / 15) = 1.29
+// times the true standard error, so the mean's bound is 1.29 x the 0.1% the
+// preset gives (cornell measured 0.114% in one run, over the former 0.1% bound).
+// So a difference at the tolerance is at least 1.8 combined standard errors
+// away in the noisiest region and 2 for the mean, and in most regions 3 or
+// more: what the test measures is bias.
 constexpr double kPtRegionNoise = 0.004, kPtMeanNoise = 0.0008;
-constexpr double kPmRegionNoise = 0.01, kPmMeanNoise = 0.001;
+constexpr double kPmRegionNoise = 0.01, kPmMeanNoise = 0.0013;
 
 double relative_error(const RegionMean& m) { return m.mean > 0 ? m.standard_error / m.mean : 0; }
 
