@@ -129,7 +129,7 @@ int run_render(const RenderArgs& a) {
     result.samples = options.samples;
   }
   progress.finish(stats.seconds());
-  write_image(a.output, result.image, error_metadata(result.estimate, renderer->biased()));
+  write_image(a.output, result.image, error_metadata(result.estimate, integrator_facts(a.integrator).biased()));
   if (!a.stats.empty()) {
     std::ofstream(a.stats) << to_json(stats) << "\n";
   }
@@ -142,7 +142,7 @@ int run_render(const RenderArgs& a) {
     const ErrorEstimate& e = result.estimate;
     std::fprintf(stderr, "rel. error %.4g (95%% interval %.4g to %.4g, from %u replicas)%s\n", e.rel_error(),
                  std::sqrt(e.rel_mse_low), std::sqrt(e.rel_mse_high), kReplicas,
-                 renderer->biased() ? ", variance only: the bias of pm's radius is not in it" : "");
+                 integrator_facts(a.integrator).biased() ? ", variance only: the bias of pm's radius is not in it" : "");
   }
   return 0;
 }

@@ -10,6 +10,7 @@
 #include "schema/json.h"
 #include "schema/rules.h"
 #include "snell/scene.h"
+#include "snell/tile_buffer.h"
 
 namespace py = pybind11;
 
@@ -134,6 +135,7 @@ void bind_validation(py::module_& m) {
       "An integrator's parameters (JSON of its message in the Integrator oneof) to a serialized "
       "snell.v1.Integrator with every default filled and every rule checked.");
   m.attr("MAX_JSON_DEPTH") = snell::kMaxJsonDepth;
+  m.attr("REPLICAS") = snell::kReplicas;  // the independent replicas a pixel's samples are dealt to
   m.def("must_be", &snell::must_be, py::arg("op"), py::arg("bound"),
         "The wording of a bound, as every rule states it: must_be('>=', 1) == 'must be >= 1'.");
 }

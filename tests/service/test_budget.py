@@ -60,7 +60,7 @@ def scenes(tmp_path_factory):
 
 
 def test_replica_count_is_the_renderers():
-    """The coordinator's REPLICAS is the renderer's kReplicas (one fact, two languages)."""
+    """The coordinator reads REPLICAS from the renderer's module; it is the header's kReplicas."""
     header = (REPO / "renderer/include/snell/tile_buffer.h").read_text()
     assert int(re.search(r"kReplicas = (\d+);", header)[1]) == REPLICAS
 

@@ -288,7 +288,7 @@ def test_params_serves_scene_protos_defaults_and_bounds(cluster):
     proto = (REPO / "proto" / "scene.proto").read_text()
     rules = proto_rules(proto)
     # Which message holds each integrator's parameters: the `oneof` of IntegratorParams.
-    integrator_of = dict(re.findall(r"(\w+Params) (pt|pm) = \d+;", proto))
+    integrator_of = dict(re.findall(r"(\w+Params) (pt|pm) = \d+\b", proto))
     assert sorted(integrator_of.values()) == ["pm", "pt"] and all(rules[m] for m in integrator_of)
     served = {i["name"]: {p["name"]: p for p in i["params"]} for i in get(cluster, "/api/v1/params").json()[
         "integrators"]}

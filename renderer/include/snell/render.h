@@ -106,9 +106,6 @@ class Renderer {
   // True when a sample unit is a pass over the whole image (photon mapping):
   // whole images are then rendered pass by pass rather than tile by tile.
   virtual bool passes_span_image() const { return false; }
-  // True when the estimator is biased (photon mapping's gather radius): its
-  // error estimate (ErrorEstimate) is then the variance only, blind to the bias.
-  virtual bool biased() const { return false; }
   // Build what sample units [first, first + count) share across tiles (the
   // photon maps of those passes) with the threads of the calling arena, so
   // that tiles rendered one thread each afterwards find it ready. Stops early

@@ -89,7 +89,6 @@ class PhotonMapper final : public Renderer {
               const std::atomic<bool>* cancel) override;
   const v1::Integrator& config() const override { return config_; }
   bool passes_span_image() const override { return true; }
-  bool biased() const override { return true; }
   void prepare(uint64_t seed, uint64_t first, uint32_t count, v1::RenderStats& stats,
                const std::atomic<bool>* cancel) override;
   std::vector<uint32_t> held_passes(uint64_t seed) const override;

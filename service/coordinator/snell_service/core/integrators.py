@@ -24,6 +24,7 @@ class IntegratorInfo:
     pass_major: bool           # each pass builds a shared map: one unit per pass, pass affinity
     min_units_for_target: int  # a target error is trusted only after this many units
     default_units: int         # snell-submit's budget for a render that sets none
+    biased: bool               # its error estimate is of the variance only
 
     def max_units(self, settings) -> int:
         """The service's limit on a budget of this unit (Settings.max_<unit>)."""
@@ -35,7 +36,8 @@ def _read() -> dict[str, IntegratorInfo]:
     for field in scene_pb2.Integrator.DESCRIPTOR.oneofs_by_name["kind"].fields:
         facts = field.GetOptions().Extensions[scene_pb2.integrator]
         out[field.name] = IntegratorInfo(field.name, field.message_type._concrete_class, facts.summary, facts.unit,
-                                         facts.pass_major, facts.min_units_for_target, facts.default_units)
+                                         facts.pass_major, facts.min_units_for_target, facts.default_units,
+                                         facts.biased)
     return out
 
 

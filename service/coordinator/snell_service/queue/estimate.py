@@ -24,12 +24,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import snell_renderer  # the renderer's module (make build); snell_service.checks says so when it is missing
+
+from ..core.integrators import info
 
 EPS = 1e-2
-REPLICAS = 2  # kReplicas of renderer/include/snell/tile_buffer.h (tests/service/test_budget.py checks)
+REPLICAS = snell_renderer.REPLICAS  # kReplicas of renderer/include/snell/tile_buffer.h
 Z95 = 1.96
-# Integrators whose estimator is biased, so that the estimate is the variance only.
-BIASED = frozenset({"pm"})
 PER_PIXEL = 24 + 24 + 4 + 8 * REPLICAS  # packed bytes: sum, sum_sq, samples, replicas
 
 
@@ -150,4 +151,4 @@ def pixels(acc: Accumulator, width: int, height: int) -> np.ndarray:
 
 
 def error_kind(integrator: str) -> str:
-    return "variance only" if integrator in BIASED else "variance"
+    return "variance only" if info(integrator).biased else "variance"
