@@ -48,7 +48,9 @@ def counter(cluster, name: str) -> float:
 def test_a_partitioned_worker_loses_its_lease_and_its_late_report_is_dropped(net, topo, references, capsys):
     cluster = net()
     w1, _ = cluster.add_worker("w1", cluster.a), cluster.add_worker("w2", cluster.b)
-    job = submit(cluster, job_body("cornell", pt(SPP), seed=SEED, tile_size=16))
+    # Twice the others' samples: the job must outlast the partition and the reclaim,
+    # and the batched path tracer renders the usual job before the heal.
+    job = submit(cluster, job_body("cornell", pt(2 * SPP), seed=SEED, tile_size=16))
     wait_until(lambda: progress(cluster, job["id"]) >= 4, 60, "some progress")
     held = set(freeze_holding_a_lease(cluster, w1))
     topo.partition("w1")  # w1's packets are lost from now on; it renders on, unaware
@@ -74,7 +76,7 @@ def test_a_partitioned_worker_loses_its_lease_and_its_late_report_is_dropped(net
     how = wait_until(dropped, 60, "w1's late report to be dropped")
     done = cluster.wait_job(job["id"], 120)
     assert done["status"] == "done", done["error"]
-    figures = compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", SPP, seed=SEED))
+    figures = compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 2 * SPP, seed=SEED))
     assert w1.proc.alive()
     with capsys.disabled():
         print(f"\n  partition of w1 holding {len(held)} lease(s): reclaimed; late report dropped {how}; {figures}")
