@@ -28,6 +28,9 @@ declare -A max_len=([fuzz_scene]=16384 [fuzz_mesh_obj]=65536 [fuzz_mesh_ply]=655
 # input well under a second, and the margin is for a machine shared with others.
 timeout=30
 
+# Leaks inside Debian's Assimp are the library's (lsan.supp says which); ours still fail.
+export LSAN_OPTIONS="suppressions=$PWD/tests/fuzz/lsan.supp${LSAN_OPTIONS:+:$LSAN_OPTIONS}"
+
 run() {
   local target=$1 corpus=$out/corpus/$1 dirs=()
   mkdir -p "$corpus" "$out/artifacts"

@@ -319,6 +319,27 @@ TEST(MeshLimits, VerticesPerPolygon) {
   EXPECT_TRUE(message_has(inspect_error(ply + "4000000000 0 1 2\n", "p.ply"), "4000000000 vertices"));
 }
 
+// Assimp indexes its vertex arrays with a face's indices unchecked, and keeps one
+// mesh per element name: an index past the vertices, and a vertex element
+// declared twice, each corrupted its heap (fuzz_mesh_ply; the files are in
+// tests/fuzz/regressions/fuzz_mesh_ply). Both are refused before it reads them.
+TEST(MeshLimits, PlyFacesNameOnlyVerticesThatExist) {
+  const std::string head = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                           "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                           "0 0 0\n1 0 0\n0 1 0\n";
+  EXPECT_EQ(inspect_mesh(head + "3 0 1 2\n", "p.ply", "f").triangles, 1u);
+  EXPECT_TRUE(message_has(inspect_error(head + "3 0 1 3\n", "p.ply"), "face 0 names vertex 3 of 3"));
+  EXPECT_TRUE(message_has(inspect_error(head + "3 0 -1 2\n", "p.ply"), "face 0 names vertex -1 of 3"));
+  std::string binary = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                       "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
+  binary += std::string(36, '\0') + std::string("\x03", 1);
+  for (const int32_t index : {0, 1, 7}) binary += std::string(reinterpret_cast<const char*>(&index), 4);
+  EXPECT_TRUE(message_has(inspect_error(binary, "p.ply"), "face 0 names vertex 7 of 3"));
+  const std::string twice = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nelement vertex 1\n"
+                            "property float y\nend_header\n0\n0\n";
+  EXPECT_TRUE(message_has(inspect_error(twice, "p.ply"), "element 'vertex' is declared twice"));
+}
+
 // Ear clipping takes n^2 steps per face: 128 faces of 1024 vertices are 2^27.
 TEST(MeshLimits, TriangulationWork) {
   EXPECT_EQ(inspect_mesh(obj_polygons(1024, 128), "p.obj", "f").triangles, 128u * 1022u);

@@ -134,13 +134,15 @@ def test_the_cli_words_the_same_rules_the_same(tmp_path):
 
 
 def test_a_mesh_that_crashes_its_importer_takes_down_a_parsing_process_not_the_coordinator(cluster):
-    """A 278-byte PLY (found by fuzz_mesh_ply) makes Assimp free memory twice, which
-    aborts the process that imports it. Meshes are inspected in the parsing
-    processes: the upload is refused, the pool restarts, the coordinator serves on."""
+    """A 278-byte PLY (found by fuzz_mesh_ply) that made Assimp free memory twice,
+    aborting the process that imported it: it declares its vertex element twice,
+    which the PLY check now refuses before Assimp sees it (422 naming the problem).
+    Meshes are inspected in the parsing processes still, so the next such bug in
+    the importer ends a parsing process (503), not the coordinator."""
     data = (BAD / "assimp_double_free.ply").read_bytes()
     r = httpx.post(f"{cluster.url}/api/v1/blobs", files={"file": ("m.ply", data)}, timeout=60,
                    headers=cluster.headers())
-    assert r.status_code in (422, 503), r.text
+    assert r.status_code == 422 and "declared twice" in r.json()["detail"]["message"], r.text
     assert cluster.coordinator.proc.alive()
     assert httpx.get(f"{cluster.url}/healthz", timeout=10).status_code == 200
     ok = httpx.post(f"{cluster.url}/api/v1/jobs", content=job(), timeout=30,

@@ -1,6 +1,7 @@
 #include "scene/mesh_formats.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <cstring>
 #include <optional>
 #include <string_view>
@@ -154,6 +155,10 @@ class PlyCheck {
       fail("header: element '" + std::string(w[1]) + "' is not one of vertex, face, tristrips, edge, material");
     const auto count = parse_count(w[2]);
     if (!count) fail("header: element '" + std::string(w[1]) + "' has no valid count");
+    // Assimp keeps one mesh per element name: a second declaration corrupted its
+    // heap (fuzz_mesh_ply, tests/data/bad_scenes/assimp_double_free.ply).
+    if (std::any_of(elements_.begin(), elements_.end(), [&](const PlyElement& e) { return e.name == w[1]; }))
+      fail("header: element '" + std::string(w[1]) + "' is declared twice");
     // Assimp builds faces onto the mesh its vertices made.
     if (w[1] == "face" && std::none_of(elements_.begin(), elements_.end(), [](const PlyElement& e) {
           return e.name == "vertex";
@@ -216,6 +221,15 @@ class PlyCheck {
       fail("element '" + e.name + "' instance " + std::to_string(instance) + ": list runs past the end of the file");
   }
 
+  // Every vertex a face names exists: Assimp indexes its vertex arrays with these
+  // unchecked, so an index past them overran its heap (fuzz_mesh_ply).
+  void check_index(uint64_t face, int64_t index) const {
+    const auto vertex = std::find_if(elements_.begin(), elements_.end(), [](const PlyElement& e) { return e.name == "vertex"; });
+    const uint64_t vertices = vertex == elements_.end() ? 0 : vertex->count;
+    if (index < 0 || uint64_t(index) >= vertices)
+      fail("face " + std::to_string(face) + " names vertex " + std::to_string(index) + " of " + std::to_string(vertices));
+  }
+
   int64_t read_binary_integer(size_t at, int size, bool is_signed) const {
     uint64_t v = 0;
     for (int i = 0; i < size; ++i) {
@@ -243,6 +257,9 @@ class PlyCheck {
           const int64_t n = read_binary_integer(at, p.count_size, p.count_signed);
           at += size_t(p.count_size);
           check_list_length(e, i, n, (bytes_.size() - at) / uint64_t(p.size));
+          if (e.name == "face")
+            for (int64_t j = 0; j < n; ++j)
+              check_index(i, p.integer ? read_binary_integer(at + size_t(j) * size_t(p.size), p.size, true) : -1);
           at += size_t(n) * size_t(p.size);
         }
   }
@@ -274,7 +291,10 @@ class PlyCheck {
           const auto n = parse_count(negative || count[0] == '+' ? count.substr(1) : count);
           if (!n) fail("element '" + e.name + "' instance " + std::to_string(i) + ": bad list length");
           check_list_length(e, i, negative && *n ? -1 : int64_t(std::min<uint64_t>(*n, INT64_MAX)), w.size() - k);
-          for (uint64_t j = 0; j < *n; ++j) value(p.integer);
+          for (uint64_t j = 0; j < *n; ++j) {
+            const std::string_view index = value(p.integer);
+            if (e.name == "face") check_index(i, p.integer ? std::strtoll(std::string(index).c_str(), nullptr, 10) : -1);
+          }
         }
         if (k != w.size()) fail("element '" + e.name + "' instance " + std::to_string(i) + " has too many values");
       }
