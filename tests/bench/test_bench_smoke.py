@@ -69,7 +69,11 @@ def test_harness_end_to_end(tmp_path):
     tp = list(csv.DictReader(open(out / "throughput.csv")))
     assert {int(r["threads"]) for r in tp} == {1, 2}
     for r in tp:
-        assert 0 < float(r["fraction"]) < 1.5 and int(r["bvh_mismatches"]) == 0
+        # The batched loop's rays go through Embree's packets, so it may beat the
+        # single-ray ceiling (1.4-1.7x on cornell); it cannot beat the packet ceiling
+        # measured on the same rays by much, so past 1.5x of that the count is wrong.
+        assert float(r["fraction"]) > 0 and 0 < float(r["fraction_packet"]) < 1.5, r
+        assert int(r["bvh_mismatches"]) == 0
         # The recorder reproduces the renderer's ray mix (same rays per camera path, within noise).
         assert abs(float(r["rays_per_path_recorded"]) / float(r["rays_per_path_renderer"]) - 1) < 0.15
     assert (out / "memory.csv").exists() and (out / "photon_rates.csv").exists()

@@ -100,6 +100,15 @@ def cornell_run(cluster, browser, cornell_reference):
 
         final = cluster.wait_job(job_id, JOB_TIMEOUT_S)
         wait_synced(page, job_id)
+        # The chart redraws on its next frame: wait until its last measured points are
+        # the error the reference panel shows for the final images.
+        page.wait_for_function("""() => {
+            const err = JSON.parse(document.querySelector('#reference-info').dataset.relError || '{}');
+            const series = JSON.parse(document.querySelector('#chart').dataset.series || '[]');
+            const names = Object.keys(err);
+            return names.length === 2 && names.every(n => series.some(
+                s => s.render === n && s.kind === 'measured' && Math.abs(s.last - err[n]) <= 1e-6 * err[n]));
+        }""", timeout=30_000)
         done = shot(page, "#panels", "cornell-done.png")
         chart = json.loads(page.locator("#chart").get_attribute("data-series"))
         info = page.locator("#reference-info")
