@@ -16,7 +16,6 @@ cannot be reached (the Redis clients reconnect by themselves once it is back).
 """
 import asyncio
 import functools
-import ipaddress
 import json
 import logging
 import re
@@ -28,7 +27,7 @@ from redis.exceptions import TimeoutError as RedisTimeoutError
 
 from .core import redis as redis_clients
 from .core.auth import Principal, Role, TokenSource, bearer
-from .core.config import Settings
+from .core.config import Settings, is_loopback
 from .proto import queue_pb2
 from .queue import commit, control, keys, lease, lua, progress
 from .queue.estimate import packed_size
@@ -262,15 +261,6 @@ def _handlers(q: TileQueue) -> grpc.GenericRpcHandler:
         "Release": u(q.Release, pb.ReleaseRequest, pb.ReleaseReply),
         "Fail": u(q.Fail, pb.FailRequest, pb.FailReply),
     })
-
-
-def is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host.strip("[]")).is_loopback
-    except ValueError:
-        return False
 
 
 def server_credentials(s: Settings) -> grpc.ServerCredentials | None:

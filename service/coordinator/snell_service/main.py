@@ -1,7 +1,6 @@
 """The coordinator: FastAPI and the grpc.aio TileQueue server in one asyncio loop."""
 import argparse
 import asyncio
-import ipaddress
 import logging
 import sys
 import typing
@@ -19,7 +18,7 @@ from .api.openapi import add_job_schema
 from .api.routes import health
 from .api.security import SecurityMiddleware
 from .core.auth import TokenSource
-from .core.config import Settings
+from .core.config import Settings, is_loopback
 from .core.redis import connect
 from .grpc_server import create_server
 from .offload import Offload
@@ -89,15 +88,6 @@ class WebMount(Mount):
         if scope.get("path", "").startswith(self.API_PATHS):
             return Match.NONE, {}
         return super().matches(scope)
-
-
-def is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host.strip("[]")).is_loopback
-    except ValueError:
-        return False  # a name other than localhost may resolve to anything
 
 
 def binding_refusal(settings: Settings, tokens: TokenSource) -> str | None:

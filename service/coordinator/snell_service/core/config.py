@@ -1,4 +1,5 @@
 """The coordinator's one settings object: environment (SNELL_*) and snell-coordinator flags."""
+import ipaddress
 from pathlib import Path
 
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -109,3 +110,13 @@ class Settings(BaseSettings):
 
     web_dir: Path = REPO / "web"
     scenes_dir: Path = REPO / "renderer" / "scenes"
+
+
+def is_loopback(host: str) -> bool:
+    """Whether a bind address stays on this machine (what may serve without authentication)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False  # a name other than localhost may resolve to anything
