@@ -95,3 +95,12 @@ class QueueClient:
                 assert self.report(task, value).accepted
                 done.append(task)
         return done
+
+
+def code_of(call) -> grpc.StatusCode:
+    """The status code a call ends with (OK when it returns)."""
+    try:
+        call()
+    except grpc.RpcError as e:
+        return e.code()
+    return grpc.StatusCode.OK

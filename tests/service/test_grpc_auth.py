@@ -9,7 +9,7 @@ import grpc
 import numpy as np
 import pytest
 import queue_pb2
-from queue_client import QueueClient
+from queue_client import QueueClient, code_of
 
 from snell_service.core.auth import Role
 from snell_service.queue import keys
@@ -44,14 +44,6 @@ def submit(cluster, b=None, files=None) -> dict:
     r = cluster.submit(b or body(), files)
     assert r.status_code == 201, r.text
     return r.json()
-
-
-def code_of(call) -> grpc.StatusCode:
-    try:
-        call()
-    except grpc.RpcError as e:
-        return e.code()
-    return grpc.StatusCode.OK
 
 
 def forged(task, secret: str = "0" * 32) -> str:

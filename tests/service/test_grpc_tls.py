@@ -3,7 +3,7 @@ time (trustme), a real coordinator, real gRPC, a stand-in worker."""
 import grpc
 import pytest
 import trustme
-from queue_client import QueueClient
+from queue_client import QueueClient, code_of
 
 SCENE = {"camera": {"width": 32, "height": 32}, "shapes": [{"sphere": {"radius": 1}}]}
 JOB = {"scene": SCENE, "renders": [{"name": "pt", "integrator": "pt", "spp": 3}], "tile_size": 16}
@@ -32,14 +32,6 @@ def client_credentials(pki, ca=None, common_name: str | None = None) -> grpc.Cha
     return grpc.ssl_channel_credentials(root_certificates=pki["ca"].cert_pem.bytes(),
                                         private_key=cert.private_key_pem.bytes(),
                                         certificate_chain=b"".join(b.bytes() for b in cert.cert_chain_pems))
-
-
-def code_of(call) -> grpc.StatusCode:
-    try:
-        call()
-    except grpc.RpcError as e:
-        return e.code()
-    return grpc.StatusCode.OK
 
 
 def test_tls_serves_a_verified_client_and_refuses_plaintext(make_cluster, pki):
