@@ -226,24 +226,28 @@ def test_scenes_the_renderer_rejects_are_refused_at_submit_and_by_a_worker(make_
 
 
 def test_sigterm_hands_back_a_long_tile_and_exits_cleanly(make_cluster, references):
-    # One 128x128 tile, passes doubling up to 256 spp: the last of 100 spp is 37 spp,
-    # 0.6 M paths, a second or more even for the batched path tracer (a 64x64 tile's
-    # last pass came within the grace once it was batched).
+    # One 128x128 tile, passes doubling: of 200 spp the last pass (index 7) is 73 spp,
+    # 1.2 M paths, well over the 0.1 s grace even for the batched path tracer on a fast
+    # machine (37 spp came within 0.3 s on CI).
     cluster = make_cluster(task_paths=1 << 22)
     # One task per lease, so the worker holds the long pass alone (a batch would hand back both).
-    worker = cluster.add_worker(extra=["--grace-s", "0.3", "--max-tasks", "1"])
-    job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 100}], seed=4,
+    worker = cluster.add_worker(extra=["--grace-s", "0.1", "--max-tasks", "1"])
+    job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 200}], seed=4,
                                    tile_size=128, size=128))
-    wait_until(lambda: leased_pass(cluster, worker) >= 6, 120, "the long last pass (37 spp) to start")
+    wait_until(lambda: leased_pass(cluster, worker) >= 7, 120, "the long last pass (73 spp) to start")
+    # The lease is in Redis before its reply reaches the worker: a SIGTERM in between
+    # cancels the Lease call, and the coordinator hands it back (test_grpc_auth covers that).
+    time.sleep(0.1)
     worker.proc.popen.send_signal(signal.SIGTERM)  # it has just begun: it cannot end within the grace
     assert worker.proc.popen.wait(10) == 0
-    handed_back = worker.proc.log_text().count("handing back")  # every lease it held: the long tile, and any
-    assert handed_back >= 1                                        # batched with it (the next pass of that tile)
+    handed_back = worker.proc.log_text().count("handing back")  # every lease it held: the long tile
+    assert handed_back >= 1
     assert cluster.metrics()["snell_tasks_released_total"] == handed_back
     cluster.add_worker()
     done = cluster.wait_job(job["id"], 120)
     assert done["status"] == "done", done["error"]
-    compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 100, seed=4, size=128))
+    assert cluster.metrics()["snell_tasks_reclaimed_total"] == 0  # handed back, not waited out
+    compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 200, seed=4, size=128))
 
 
 def test_sigterm_between_tiles_exits_at_once(make_cluster):

@@ -1,6 +1,7 @@
 """Queue logic against a real redis-server and a real coordinator, over real gRPC.
 A small Python client plays the worker, reporting a constant value, so these
 tests need no renderer and check only leasing, reclaiming and committing."""
+import signal
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -136,6 +137,36 @@ def test_release_hands_a_lease_back_at_once_without_costing_a_try(cluster, clien
         task = client.lease(wait_ms=200)  # claimable at once, not after the timeout
     assert cluster.job(job["id"])["status"] == "running"
     assert client.report(task).accepted
+
+
+def test_a_lease_granted_to_a_call_its_worker_cancelled_is_handed_back_at_once(make_cluster):
+    """A worker told to stop cancels its Lease call in flight. Here the call is cancelled
+    while its lease script waits on a stopped Redis: the script still runs once Redis
+    resumes and grants the task, which never reaches the worker; the coordinator hands
+    it back (free of a try) instead of leaving it to the lease timeout (10 s here)."""
+    cluster = make_cluster(lease_timeout_s=10.0)
+    job = submit(cluster)
+    gone, other = worker(cluster, "py-gone"), worker(cluster, "py-next")
+    redis = cluster.redis.proc.popen
+    redis.send_signal(signal.SIGSTOP)
+    try:
+        call = gone.stub.Lease.future(queue_pb2.LeaseRequest(worker=gone.me, wait_ms=0, max_tasks=1),
+                                      timeout=30, metadata=gone.metadata)
+        time.sleep(0.5)  # the coordinator has sent the script to the stopped Redis
+        assert call.cancel()
+    finally:
+        redis.send_signal(signal.SIGCONT)
+    wait_until(lambda: cluster.metrics()["snell_tasks_unsent_total"] == 1, 5, "the unsent lease to be handed back")
+    started = time.monotonic()
+    again = other.lease(wait_ms=2000)
+    assert again is not None and again.attempt == 2  # the cancelled call's attempt 1, then this one
+    assert time.monotonic() - started < 2
+    m = cluster.metrics()
+    assert m["snell_tasks_reclaimed_total"] == 0 and m["snell_tasks_leased_total"] == 2
+    assert other.report(again).accepted
+    other.drain()
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    gone.close(), other.close()
 
 
 def test_a_task_lost_max_tries_times_fails_its_job(cluster, client):

@@ -6,8 +6,10 @@ watches it while it renders); the tests after it look at that job. Images are
 small (80x80, 64x48) so the module runs in well under two minutes on 2 cores.
 Screenshots go to tests/artifacts/web/.
 """
+import contextlib
 import json
 import math
+import signal
 import time
 
 import httpx
@@ -23,7 +25,7 @@ from viewer_page import (JOB_TIMEOUT_S, applied_tiles, fill_render_row, hover, h
 RES = 80              # Cornell box, pixels a side
 TILE = 16             # 25 tiles per pass
 PT_SPP = 32           # passes of 1, 2, 4, 8, 16 and 1 spp
-PM_PASSES = 16        # of PM_PHOTONS photons each
+PM_PASSES = 48        # of PM_PHOTONS photons each: the job lasts seconds, not one (CI's took ~2 s at 16)
 PM_PHOTONS = 20000
 REFERENCE_SPP = 32    # the external reference: the CLI's own render of the same scene
 
@@ -78,8 +80,10 @@ def cornell_run(cluster, browser, cornell_reference):
             samples.extend({"page": row, "api": api[row["render"]]} for row in rows)
 
         wait_until(lambda: (sample(), applied_tiles(page) >= 4)[1], 60, "the first tiles in the viewer")
-        first_applied = applied_tiles(page)
-        first = shot(page, "#panels", "cornell-running-1.png")
+        with workers_paused(cluster):
+            first_applied = applied_tiles(page)
+            first = shot(page, "#panels", "cornell-running-1.png")
+            status_at_first = cluster.job(job_id)["status"]
         final_in_page = "['done', 'failed', 'cancelled'].includes(document.querySelector('#job-view').dataset.status)"
         wait_until(lambda: (sample(), applied_tiles(page) >= first_applied + 12 or page.evaluate(final_in_page))[1],
                    60, "more tiles in the viewer")
@@ -90,9 +94,10 @@ def cornell_run(cluster, browser, cornell_reference):
 
         def moved() -> bool:
             nonlocal second, status_at_second
-            sample()
-            second = shot(page, "#panels", "cornell-running-2.png")
-            status_at_second = cluster.job(job_id)["status"]
+            with workers_paused(cluster):
+                sample()
+                second = shot(page, "#panels", "cornell-running-2.png")
+                status_at_second = cluster.job(job_id)["status"]
             return changed_fraction(first, second) > 0.01 or status_at_second not in ("queued", "running")
         wait_until(moved, 60, "the canvas to change while the job runs", interval=0.5)
         wait_until(lambda: (sample(), cluster.job(job_id)["status"] != "running" and
@@ -115,10 +120,25 @@ def cornell_run(cluster, browser, cornell_reference):
         measured = {"mse": json.loads(info.get_attribute("data-rel-mse")),
                     "error": json.loads(info.get_attribute("data-rel-error"))}
         page.screenshot(path=artifact("cornell-page.png"), full_page=True)
-        yield {"job_id": job_id, "first": first, "second": second, "done": done, "status_at_second": status_at_second,
+        yield {"job_id": job_id, "first": first, "second": second, "done": done, "status_at_first": status_at_first,
+               "status_at_second": status_at_second,
                "final": final, "progress": samples, "chart": chart, "measured": measured}
     finally:
         context.close()
+
+
+@contextlib.contextmanager
+def workers_paused(cluster):
+    """The workers stopped (SIGSTOP) while the page is shot and the API read, so that both
+    show one state of the job however fast this machine renders; for well under the
+    lease timeout, so no lease is lost."""
+    for w in cluster.workers:
+        w.proc.popen.send_signal(signal.SIGSTOP)
+    try:
+        yield
+    finally:
+        for w in cluster.workers:
+            w.proc.popen.send_signal(signal.SIGCONT)
 
 
 def changed_fraction(a, b) -> float:
@@ -127,6 +147,7 @@ def changed_fraction(a, b) -> float:
 
 
 def test_form_submission_shows_tiles_before_the_job_is_done(cornell_run):
+    assert cornell_run["status_at_first"] in ("queued", "running"), "the job ended before the first screenshot"
     assert cornell_run["status_at_second"] in ("queued", "running"), "the job ended before the second screenshot"
     first, second = cornell_run["first"], cornell_run["second"]
     changed = changed_fraction(first, second)

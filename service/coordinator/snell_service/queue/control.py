@@ -57,7 +57,8 @@ async def hand_back(r: Redis, s: Settings, caller: Caller, lease_id: str, attemp
     if field:
         field = worker_error_path(field, await render_of(r, task))
     return _check(await lua.hand_back(r, s, caller.key, task.id, attempt, proof, "0" if costs_try else "1",
-                                      field, message[:2000]))
+                                      field, message[:2000],
+                                      "tasks_failed_transient" if costs_try else "tasks_released"))
 
 
 async def fail_task(r: Redis, s: Settings, caller: Caller, lease_id: str, attempt: int, field: str,

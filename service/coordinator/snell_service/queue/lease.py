@@ -19,7 +19,16 @@ The whole choice is one Lua script (lua.LEASE). When nothing is leasable the
 call waits on keys.DOORBELL, a stream every queued pass and hand-back rings,
 with a blocking read on the "blocking" Redis client, and looks for expired
 leases again every BLOCK_SLICE_MS.
+
+A worker that is told to stop cancels its Lease call in flight. Tasks the
+script granted to a call that was then cancelled never reach the worker, so
+they are handed back at once (hand_back_unsent) instead of waiting out the
+lease timeout: when the cancel lands during the script (its result is awaited
+shielded, and handed back when it comes), or after the reply was built
+(grpc_server.py checks the call's end).
 """
+import asyncio
+import logging
 import time
 from dataclasses import dataclass
 
@@ -32,6 +41,9 @@ from .records import tile_rect
 from .schedule import FIXED, Schedule
 
 BLOCK_SLICE_MS = 500  # between slices of a blocking wait, look for expired leases again
+
+log = logging.getLogger("snell.lease")
+_unsent: set[asyncio.Task] = set()  # hand-backs in progress, referenced until they end
 
 
 @dataclass(frozen=True)
@@ -60,15 +72,46 @@ async def lease(r: Redis, blocking: Redis, s: Settings, caller: Caller, request:
     held = [keys.pass_ref(p.job_id, p.render_name, getattr(p, "pass")) for p in request.photon_maps]
     while True:
         secrets_ = [keys.new_secret() for _ in range(n)]
-        granted, bell = await lua.lease(r, s, caller.key, *worker_args(caller, request.worker), n, len(held), *held,
-                                        *[keys.secret_hash(x) for x in secrets_],
-                                        repr(workers.live_after(s, time.time())))
+        script = asyncio.ensure_future(lua.lease(
+            r, s, caller.key, *worker_args(caller, request.worker), n, len(held), *held,
+            *[keys.secret_hash(x) for x in secrets_], repr(workers.live_after(s, time.time()))))
+        try:
+            granted, bell = await asyncio.shield(script)
+        except asyncio.CancelledError:
+            script.add_done_callback(lambda done: _unsent_from(r, s, caller, done, secrets_))
+            raise
         if granted:
             return [build_task(s, row, secrets_) for row in granted]
         remaining_ms = int((deadline - time.monotonic()) * 1000)
         if remaining_ms <= 0:
             return []
         await blocking.xread({keys.DOORBELL: bell}, count=1, block=max(1, min(remaining_ms, BLOCK_SLICE_MS)))
+
+
+def _unsent_from(r: Redis, s: Settings, caller: Caller, script: asyncio.Future, secrets_: list[str]) -> None:
+    if not script.cancelled() and script.exception() is None:
+        hand_back_unsent(r, s, caller, [build_task(s, row, secrets_) for row in script.result()[0]])
+
+
+def hand_back_unsent(r: Redis, s: Settings, caller: Caller, tasks: list[queue_pb2.TileTask]) -> None:
+    """Hand back, in the background, tasks granted to a call that ended before its
+    worker had them; free of a try, like a release. The worker may still have got
+    the reply (its cancel raced the send): then its hold is lost and its heartbeat
+    stops it, as for any reclaimed lease."""
+    if not tasks:
+        return
+
+    async def hand_back() -> None:
+        for t in tasks:
+            task, secret = keys.parse_lease_id(t.lease_id)
+            try:
+                await lua.hand_back(r, s, caller.key, task.id, t.attempt, keys.secret_hash(secret), "1", "", "",
+                                    "tasks_unsent")
+            except Exception as e:  # the lease then times out, as it would have without this
+                log.warning("could not hand back the unsent lease of %s: %s", task.id, e)
+    job = asyncio.ensure_future(hand_back())
+    _unsent.add(job)
+    job.add_done_callback(_unsent.discard)
 
 
 def build_task(s: Settings, row: list, secrets_: list[str]) -> queue_pb2.TileTask:

@@ -477,7 +477,8 @@ return {'ok', passes_done}
 
 # Hand a lease back (Release, or a transient Fail that costs a try): ARGV[5] caller,
 # [6] task id, [7] attempt, [8] secret hash, [9] '1' for a free release, [10] field,
-# [11] message. Returns the holder check ('ok', 'denied', 'stale', 'done') or 'over'.
+# [11] message, [12] the counter it adds to (queue/metrics.py COUNTERS). Returns the
+# holder check ('ok', 'denied', 'stale', 'done') or 'over'.
 HAND_BACK = r"""
 local caller, tid, attempt, h = ARGV[5], ARGV[6], tonumber(ARGV[7]), ARGV[8]
 local job = parse_task_id(tid)
@@ -486,8 +487,7 @@ if state ~= 'ok' then return state end
 if job_problem(job) ~= '' then return 'over' end
 redis.call('HSET', K_task(tid), 'released', ARGV[9], 'last_field', ARGV[10], 'last_message', ARGV[11])
 redis.call('ZADD', K_LEASES, 0, tid)
-if ARGV[9] == '1' then redis.call('HINCRBY', K_METRICS, 'tasks_released', 1)
-else redis.call('HINCRBY', K_METRICS, 'tasks_failed_transient', 1) end
+redis.call('HINCRBY', K_METRICS, ARGV[12], 1)
 ring()
 return 'ok'
 """

@@ -14,6 +14,7 @@ COUNTERS = {  # name in the METRICS hash -> help text
     "tasks_reclaimed": "leases reclaimed after their worker stopped heartbeating",
     "tasks_handed_back": "leases handed back by a worker (shutdown) and re-leased",
     "tasks_released": "leases released by workers",
+    "tasks_unsent": "leases granted to a Lease call its worker cancelled (it was stopping), handed back at once",
     "tasks_failed_transient": "tasks a worker failed for a reason other than its input",
     "tasks_dropped": "queued or leased tasks dropped because their job was cancelled or failed",
     "results_stale_dropped": "results dropped: stale attempt, duplicate, or job over",
