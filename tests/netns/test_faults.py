@@ -19,9 +19,11 @@ from test_end_to_end import freeze_holding_a_lease, held_leases, job_body, progr
 
 pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
 
-# 64x64 Cornell box at this many spp is about 6 s of one worker's work on a
-# shared 2-core machine: long enough to still run when a fault is healed.
-SPP = 192
+# 64x64 Cornell box at this many spp, in 16x16 tiles (10 passes of 16 tasks), runs
+# for seconds even on a quiet machine with the batched path tracer (192 spp took
+# 7 s of two loaded workers, ~2.5 s quiet): long enough to still run when a fault
+# is healed.
+SPP = 384
 SEED = 11  # one seed, so the CLI renders one reference for every test
 REDIS_DOWN_S = 3.0  # longer than a lease timeout (2 s) and many heartbeats
 LATENCY_MS = 25  # one way: a 50 ms round trip, a worker in another region
