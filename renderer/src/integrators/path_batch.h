@@ -82,7 +82,20 @@ namespace snell {
 struct PathSettings {
   uint32_t max_depth = 12, rr_depth = 8, split = 4;
   bool eta_scaling = true;
+  // Not a parameter: path_settings never sets it, so no scene reaches it.
+  // Tests set it to measure what the eta-free rule buys
+  // (tests/renderer/test_russian_roulette.cpp): roulette then reads the full
+  // throughput, with its eta^2 factors and the first bounce's 1 / split share.
+  bool roulette_on_full_throughput = false;
 };
+
+// The throughput Russian roulette reads: normally the one without the eta^2
+// factors (path.h says why). For the batched loop's lanes and the reference's
+// single path alike.
+template <typename Throughput>
+const Throughput& roulette_throughput(const PathSettings& settings, const Throughput& beta, const Throughput& rr) {
+  return settings.roulette_on_full_throughput ? beta : rr;
+}
 
 // Russian roulette never keeps a path for sure: with albedo near 1 the
 // expected path length is then bounded (1 / (1 - 0.95) = 20 bounces past rr_depth).

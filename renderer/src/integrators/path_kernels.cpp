@@ -275,8 +275,8 @@ HWY_INLINE void AddEmission(const KernelScene& s, PathLanes& l, const Dense& at,
   at.Put3(l.acc, Add3(at.Get3(l.acc), add), hn::And(emits, facing));
 }
 
-// Russian roulette on the eta-free throughput, its number drawn every bounce;
-// the lanes of m. Returns the lanes it ends.
+// Russian roulette on the eta-free throughput (roulette_throughput), its
+// number drawn every bounce; the lanes of m. Returns the lanes it ends.
 HWY_INLINE MF RussianRoulette(const PathSettings& settings, PathLanes& l, const Dense& at, MF m) {
   const DF d;
   const DI di;
@@ -286,13 +286,13 @@ HWY_INLINE MF RussianRoulette(const PathSettings& settings, PathLanes& l, const 
   const VI depth = hn::BitCast(di, at.GetU(l.depth));
   const MF roulette = hn::And(m, AsMaskI(hn::Not(hn::Lt(depth, hn::Set(di, int32_t(settings.rr_depth))))));
   if (hn::AllFalse(d, roulette)) return roulette;
-  const V3 rr = at.Get3(l.rr);
-  const VF survive = StdMin(hn::Set(d, kMaxSurvival), StdMax(rr.x, StdMax(rr.y, rr.z)));
+  const V3 seen = at.Get3(roulette_throughput(settings, l.beta, l.rr));
+  const VF survive = StdMin(hn::Set(d, kMaxSurvival), StdMax(seen.x, StdMax(seen.y, seen.z)));
   const MF killed = hn::And(roulette, hn::Or(hn::Not(hn::Gt(survive, hn::Zero(d))), hn::Ge(u_rr, survive)));
   const MF scaled = hn::AndNot(killed, roulette);
   const VF inv = hn::Div(hn::Set(d, 1.0f), survive);
   at.Put3(l.beta, Mul3(at.Get3(l.beta), inv), scaled);
-  at.Put3(l.rr, Mul3(rr, inv), scaled);
+  at.Put3(l.rr, Mul3(at.Get3(l.rr), inv), scaled);
   return killed;
 }
 

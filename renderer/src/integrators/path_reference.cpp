@@ -166,10 +166,10 @@ Rgb ReferencePathTracer::trace_from_bounce(SurfaceHit hit, Vec3 wo_world, State 
       radiance += state.beta * emitted * w;
     }
 
-    // Possibly end the path with Russian roulette, on the eta-free throughput.
+    // Possibly end the path with Russian roulette, on the eta-free throughput (roulette_throughput).
     const float u_rr = sampler.next_1d();  // drawn every bounce, so dimensions stay aligned
     if (state.depth >= settings_.rr_depth) {
-      const float survive = std::min(kMaxSurvival, state.rr_beta.max());
+      const float survive = std::min(kMaxSurvival, roulette_throughput(settings_, state.beta, state.rr_beta).max());
       if (!(survive > 0) || u_rr >= survive) return radiance;
       state.beta = state.beta * (1.0f / survive);
       state.rr_beta = state.rr_beta * (1.0f / survive);
