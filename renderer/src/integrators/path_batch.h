@@ -79,9 +79,11 @@
 namespace snell {
 
 // What the path tracer's parameters say (path.h documents them).
+// From the scene's integrator (path_settings); scene.proto holds the defaults,
+// so none is written here.
 struct PathSettings {
-  uint32_t max_depth = 12, rr_depth = 8, split = 4;
-  bool eta_scaling = true;
+  uint32_t max_depth{}, rr_depth{}, split{};
+  bool eta_scaling{};
   // Not a parameter: path_settings never sets it, so no scene reaches it.
   // Tests set it to measure what the eta-free rule buys
   // (tests/renderer/test_russian_roulette.cpp): roulette then reads the full
