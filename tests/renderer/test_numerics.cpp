@@ -206,7 +206,9 @@ TEST(IorExtremes, TenMatchesTheFresnelWeightedSky) {
         expected.push_back(pixel_mean(camera, x, y, 16, [&](Vec3d d) {
           const double c = std::fabs(d.y);
           const double f = fresnel_angle_form(c, v.n_from, v.n_to);
-          if (f < 1) EXPECT_LT(f, 0.75) << "both branches must get a ray of the split budget of 4";
+          if (f < 1) {
+            EXPECT_LT(f, 0.75) << "both branches must get a ray of the split budget of 4";
+          }
           const double value = kSky * (f + (1 - f) * k);
           return RayExpectation{value, float_tolerance(c, v.n_from, v.n_to) * std::fabs(1 - k) * kSky + 1e-6 * value};
         }));

@@ -260,6 +260,12 @@ def test_malformed_and_oversized_requests_are_refused_without_harm(cluster):
     huge = w.result(task)
     huge.sum = b"\0" * (5 << 20)  # over the largest legal Report
     assert code_of(lambda: w.report(task, result=huge)) == grpc.StatusCode.RESOURCE_EXHAUSTED
+    # A batch is bounded as a whole, by the largest legal Report, and in count.
+    halves = [w.result(task), w.result(task)]
+    for half in halves:
+        half.sum = b"\0" * (3 << 20)  # each under the bound (4.3 MB), the two over it
+    assert code_of(lambda: w.report_many(halves)) == grpc.StatusCode.RESOURCE_EXHAUSTED
+    assert code_of(lambda: w.report_many([w.result(task)] * 17)) == grpc.StatusCode.INVALID_ARGUMENT
     big = queue_pb2.HeartbeatRequest(worker=w.me, leases=[queue_pb2.LeaseRef(lease_id="x" * 1000, attempt=1)] * 300)
     assert code_of(lambda: w.stub.Heartbeat(big, timeout=10, metadata=w.metadata)) == \
         grpc.StatusCode.RESOURCE_EXHAUSTED
