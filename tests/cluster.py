@@ -404,7 +404,7 @@ def metric_families(text: str) -> tuple[dict[str, float], dict[str, str]]:
 # --- images -----------------------------------------------------------------------
 
 def read_exr(path: Path) -> dict:
-    """An EXR of the CLI/service layout as arrays: rgb (h,w,3), variance (h,w,3), samples (h,w)."""
+    """An EXR of the CLI/service layout as arrays: rgb (h,w,3), variance (h,w,3), samples (h,w), error (h,w)."""
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise RuntimeError(oiio.geterror())
@@ -415,6 +415,7 @@ def read_exr(path: Path) -> dict:
     pick = lambda *ch: np.stack([data[..., names.index(c)] for c in ch], axis=-1)  # noqa: E731
     return {"rgb": pick("R", "G", "B"), "variance": pick("variance.R", "variance.G", "variance.B"),
             "samples": data[..., names.index("samples")], "x": spec.x, "y": spec.y,
+            "error": data[..., names.index("error")] if "error" in names else None,
             "full_width": spec.full_width, "full_height": spec.full_height, "channels": names,
             "meta": {a.name: a.value for a in spec.extra_attribs if a.name.startswith("snell:")}}
 

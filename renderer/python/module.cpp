@@ -9,6 +9,7 @@
 
 #include "schema/json.h"
 #include "schema/rules.h"
+#include "snell/render.h"
 #include "snell/scene.h"
 #include "snell/tile_buffer.h"
 
@@ -136,6 +137,8 @@ void bind_validation(py::module_& m) {
       "snell.v1.Integrator with every default filled and every rule checked.");
   m.attr("MAX_JSON_DEPTH") = snell::kMaxJsonDepth;
   m.attr("REPLICAS") = snell::kReplicas;  // the independent replicas a pixel's samples are dealt to
+  m.def("units_that_fit", &snell::units_that_fit, py::arg("seconds_left"), py::arg("seconds_per_unit"),
+        "The last units of a time budget: what fits in the time left, to the nearest unit (render.h).");
   m.def("must_be", &snell::must_be, py::arg("op"), py::arg("bound"),
         "The wording of a bound, as every rule states it: must_be('>=', 1) == 'must be >= 1'.");
 }

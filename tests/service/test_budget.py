@@ -20,16 +20,23 @@ target test is the path tracer's; a pm render accepts the same budgets and says
 "variance only" in error_kind.
 
 Time budget. The clock is the test's: from the submission to the moment the job
-is seen done (polled every 20 ms), and must be within +-5% of the budget. The
-plan queues passes at the rate measured after the first pass (the scene's fetch
-and build are in that one) and cuts the last to what fits.
+is seen done (its `end` event arrives), and must be within +-5% of the budget,
+on every example scene. The service's
+clock starts when the submission arrives (the job's created_at), as the CLI's
+starts with its process. The plan queues passes at the last pass's rate, ahead
+of the pass in flight only when they end in time with 10% to spare, and decides
+the last pass when nothing is in flight: cut to what fits at the rate just
+measured (schedule._plan_time). What is left in the +-5%: the passes' rates
+move by ~10% and at times 20-30% from one pass to the next on a shared machine
+(printed), and the time before the submission reaches the service (printed).
 """
 import re
 import time
 
+import httpx
 import numpy as np
 import pytest
-from cluster import CLI_BIN, REPO, WORKER_BIN, Cluster, cli_render, mesh_files, scene_at
+from cluster import CLI_BIN, REPO, SCENES, WORKER_BIN, Cluster, cli_render, mesh_files, scene_at
 
 from snell_service.queue.estimate import REPLICAS, rel_mse
 
@@ -39,6 +46,7 @@ SIZE = 32
 REF_SPP = 4096
 TARGET = 0.05  # every example scene needs well over the 16 spp the estimate is trusted from
 SCENE_NAMES = ("cornell", "glass", "underwater", "underwater_reverse")
+EVERY_SCENE = tuple(sorted(p.stem for p in SCENES.glob("*.json")))  # the time budget's
 BUDGET_S = 6.0
 
 
@@ -93,27 +101,36 @@ def test_target_error_is_reached_within_the_stated_factor(cluster, scenes, name,
     assert 0.5 * TARGET ** 2 <= measured <= 2 * TARGET ** 2
 
 
-@pytest.mark.xfail(strict=True, reason="issue 13 point not met since the batched path tracer and batched reports: "
-                   "the plan cuts the last pass short and the job ends 16-22% early (4.7-5.1 s of 6 s on a quiet "
-                   "machine); strict, so the test fails once the budget is met")
-def test_time_budget_is_met_by_the_clock(cluster, tmp_path, capsys):
+def seen_ending(cluster, job_id: str) -> float:
+    """time.monotonic() when the job's `end` event arrives (server-sent events: pushed as
+    the job ends, where a poll of GET /jobs/{id} lagged by 0.1-0.2 s on a loaded machine)."""
+    with httpx.stream("GET", f"{cluster.url}/api/v1/jobs/{job_id}/events", headers=cluster.headers(),
+                      timeout=4 * BUDGET_S, verify=cluster.coordinator.verify) as r:
+        for line in r.iter_lines():
+            if line == "event: end":
+                return time.monotonic()
+    raise AssertionError(f"the events of job {job_id} stopped before its end")
+
+
+@pytest.mark.parametrize("name", EVERY_SCENE)
+def test_time_budget_is_met_by_the_clock(cluster, tmp_path, name, capsys):
     """64x64, so that the budget ends before the open-ended cap of samples (max_spp)."""
-    scene, _ = scene_at("cornell", tmp_path, 64, 64)
+    scene, _ = scene_at(name, tmp_path, 64, 64)
     files = mesh_files(scene, tmp_path)
-    start = time.monotonic()
+    start, start_epoch = time.monotonic(), time.time()
     job_id = submit(cluster, scene, files, seed=2, time_budget_s=BUDGET_S)
-    while True:
-        job = cluster.job(job_id)
-        if job["status"] in ("done", "failed", "cancelled"):
-            break
-        assert time.monotonic() - start < 4 * BUDGET_S
-        time.sleep(0.02)
-    wall = time.monotonic() - start
+    wall = seen_ending(cluster, job_id) - start
+    job = cluster.job(job_id)
     assert job["status"] == "done", job["error"]
     status = job["renders"][0]
+    points = httpx.get(f"{cluster.url}/api/v1/jobs/{job_id}/renders/pt/history", headers=cluster.headers(),
+                       verify=cluster.coordinator.verify).json()["points"]
+    rates = [(b["samples"] - a["samples"]) / (b["elapsed_s"] - a["elapsed_s"]) for a, b in zip(points, points[1:])]
     with capsys.disabled():
-        print(f"\n  cornell 64x64: time budget {BUDGET_S} s, {wall:.3f} s by the test's clock "
-              f"({status['achieved']['time_s']:.3f} s by the service's), {status['samples']} spp")
+        print(f"\n  {name} 64x64: time budget {BUDGET_S} s, {wall:.3f} s by the test's clock = {wall / BUDGET_S:.3f} x "
+              f"(accepted {job['created_at'] - start_epoch:.3f} s after the test sent it; "
+              f"{status['achieved']['time_s']:.3f} s from the first lease), {status['samples']} spp; "
+              f"passes' rates (spp/s): {' '.join(f'{x:.0f}' for x in rates)}")
     assert 0.95 * BUDGET_S <= wall <= 1.05 * BUDGET_S
     image = cluster.exr(job_id, "pt")
     assert set(image["samples"].ravel()) == {float(status["samples"])}

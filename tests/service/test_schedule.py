@@ -1,7 +1,7 @@
 """The pass schedule and the queueing plan are pure functions: checked here without Redis."""
 import pytest
 
-from snell_service.queue.schedule import Plan, Progress, Schedule, pass_cap, plan
+from snell_service.queue.schedule import AHEAD_SLACK, Plan, Progress, Schedule, pass_cap, plan, units_that_fit
 
 
 def test_pt_passes_start_at_one_sample_and_double_up_to_the_cap():
@@ -70,13 +70,32 @@ def test_time_budget_queues_passes_that_end_in_time_and_cuts_the_first_that_woul
     s = Schedule(cap=1 << 20)
     # 7 spp done in 1 s (7 spp/s): passes 3 (8 spp) and 4 (16 spp) end at 1 + 24/7 s
     assert plan("time_budget_s", 10, s, Progress(3, 4, 1.0, None), 2, 1 << 30) == Plan(5, False, None)
-    # with 2.5 s, pass 3 (in flight) ends at 2.14 s; pass 4 gets the 0.36 s left: 2 spp
-    cut = plan("time_budget_s", 2.5, s, Progress(3, 4, 1.0, None), 2, 1 << 30)
-    assert cut == Plan(5, False, 17)
-    # from then on it is a fixed budget of 17 spp
+    # with 2.5 s, pass 4 would not end in time: it waits for pass 3 (in flight) to end
+    assert plan("time_budget_s", 2.5, s, Progress(3, 4, 1.0, None), 2, 1 << 30) == Plan(4, False, None)
+    # pass 3 ended at 2 s, at 8 spp/s: pass 4 gets the 0.5 s left, 4 spp, and is the last
+    cut = plan("time_budget_s", 2.5, s, Progress(4, 4, 2.0, None, rate=8.0), 2, 1 << 30)
+    assert cut == Plan(5, False, 19)
+    # from then on it is a fixed budget of 19 spp
     fixed = Schedule(cap=1 << 20, total=cut.total)
-    assert fixed.count(4) == 2 and fixed.passes() == 5
+    assert fixed.count(4) == 4 and fixed.passes() == 5
     assert plan("time_budget_s", 2.5, fixed, Progress(5, 5, 2.5, None), 2, 1 << 30).finished
+
+
+def test_time_budget_queues_a_pass_ahead_only_with_slack():
+    """Pass 4 ends at 1 + 24/7 = 4.43 s at the rate measured; queued behind pass 3 (in
+    flight) only if it would end in time with the prediction AHEAD_SLACK longer: 4.77 s."""
+    s = Schedule(cap=1 << 20)
+    ahead = 1 + 24 / 7 * (1 + AHEAD_SLACK)
+    assert plan("time_budget_s", ahead + 0.01, s, Progress(3, 4, 1.0, None), 2, 1 << 30).enqueue_until == 5
+    assert plan("time_budget_s", ahead - 0.01, s, Progress(3, 4, 1.0, None), 2, 1 << 30) == Plan(4, False, None)
+    # with nothing in flight, a pass that ends in time is queued whole, without slack
+    assert plan("time_budget_s", 4.44, s, Progress(4, 4, 1.0 + 8 / 7, None, rate=7.0), 2, 1 << 30).enqueue_until == 5
+
+
+def test_the_last_units_are_rounded_to_the_nearest():
+    """The renderer's rule (render.h), the CLI's last round's too: 1.75 -> 2, 1.25 -> 1, 0.45 -> 0."""
+    assert units_that_fit(0.5, 8.0) == 4 and units_that_fit(0.35, 5.0) == 2 and units_that_fit(0.25, 5.0) == 1
+    assert units_that_fit(0.09, 5.0) == 0 and units_that_fit(-1.0, 5.0) == 0 and units_that_fit(1.0, 0.0) == 0
 
 
 def test_time_budget_ends_when_nothing_more_fits():

@@ -7,8 +7,10 @@
 // image is cut into tiles, on the thread count or on the order of the tiles.
 #pragma once
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -181,6 +183,14 @@ struct RoundState {
   double target_rel_mse = 0;                       // 0: no target
 };
 uint64_t next_round(const RoundState& s);
+// The last units of a time budget, the CLI's last round and the service's last
+// pass alike (the coordinator's schedule.units_that_fit is this one, through the
+// renderer's Python module): what fits in the time left, rounded to the nearest,
+// so that the render ends within half a unit of the budget.
+inline uint64_t units_that_fit(double seconds_left, double seconds_per_unit) {
+  if (!(seconds_left > 0) || !(seconds_per_unit > 0)) return 0;
+  return uint64_t(std::llround(std::min(seconds_left / seconds_per_unit, 1e18)));
+}
 
 // Add the counters of `from` to `into` (times add up, photon-map memory is the larger).
 void accumulate_stats(v1::RenderStats& into, const v1::RenderStats& from);

@@ -101,10 +101,11 @@ uint64_t next_round(const RoundState& s) {
     // Half the time left while that is several units, so that the rounds close
     // in on the budget, each at the rate the round before measured: on a shared
     // machine a rate from long ago overran by a whole round. The last round is
-    // rounded to the nearest unit: the end is within half a unit of the budget.
+    // what fits, to the nearest unit (units_that_fit, the service's rule too).
     const double fit = s.seconds_left / s.seconds_per_unit;
-    if (fit < 0.5) return 0;
-    units = std::min<uint64_t>(units, fit >= 4 ? uint64_t(fit / 2) : uint64_t(std::llround(fit)));
+    const uint64_t last = fit >= 4 ? uint64_t(fit / 2) : units_that_fit(s.seconds_left, s.seconds_per_unit);
+    if (last == 0) return 0;
+    units = std::min<uint64_t>(units, last);
   }
   return std::min<uint64_t>(units, s.max - s.done);
 }

@@ -13,7 +13,8 @@
 namespace snell {
 namespace {
 
-const std::vector<std::string> kChannels = {"R", "G", "B", "variance.R", "variance.G", "variance.B", "samples"};
+const std::vector<std::string> kChannels = {"R",          "G",          "B",       "variance.R",
+                                            "variance.G", "variance.B", "samples", "error"};
 
 float linear_to_srgb(float v) {
   v = std::clamp(v, 0.0f, 1.0f);
@@ -42,6 +43,7 @@ void write_exr(const std::string& path, const ImageStats& s, int x0, int y0, con
       p[3 + c] = s.variance[3 * i + c];
     }
     p[6] = s.samples[i];
+    p[7] = s.error[i];
   }
   auto out = OIIO::ImageOutput::create(path);
   if (!out || !out->open(path, spec) || !out->write_image(OIIO::TypeDesc::FLOAT, pixels.data()) || !out->close())
@@ -67,9 +69,11 @@ ImageStats image_stats(const TileBuffer& image) {
   s.rgb.resize(3 * n);
   s.variance.resize(3 * n);
   s.samples.resize(n);
+  s.error.resize(n);
   for (size_t i = 0; i < n; ++i) {
     const double count = image.samples()[i];
     s.samples[i] = float(count);
+    s.error[i] = float(std::sqrt(replica_variance(&image.replica_sum()[kReplicas * i], image.samples()[i])));
     for (int c = 0; c < 3; ++c) {
       const double sum = image.sum()[3 * i + c], sq = image.sum_sq()[3 * i + c];
       const double mean = count > 0 ? sum / count : 0.0;
@@ -117,8 +121,9 @@ ImageStats read_exr(const std::string& path) {
   s.rgb.resize(3 * n);
   s.variance.resize(3 * n);
   s.samples.resize(n);
-  const int idx[7] = {channel("R"), channel("G"), channel("B"), channel("variance.R"), channel("variance.G"),
-                      channel("variance.B"), channel("samples")};
+  s.error.resize(n);
+  const int idx[8] = {channel("R"),          channel("G"),          channel("B"),       channel("variance.R"),
+                      channel("variance.G"), channel("variance.B"), channel("samples"), channel("error")};
   for (size_t i = 0; i < n; ++i) {
     const float* p = &pixels[i * spec.nchannels];
     for (int c = 0; c < 3; ++c) {
@@ -126,6 +131,7 @@ ImageStats read_exr(const std::string& path) {
       s.variance[3 * i + c] = idx[3 + c] >= 0 ? p[idx[3 + c]] : 0;
     }
     s.samples[i] = idx[6] >= 0 ? p[idx[6]] : 0;
+    s.error[i] = idx[7] >= 0 ? p[idx[7]] : 0;
   }
   return s;
 }

@@ -1,19 +1,19 @@
 """EXR bytes of merged sums (queue/estimate.py: pixels()), laid out like the CLI's
-files: R, G, B (the mean), variance.R/G/B (variance of the mean) and samples, 32-bit float. A tile's EXR
-has its position in the data window inside the full image's display window."""
+files: estimate.CHANNELS, R, G, B (the mean), variance.R/G/B (variance of the mean), samples and error
+(the pixel's standard error from the replicas), 32-bit float. A tile's EXR has its position in the data
+window inside the full image's display window."""
 import os
 import tempfile
 
 import numpy as np
 import OpenImageIO as oiio
 
-
-CHANNELS = ("R", "G", "B", "variance.R", "variance.G", "variance.B", "samples")
+from .queue.estimate import CHANNELS
 
 
 def encode(data: np.ndarray, x: int = 0, y: int = 0, full_width: int | None = None,
            full_height: int | None = None) -> bytes:
-    """EXR file content of (h, w, 7) float32 data placed at (x, y) in the full image."""
+    """EXR file content of (h, w, len(CHANNELS)) float32 data placed at (x, y) in the full image."""
     fd, path = tempfile.mkstemp(suffix=".exr")
     os.close(fd)
     try:
@@ -37,7 +37,7 @@ def error_metadata(rel_error: float | None, band: tuple[float, float] | None, ki
 
 def write(data: np.ndarray, path: str, x: int = 0, y: int = 0, full_width: int | None = None,
           full_height: int | None = None, metadata: dict | None = None) -> None:
-    """Write (h, w, 7) float32 data placed at (x, y) in the full image as an EXR file, with
+    """Write (h, w, len(CHANNELS)) float32 data placed at (x, y) in the full image as an EXR file, with
     `metadata` (name -> float or str) as header attributes."""
     height, width = data.shape[:2]
     spec = oiio.ImageSpec(width, height, len(CHANNELS), oiio.FLOAT)

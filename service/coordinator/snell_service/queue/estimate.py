@@ -139,14 +139,23 @@ def rel_mse(image: np.ndarray, reference: np.ndarray) -> float:
     return float(np.mean((a - b) ** 2 / (b * b + EPS)))
 
 
+# The channels of pixels() and of every EXR, the CLI's layout (renderer/src/io/image_io.cpp).
+CHANNELS = ("R", "G", "B", "variance.R", "variance.G", "variance.B", "samples", "error")
+
+
 def pixels(acc: Accumulator, width: int, height: int) -> np.ndarray:
-    """(height, width, 7) float32 channels of a rectangle's sums: R, G, B (the mean),
-    variance.R/G/B (variance of the mean) and samples, the CLI's EXR layout."""
+    """(height, width, len(CHANNELS)) float32 channels of a rectangle's sums: R, G, B (the
+    mean), variance.R/G/B (variance of the mean, independent samples assumed), samples and
+    error: the pixel's estimated standard error of the channel average's mean from the
+    replicas' spread, sqrt(replica_variance), the renderer's ImageStats::error; the image's
+    relMSE estimate (error_sum) is the mean of error^2 / (mean^2 + EPS) over pixels."""
     mean, var = mean_and_variance(acc.sum, acc.sum_sq, acc.samples)
-    out = np.empty((height, width, 7), np.float32)
+    _, spread = replica_variance(acc.replicas, acc.samples)
+    out = np.empty((height, width, len(CHANNELS)), np.float32)
     out[..., 0:3] = mean.reshape(height, width, 3)
     out[..., 3:6] = var.reshape(height, width, 3)
     out[..., 6] = acc.samples.reshape(height, width)
+    out[..., 7] = np.sqrt(spread).reshape(height, width)
     return out
 
 

@@ -4,7 +4,7 @@ import numpy as np
 from redis.asyncio import Redis
 
 from . import keys
-from .estimate import Accumulator, pixels
+from .estimate import CHANNELS, Accumulator, pixels
 from .records import Job
 
 
@@ -18,7 +18,7 @@ async def render_pixels(r: Redis, job: Job, name: str) -> np.ndarray:
     """The whole image: every tile's accumulator, fetched in one HMGET."""
     fields = [keys.acc_field(t) for t in range(job.tiles)]
     accs = await r.hmget(keys.accumulators(job.id, name), fields) if fields else []
-    image = np.zeros((job.height, job.width, 7), np.float32)
+    image = np.zeros((job.height, job.width, len(CHANNELS)), np.float32)
     for tile, data in enumerate(accs):
         x, y, w, h = job.tile_rect(tile)
         image[y:y + h, x:x + w] = pixels(Accumulator.from_bytes(data, w * h), w, h)

@@ -19,6 +19,7 @@ from ..core.integrators import info
 from .schedule import plan
 from .store import builds_photon_maps, max_units, window
 
+RATE_POINTS = 64  # history points a plan reads: bounded, and enough while passes grow (recent_rate)
 REPLAN_AFTER_MS = 2000  # a mark this old was left by a coordinator that did not get to it
 ATTEMPTS = 10
 
@@ -29,8 +30,9 @@ async def advance(r: Redis, s: Settings, job_id: str, name: str) -> None:
             pipe.hgetall(keys.render(job_id, name))
             pipe.time()
             pipe.zcount(keys.WORKERS, workers.live_after(s, time.time()), "+inf")
-            pipe.lindex(keys.history(job_id, name), 0)
-            fields, (sec, usec), live, first_point = await pipe.execute()
+            pipe.lrange(keys.history(job_id, name), -RATE_POINTS, -1)
+            pipe.hget(keys.job(job_id), "created_at")
+            fields, (sec, usec), live, points, created_at = await pipe.execute()
         if not fields:
             return
         render = Render.from_redis(fields)
@@ -38,7 +40,8 @@ async def advance(r: Redis, s: Settings, job_id: str, name: str) -> None:
             return
         now = sec + usec / 1e6
         progress = render.progress(now)
-        progress = replace(progress, rate=rate_after_first_pass(render, progress, first_point))
+        progress = replace(progress, rate=recent_rate(render, progress, points),
+                           elapsed_s=since_accepted(now, created_at, progress.elapsed_s))
         p = plan(render.budget_kind, render.budget_value, render.schedule, progress,
                  window(render, s, live), max_units(render, s), info(render.integrator).min_units_for_target)
         rel = render.rel_error
@@ -50,15 +53,35 @@ async def advance(r: Redis, s: Settings, job_id: str, name: str) -> None:
             return
 
 
-def rate_after_first_pass(render: Render, p, first_point: bytes | None) -> float | None:
-    """Sample units per second since the first pass ended (its history point), or None
-    before a later pass has ended: a time budget's plan then sees the steady rate."""
-    if not first_point:
-        return None
-    point = json.loads(first_point)
-    units = render.schedule.units_after(render.passes_done) - point["samples"]
-    seconds = p.elapsed_s - point["elapsed_s"]
-    return units / seconds if units > 0 and seconds > 0 else None
+def since_accepted(now: float, created_at: bytes | None, since_first_lease: float) -> float:
+    """A time budget's clock: seconds since the job was accepted (its created_at),
+    so that waiting for the first lease and the scene's fetch and build count, as
+    the CLI's budget counts its start-up: a user's budget is the time to the
+    result. created_at is the accepting coordinator's clock, `now` Redis's (hosts
+    kept in step by NTP); never less than the time since the first lease."""
+    if not created_at:
+        return since_first_lease
+    return max(since_first_lease, now - float(created_at))
+
+
+def recent_rate(render: Render, p, points: list[bytes]) -> float | None:
+    """Sample units per second over the recent passes that made the latter half of the
+    units done: from the last history point with at most half of them to now, or None
+    before a second pass has ended (the first carries the scene's fetch and build,
+    which do not recur). Passes double, so that is the last pass, the largest so far,
+    whose per-pass costs (lease, report batching, merge) weigh as little as they will
+    in the next, and the most recent on a machine whose load moves; the rate over all
+    passes since the first was low by the small passes' costs and ended renders
+    16-22% early. Once passes stop growing (the cap) it spans several, which passes
+    rendered side by side (one tile each) make necessary: one pass's own interval
+    then measured up to 30x the rate."""
+    done = render.schedule.units_after(render.passes_done)
+    for raw in reversed(points):
+        point = json.loads(raw)
+        if 2 * point["samples"] <= done:
+            units, seconds = done - point["samples"], p.elapsed_s - point["elapsed_s"]
+            return units / seconds if units > 0 and seconds > 0 else None
+    return None
 
 
 async def replan_due(r: Redis, s: Settings, limit: int = 16) -> int:

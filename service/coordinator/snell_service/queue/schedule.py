@@ -11,6 +11,8 @@ render time. A photon-mapping pass is one progressive pass (first = pass, count 
 from dataclasses import dataclass
 import math
 
+import snell_renderer  # the renderer's module (make build)
+
 from ..core.integrators import UNITS, info
 
 FIXED = UNITS  # budgets in an integrator's unit (scene.proto), vs open-ended ones
@@ -61,9 +63,9 @@ class Schedule:
 class Progress:
     passes_done: int         # passes complete from pass 0 on without a gap
     enqueued: int            # passes queued so far (0..enqueued-1)
-    elapsed_s: float         # since the render's first lease
+    elapsed_s: float         # since the job was accepted: a time budget's clock (progress.advance)
     rel_error: float | None  # estimate after passes_done passes; None while unknown
-    rate: float | None = None  # sample units per second after the first pass (start-up excluded)
+    rate: float | None = None  # sample units per second over the recent passes (progress.recent_rate)
 
 
 @dataclass(frozen=True)
@@ -84,9 +86,14 @@ def plan(kind: str, value: float, sched: Schedule, p: Progress, window: int, max
 
     Called when a render is created and whenever its passes_done grows. At most
     `window` passes are in flight. Fixed budgets queue every pass. A time budget
-    queues passes that end within the budget at the rate measured so far, and
-    cuts the first one that would not to the samples that fit (`total`), after
-    which it is a fixed budget. A target error queues a pass only while the
+    (counted from the job's acceptance, as the CLI counts from its start) queues
+    passes that end within the budget at the recent passes' rate, ahead of the pass
+    in flight only with AHEAD_SLACK to spare; the first that would not end in time
+    waits until nothing is in flight, and is then cut to the samples that fit
+    (`total`), after which it is a fixed budget. Deciding the last pass from the
+    clock and rate just measured is what holds the end to the budget: decided a
+    pass ahead, from a rate measured over the small early passes (their per-pass
+    costs weigh more), the job ended 16-22% early. A target error queues a pass only while the
     samples before it fall short of n * (e / target)^2 (error ~ 1/sqrt(n)), so it
     overshoots by at most one pass; the target counts as met from min_units on.
     """
@@ -126,28 +133,49 @@ def _target_total(target: float, sched: Schedule, p: Progress, until: int, min_u
     return needed if sched.first(k) < needed < sched.first(k + 1) else None
 
 
+# A time budget's prediction of when a pass queued now ends may be off by this
+# fraction of how far ahead it looks: the rate of one pass differs from the next
+# by up to ~10% on a shared 2-core machine (tests/service/test_budget.py prints
+# the passes' rates). A pass is queued ahead of the one in flight only if it ends
+# in time even then.
+AHEAD_SLACK = 0.1
+
+
 def _plan_time(budget: float, sched: Schedule, p: Progress, limit: int, max_units: int) -> Plan:
     if p.passes_done == 0:  # nothing measured yet: fill the window
         return Plan(max(p.enqueued, limit), False)
     done_units = sched.units_after(p.passes_done)
-    # Sample units per second: measured after the first pass when it can be (the
-    # first pass carries the scene's fetch and build, which do not recur), else
-    # over the whole render, start-up included (pessimistic).
+    # Sample units per second: the recent passes' (progress.recent_rate) when
+    # known, else over the whole render, start-up included (pessimistic).
     rate = p.rate if p.rate else done_units / max(p.elapsed_s, 1e-6)
 
-    def start_of(k: int) -> float:
-        return p.elapsed_s + (sched.first(k) - done_units) / rate
+    def end_of(k: int) -> float:
+        """When pass k would end, passes in flight first, at `rate` from now."""
+        return p.elapsed_s + (sched.first(k + 1) - done_units) / rate
 
     until = p.enqueued
     while until < limit and sched.first(until) < max_units:
-        if start_of(until + 1) <= budget:  # pass `until` ends in time
+        if until > p.passes_done:  # a pass is in flight: queue `until` behind it only if it surely ends in time
+            if p.elapsed_s + (end_of(until) - p.elapsed_s) * (1 + AHEAD_SLACK) <= budget:
+                until += 1
+                continue
+            # else wait: when nothing is in flight, the last pass is cut from a fresh clock and rate
+            return Plan(until, False)
+        if end_of(until) <= budget:
             until += 1
             continue
-        fits = int((budget - start_of(until)) * rate)
+        fits = units_that_fit(budget - p.elapsed_s, rate)
         if fits >= 1:  # cut it to what fits: it is the last pass
             return Plan(until + 1, False, sched.first(until) + fits)
-        return Plan(until, until == p.passes_done, sched.first(until))  # the passes in flight are the last
+        return Plan(until, True, sched.first(until))  # the passes done are the last
     return Plan(until, until == p.passes_done)
+
+
+def units_that_fit(seconds_left: float, rate: float) -> int:
+    """The last pass of a time budget: the units that fit in the time left at `rate`
+    (units per second), to the nearest, by the renderer's rule, which is the CLI's
+    last round too (renderer/include/snell/render.h units_that_fit)."""
+    return snell_renderer.units_that_fit(seconds_left, 1 / rate) if rate > 0 else 0
 
 
 def _target_reached(target: float, sched: Schedule, p: Progress, min_units: int) -> bool:

@@ -30,8 +30,8 @@ async def ensure_group(r: Redis) -> None:
     await r.ping()
 
 
-def new_job(spec: JobSpec, scene_id: str, owner: str) -> Job:
-    return Job(secrets.token_hex(8), JobStatus.QUEUED, time.time(), spec.width, spec.height, spec.tile_size,
+def new_job(spec: JobSpec, scene_id: str, owner: str, created_at: float | None = None) -> Job:
+    return Job(secrets.token_hex(8), JobStatus.QUEUED, time.time() if created_at is None else created_at, spec.width, spec.height, spec.tile_size,
                spec.seed, scene_id, [r.name for r in spec.renders], owner=owner, name=spec.name)
 
 
@@ -56,12 +56,14 @@ def window(render: Render, settings: Settings, live_workers: int) -> int:
     return settings.pass_window
 
 
-async def create_job(r: Redis, settings: Settings, spec: JobSpec, owner: str = "") -> Job:
+async def create_job(r: Redis, settings: Settings, spec: JobSpec, owner: str = "",
+                     created_at: float | None = None) -> Job:
     """Store the scene, blobs and records, and queue each render's first passes, in one
     MULTI. Raises InputError for a blob that is not stored or a photon map that no
-    registered worker can hold."""
+    registered worker can hold. created_at: when the submission arrived (now if None),
+    where a time budget's clock starts (queue/progress.since_accepted)."""
     scene_bytes = spec.scene.SerializeToString(deterministic=True)
-    job = new_job(spec, hashlib.sha256(scene_bytes).hexdigest(), owner)
+    job = new_job(spec, hashlib.sha256(scene_bytes).hexdigest(), owner, created_at)
     renders = [new_render(job, i, s, settings) for i, s in enumerate(spec.renders)]
     live = await workers.check_photon_maps_fit(r, settings, spec)  # InputError if no worker can hold a map
     refs = [sha for _path, sha in spec.blob_refs] + list(spec.blobs)

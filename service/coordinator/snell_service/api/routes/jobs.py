@@ -1,4 +1,5 @@
 """Jobs: submit, list, read, cancel."""
+import time
 from typing import Any
 
 from fastapi import APIRouter, Request
@@ -28,13 +29,14 @@ SUBMISSION = {"requestBody": {"required": True, "content": {
 async def create_job(*, request: Request, r: RedisDep, settings: SettingsDep, principal: PrincipalDep,
                      offload: OffloadDep) -> Any:
     """Submit a job: JSON, or multipart/form-data with a `job` part and one file per mesh."""
+    arrived = time.time()  # the job's created_at: a time budget counts from the submission, parsing included
     body = await read_limited(request, settings.max_upload_bytes)
     spec = await offload.submission(request.headers.get("content-type", ""), body)
     await check_blob_refs(r, principal, spec.blob_refs)
     admission = await limits.admit(r, settings, principal.name, limits.job_work(spec, settings))
     job = None
     try:
-        job = await store.create_job(r, settings, spec, principal.name)
+        job = await store.create_job(r, settings, spec, principal.name, arrived)
         # The uploaded meshes can be named by their hash from now on, and the ones
         # named by hash stay nameable while they are used.
         await store.grant_blobs(r, settings, principal.name, [*spec.blobs, *(sha for _, sha in spec.blob_refs)])
