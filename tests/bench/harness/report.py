@@ -253,7 +253,10 @@ def summary(results: dict) -> str:
                        "vs default", "estimate / measured"], eff_rows), "",
                 "'estimate / measured': the render's own relMSE estimate (from its independent replicas, as the "
                 "service and the CLI report it) over its measured relMSE, both on the per-pixel channel average; "
-                "near 1 is honest. pm's estimate is the variance only, so a ratio under 1 there is its bias.", ""]
+                "near 1 is honest. pm's estimate is the variance only, so a ratio under 1 there is its bias."
+                + ("" if any(r.get("est_ratio") is not None for t in trade.values() for r in t["rows"]) else
+                   " None is in the stored trade figures (the part's run predates the column): run "
+                   "`--parts trade` to fill it."), ""]
         rank_rows = []
         for integrator in ("pt", "pm"):
             for config, gm, per in config_ranking(trade, integrator):
