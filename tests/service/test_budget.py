@@ -21,14 +21,15 @@ target test is the path tracer's; a pm render accepts the same budgets and says
 
 Time budget. The clock is the test's: from the submission to the moment the job
 is seen done (its `end` event arrives), and must be within +-5% of the budget,
-on every example scene. The service's
-clock starts when the submission arrives (the job's created_at), as the CLI's
-starts with its process. The plan queues passes at the last pass's rate, ahead
-of the pass in flight only when they end in time with 10% to spare, and decides
-the last pass when nothing is in flight: cut to what fits at the rate just
-measured (schedule._plan_time). What is left in the +-5%: the passes' rates
-move by ~10% and at times 20-30% from one pass to the next on a shared machine
-(printed), and the time before the submission reaches the service (printed).
+on every example scene. The service's clock starts when the submission arrives
+(the job's created_at), as the CLI's starts with its process. The plan queues
+passes at the recent passes' rate, ahead of the pass in flight only when they
+end in time with 10% to spare, and decides the last pass when nothing is in
+flight: cut to what fits at the rate just measured (schedule._plan_time).
+What is left in the +-5%: passes double, so the last can be half the budget,
+and the passes' rates move by ~10% and at times 20-30% from one pass to the
+next on a shared machine (printed); and the time before the submission reaches
+the service (printed: 0.03-0.3 s at load averages of 8-16 on 2 cores).
 """
 import re
 import time

@@ -93,9 +93,11 @@ def plan(kind: str, value: float, sched: Schedule, p: Progress, window: int, max
     (`total`), after which it is a fixed budget. Deciding the last pass from the
     clock and rate just measured is what holds the end to the budget: decided a
     pass ahead, from a rate measured over the small early passes (their per-pass
-    costs weigh more), the job ended 16-22% early. A target error queues a pass only while the
-    samples before it fall short of n * (e / target)^2 (error ~ 1/sqrt(n)), so it
-    overshoots by at most one pass; the target counts as met from min_units on.
+    costs weigh more), the job ended 16-22% early. Passes double, so the last can
+    be half the budget, and a change of the machine's speed during it is what is
+    left. A target error queues a pass only while the samples before it fall
+    short of n * (e / target)^2 (error ~ 1/sqrt(n)), so it overshoots by at most
+    one pass; the target counts as met from min_units on.
     """
     limit = p.passes_done + window
     if kind in FIXED or sched.total is not None:
@@ -135,9 +137,10 @@ def _target_total(target: float, sched: Schedule, p: Progress, until: int, min_u
 
 # A time budget's prediction of when a pass queued now ends may be off by this
 # fraction of how far ahead it looks: the rate of one pass differs from the next
-# by up to ~10% on a shared 2-core machine (tests/service/test_budget.py prints
-# the passes' rates). A pass is queued ahead of the one in flight only if it ends
-# in time even then.
+# by ~10%, at times 20-30%, on a shared 2-core machine (tests/service/
+# test_budget.py prints the passes' rates). A pass is queued ahead of the one in
+# flight only if it ends in time even 10% late; the one that would not waits, so
+# that the last pass is decided on the clock and rate measured when it starts.
 AHEAD_SLACK = 0.1
 
 

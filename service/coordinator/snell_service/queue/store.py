@@ -31,8 +31,9 @@ async def ensure_group(r: Redis) -> None:
 
 
 def new_job(spec: JobSpec, scene_id: str, owner: str, created_at: float | None = None) -> Job:
-    return Job(secrets.token_hex(8), JobStatus.QUEUED, time.time() if created_at is None else created_at, spec.width, spec.height, spec.tile_size,
-               spec.seed, scene_id, [r.name for r in spec.renders], owner=owner, name=spec.name)
+    return Job(secrets.token_hex(8), JobStatus.QUEUED, time.time() if created_at is None else created_at,
+               spec.width, spec.height, spec.tile_size, spec.seed, scene_id, [r.name for r in spec.renders],
+               owner=owner, name=spec.name)
 
 
 def new_render(job: Job, index: int, spec, settings: Settings) -> Render:
