@@ -1,6 +1,6 @@
 """EXR bytes of merged sums (queue/estimate.py: pixels()), laid out like the CLI's
-files: estimate.CHANNELS, R, G, B (the mean), variance.R/G/B (variance of the mean), samples and error
-(the pixel's standard error from the replicas), 32-bit float. A tile's EXR has its position in the data
+files (estimate.CHANNELS): R, G, B (the mean), variance.R/G/B (variance of the mean), samples and
+error (the pixel's standard error from the replicas), 32-bit float. A tile's EXR has its position in the data
 window inside the full image's display window."""
 import os
 import tempfile
