@@ -347,60 +347,139 @@ def test_heartbeat_answers_each_lease_in_order_with_its_reason(cluster, client):
     other.close()
 
 
+def passes_of(tasks) -> set[int]:
+    return {getattr(t, "pass") for t in tasks}
+
+
+def maps_of(tasks) -> list[tuple]:
+    """The passes a worker holds the photon maps of, after rendering `tasks`."""
+    return [(t.job_id, t.render_name, getattr(t, "pass")) for t in tasks]
+
+
+def report_pm(c, tasks, built: bool, map_tile_s: float = 0.25, tile_s: float = 0.25) -> None:
+    """Report tasks as a pm worker would: the first one built the pass's map (when
+    `built`), and took map_tile_s seconds doing it; the others took tile_s. Binary
+    fractions, so the coordinator's sums of them and the build cost are exact."""
+    for i, t in enumerate(tasks):
+        res = c.result(t)
+        first = i == 0 and built
+        res.stats.photon_maps_built = 1 if first else 0
+        res.stats.seconds = map_tile_s if first else tile_s
+        assert c.report(t, result=res).accepted
+
+
+def registered(*clients) -> None:
+    """Each stand-in calls once, so the coordinator counts it live."""
+    for c in clients:
+        c.lease_many(1, wait_ms=10)
+
+
 def test_photon_mapping_passes_go_to_the_worker_that_holds_their_map(make_cluster):
     """Pass affinity with two workers: each takes a pass of its own and keeps to it;
     a worker with nothing of its own takes a pass nobody builds, and only then
-    steals. The window fits the workers (2 + 1 passes), and the photon maps the
-    results say were built are counted per render."""
+    steals. The window fits the workers (2 passes each), and the photon maps the
+    results say were built are counted per render. Every tile takes as long here,
+    building or not: a build costs nothing, and stealing half a pass pays."""
     cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, lease_batch_max=2)
     a, b = worker(cluster, "pm-a"), worker(cluster, "pm-b")
-    a.lease_many(1, wait_ms=10), b.lease_many(1, wait_ms=10)  # both registered: 2 live workers
+    registered(a, b)  # 2 live workers
     job = submit(cluster, pm_body(passes=6))  # 4 tiles per pass
     r = cluster.redis.client()
-    assert int(r.hget(keys.render(job["id"], "pm"), "enqueued")) == 3
+    assert int(r.hget(keys.render(job["id"], "pm"), "enqueued")) == 4
     first_a = a.lease_many(2)
     first_b = b.lease_many(2)
-    assert {getattr(t, "pass") for t in first_a} == {0} and {getattr(t, "pass") for t in first_b} == {1}
-
-    def report(c, tasks, built):
-        for i, t in enumerate(tasks):
-            res = c.result(t)
-            res.stats.photon_maps_built = 1 if (i == 0 and built) else 0
-            assert c.report(t, result=res).accepted
-
-    report(a, first_a, True)
-    report(b, first_b, True)
-    maps = lambda tasks: [(t.job_id, t.render_name, getattr(t, "pass")) for t in tasks]  # noqa: E731
-    second_a = a.lease_many(2, photon_maps=maps(first_a))
-    second_b = b.lease_many(2, photon_maps=maps(first_b))
-    assert {getattr(t, "pass") for t in second_a} == {0} and {getattr(t, "pass") for t in second_b} == {1}
-    report(a, second_a, False)  # pass 0 complete: pass 3 queued
-    report(b, second_b, False)  # pass 1 complete: pass 4 queued
-    third_a = a.lease_many(2, photon_maps=maps(first_a))  # pass 0 has nothing left: the oldest pass nobody builds
-    assert {getattr(t, "pass") for t in third_a} == {2}
+    assert passes_of(first_a) == {0} and passes_of(first_b) == {1}
+    report_pm(a, first_a, True)
+    report_pm(b, first_b, True)
+    second_a = a.lease_many(2, photon_maps=maps_of(first_a))
+    second_b = b.lease_many(2, photon_maps=maps_of(first_b))
+    assert passes_of(second_a) == {0} and passes_of(second_b) == {1}
+    report_pm(a, second_a, False)  # pass 0 complete: pass 4 queued
+    report_pm(b, second_b, False)  # pass 1 complete: pass 5 queued
+    third_a = a.lease_many(2, photon_maps=maps_of(first_a))  # pass 0 has nothing left: the oldest pass nobody builds
+    assert passes_of(third_a) == {2}
     third_b = b.lease_many(2)
-    assert {getattr(t, "pass") for t in third_b} == {3}
-    report(a, third_a, True)
-    report(b, third_b, True)
-    steal = b.lease_many(2, photon_maps=maps(third_b))  # b's pass 3 first
-    assert {getattr(t, "pass") for t in steal} == {3}
-    report(b, steal, False)
-    fresh = b.lease_many(2, photon_maps=maps(third_b))  # pass 3 has nothing left: pass 4, which nobody builds
-    assert {getattr(t, "pass") for t in fresh} == {4}
-    report(b, fresh, True)
-    more = b.lease_many(2)
-    assert {getattr(t, "pass") for t in more} == {4}  # its own pass again
-    report(b, more, False)
-    stolen = b.lease_many(2)  # only a's pass 2 is left (pass 5 waits for pass 2): b steals rather than wait
-    assert {getattr(t, "pass") for t in stolen} == {2}
-    report(b, stolen, True)
+    assert passes_of(third_b) == {3}
+    report_pm(a, third_a, True)
+    report_pm(b, third_b, True)
+    own = b.lease_many(2, photon_maps=maps_of(third_b))  # b's pass 3 first
+    assert passes_of(own) == {3}
+    report_pm(b, own, False)
+    for fresh in (4, 5):  # pass 3 has nothing left: the passes nobody builds, each whole
+        got = b.lease_many(2)
+        assert passes_of(got) == {fresh}
+        report_pm(b, got, True)
+        got = b.lease_many(2)
+        assert passes_of(got) == {fresh}
+        report_pm(b, got, False)
+    stolen = b.lease_many(2)  # only a's pass 2 is left, 2 tiles queued: b steals one rather than wait
+    assert passes_of(stolen) == {2} and len(stolen) == 1
+    report_pm(b, stolen, True)
     a.drain(max_tasks=2)
     b.drain(max_tasks=2)
     done = cluster.wait_job(job["id"], 30)
     assert done["status"] == "done"
     render = done["renders"][0]
-    assert render["photon_maps_built"] == 6  # a: passes 0 and 2; b: 1, 3, 4 and 2 again (the drain says none)
-    assert render["photon_maps_per_pass"] == pytest.approx(1.0)
+    assert render["photon_maps_built"] == 7  # a: passes 0 and 2; b: 1, 3, 4, 5 and 2 again (the drain says none)
+    assert render["photon_maps_per_pass"] == pytest.approx(7 / 6)
+    a.close()
+    b.close()
+
+
+def test_an_idle_photon_mapping_worker_steals_only_as_much_as_ends_the_pass_sooner(make_cluster):
+    """A build here takes as long as 5 tiles (tiles that build their map report 0.75 s,
+    the others 0.125 s). Stealing s of q queued tiles from k workers that build the pass
+    ends it soonest when 5 + s = (q - s) / k: s = (q - 5k) / (k + 1), rounded down, and
+    not at all below one tile. The old rule took the fair share, ceil(q / live workers):
+    4 of 12 (here 3), and 3 of 9 (here none: 9 tiles left to 2 builders end sooner than
+    a third worker's build)."""
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, lease_batch_max=8)
+    a, b, c = worker(cluster, "cost-a"), worker(cluster, "cost-b"), worker(cluster, "cost-c")
+    registered(a, b, c)  # 3 live workers
+    job = submit(cluster, pm_body(passes=2, tile=16))  # 16 tiles per pass, both passes queued
+    timed = {"map_tile_s": 0.75, "tile_s": 0.125}
+    first_a = a.lease_many(4)
+    first_b = b.lease_many(4)
+    assert passes_of(first_a) == {0} and passes_of(first_b) == {1}
+    report_pm(a, first_a, True, **timed)
+    report_pm(b, first_b, True, **timed)
+    for want in (8, 4):  # b renders the rest of its pass 1; a still holds 12 tiles of pass 0 queued
+        got = b.lease_many(want, photon_maps=maps_of(first_b))
+        assert passes_of(got) == {1} and len(got) == want
+        report_pm(b, got, False, **timed)
+    stolen = b.lease_many(8)  # (12 - 5) / 2: 3 tiles
+    assert passes_of(stolen) == {0} and len(stolen) == 3
+    report_pm(b, stolen, True, **timed)
+    assert c.lease_many(8, wait_ms=100) == []  # (9 - 2 * 5) / 3 < 1: c waits
+    a.drain(max_tasks=8)
+    b.drain(max_tasks=8)
+    done = cluster.wait_job(job["id"], 30)
+    assert done["status"] == "done"
+    assert done["renders"][0]["photon_maps_built"] == 3  # a: pass 0; b: 1 and 0
+    for w in (a, b, c):
+        w.close()
+
+
+def test_workers_that_finish_their_passes_together_each_find_a_fresh_one(make_cluster):
+    """A worker leases its next pass right after rendering its last tiles, before
+    their results are committed, so the window (which moves on commits) must hold
+    two passes per worker: with one spare (2 + 1 passes), the second of two workers
+    finishing together found no fresh pass and stole from the spare the first took."""
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, lease_batch_max=4)
+    a, b = worker(cluster, "together-a"), worker(cluster, "together-b")
+    registered(a, b)
+    job = submit(cluster, pm_body(passes=6))  # 4 tiles per pass
+    first_a, first_b = a.lease_many(4), b.lease_many(4)
+    assert passes_of(first_a) == {0} and passes_of(first_b) == {1}
+    # Both rendered their pass; their results are still on their way.
+    next_a = a.lease_many(2, photon_maps=maps_of(first_a))
+    next_b = b.lease_many(2, photon_maps=maps_of(first_b))
+    assert passes_of(next_a) == {2} and passes_of(next_b) == {3}
+    for w, tasks in ((a, first_a), (b, first_b), (a, next_a), (b, next_b)):
+        report_pm(w, tasks, True)
+    a.drain(max_tasks=4)
+    b.drain(max_tasks=4)
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
     a.close()
     b.close()
 

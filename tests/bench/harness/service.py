@@ -199,3 +199,38 @@ def photon_scaling(env: Env, cluster, work: Path, logs: Path) -> list[dict]:
         for r in by.values():
             r["speedup_over_1x1"] = r["passes_per_s"] / by["1x1"]["passes_per_s"]
     return rows
+
+
+def pm_only(argv: list[str] | None = None) -> int:
+    """`python -m harness.service [--build DIR] [--out DIR] [--smoke]` (from tests/bench):
+    photon_scaling alone, a few minutes where the whole service part takes about 13. Its
+    rows, with the machine and its load average before and after, go to
+    <out>/service_pm.json, beside the parts bench.py saves rather than into them:
+    summary.md reports the service part as one run (bench.py --parts service)."""
+    import argparse
+    import os
+
+    from .common import machine
+    ap = argparse.ArgumentParser(description=pm_only.__doc__)
+    ap.add_argument("--build", type=Path, default=REPO / "build")
+    ap.add_argument("--out", type=Path, default=REPO / "tests" / "bench" / "results")
+    ap.add_argument("--smoke", action="store_true")
+    a = ap.parse_args(argv)
+    env = Env(build=a.build.resolve(), out=a.out.resolve(), work=(a.out / "cache" / "work").resolve(), smoke=a.smoke)
+    work = env.work / "service"
+    logs = work / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    before = {**machine(), "date": time.strftime("%Y-%m-%d %H:%M %Z")}
+    start = time.perf_counter()
+    rows = photon_scaling(env, _cluster_module(), work, logs)
+    out = {"machine": before, "seconds": time.perf_counter() - start, "load_avg_after": list(os.getloadavg()),
+           "rows": rows}
+    (env.out / "service_pm.json").write_text(json.dumps(out, indent=1, default=str))
+    for r in rows:
+        print(f"{r['scene']} {r['layout']}: {r['end_to_end_s']:.2f} s, maps/pass {r['photon_maps_per_pass']}, "
+              f"x{r['speedup_over_1x1']:.3f} over 1x1")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(pm_only())

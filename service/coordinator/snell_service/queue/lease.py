@@ -4,10 +4,12 @@ Each pass of a render is a stream of its own with one consumer group, and a
 lease is a pending entry of that group, owned by the worker (its consumer).
 Several streams rather than one, so that a lease can choose *which* pass to
 take: a photon-mapping worker first gets tiles of the passes whose map it holds,
-then the oldest pass nobody builds yet, and only when there is nothing else
-steals tiles of a pass another worker builds (pass affinity: each map is built
-about once). Path-tracing passes are taken in queue order, which keeps every
-tile of pass k ahead of pass k+1 and interleaves jobs first in, first out.
+then the oldest pass no live worker builds yet, and only when there is nothing
+else steals tiles of a pass another worker builds, and then only as many as end
+that pass sooner though the thief builds its map again (pass affinity: each map
+is built about once; lua.LEASE's steal_share weighs a build against tiles, from
+the render's own tile times). Path-tracing passes are taken in queue order, which
+keeps every tile of pass k ahead of pass k+1 and interleaves jobs first in, first out.
 
 A lease also sits in keys.LEASES by its deadline, which heartbeats move on; a
 lease whose deadline passed (its worker stopped heartbeating) or that was

@@ -158,6 +158,35 @@ local function check_holder(tid, attempt, h, caller)
   return 'ok', attempt
 end
 
+-- What building a photon map costs, measured on the render's own tiles. COMMIT notes
+-- each tile's render seconds apart for tiles whose render built their pass's map
+-- (a tile that finds no map builds it first, inside its render) and for tiles that
+-- found it built; build_cost is the difference of the means in tiles of the second
+-- kind: the extra time a worker spends on a pass it has to build, which is what
+-- stealing tiles of a pass another worker builds costs (the lease script's
+-- steal_share). Both sides are wall seconds on the workers that rendered them, so
+-- the ratio holds whatever their thread counts.
+local function note_tile_time(rk, seconds, built)
+  if built then
+    redis.call('HINCRBYFLOAT', rk, 'map_tile_s', seconds)
+    redis.call('HINCRBY', rk, 'map_tiles', 1)
+  else
+    redis.call('HINCRBYFLOAT', rk, 'plain_tile_s', seconds)
+    redis.call('HINCRBY', rk, 'plain_tiles', 1)
+  end
+end
+
+-- In tiles; 0 while either kind is unmeasured (a build then counts as free: the
+-- first tiles of a job are no reason to hold back a worker).
+local function build_cost(rk)
+  local f = redis.call('HMGET', rk, 'map_tile_s', 'map_tiles', 'plain_tile_s', 'plain_tiles')
+  local map_n, plain_n = num(f[2], 0), num(f[4], 0)
+  if map_n == 0 or plain_n == 0 then return 0 end
+  local tile = num(f[3], 0) / plain_n
+  if tile <= 0 then return 0 end
+  return math.max(0, (num(f[1], 0) / map_n - tile) / tile)
+end
+
 -- Why a job's leases may not go on ('' if they may).
 local function job_problem(job)
   local f = redis.call('HMGET', K_job(job), 'status', 'error_message')
@@ -171,9 +200,10 @@ end
 
 # Lease up to n tasks for one worker: expired or handed-back leases first (attempt + 1),
 # then new tasks, preferring passes whose photon map the worker holds, then the
-# oldest pass nobody builds (and every pt pass, in queue order), and only then
-# stealing from a pass another worker builds. One batch holds tasks of one job,
-# so a bad job cannot hold a good job's tiles hostage in a worker's queue.
+# oldest pass no live worker builds (and every pt pass, in queue order), and only then
+# stealing from a pass another worker builds: as many tiles as end that pass sooner
+# though the thief builds its map again (steal_share), or none. One batch holds tasks
+# of one job, so a bad job cannot hold a good job's tiles hostage in a worker's queue.
 # A batch is also at most the job's fair share of what is left queued (queued tasks
 # over live workers, rounded up), so that at the end of a job no worker sits on
 # tasks another worker could be rendering. ARGV[5] caller, [6..12] worker, [13] n,
@@ -283,19 +313,51 @@ local function take(ref, want, maps)
   end
 end
 
+-- Live workers other than the caller that build the map of a pass (its builders set;
+-- one that stopped calling builds nothing, and its pass counts as nobody's).
+local function other_builders(bk)
+  local k = 0
+  for _, w in ipairs(redis.call('SMEMBERS', bk)) do
+    local seen_at = w ~= wid and redis.call('ZSCORE', K_WORKERS, w)
+    if seen_at and tonumber(seen_at) >= tonumber(live_after) then k = k + 1 end
+  end
+  return k
+end
+
+-- How many queued tiles of a pass that k other workers build the caller should steal.
+-- Stealing makes the caller build the pass's map as well, which takes as long as c of
+-- the render's tiles (build_cost). With q tiles queued, the pass ends soonest when the
+-- caller's build and share s take as long as the builders' shares of the rest:
+-- c + s = (q - s) / k, so s = (q - k c) / (k + 1). Below one tile stealing does not end
+-- the pass sooner than leaving it to its builders (even one stolen tile ends later
+-- than they would: q <= k (c + 1)), and only costs a build; then the caller waits for
+-- a pass of its own (or for one to be queued). More than s would make the caller the
+-- last to finish the pass, so s caps its batch. q leaves out the tiles the builders
+-- hold (they render those anyway), so the rule errs toward not building twice.
+local function steal_share(job, name, pass, k)
+  local sk = K_pass_stream(job, name, pass)
+  local ok, pending = pcall(redis.call, 'XPENDING', sk, GROUP)
+  if not ok then return 0 end
+  local q = redis.call('XLEN', sk) - pending[1]
+  return math.floor((q - k * build_cost(K_render(job, name))) / (k + 1))
+end
+
 if #out < n then
   local candidates = {}
   local pt = redis.call('ZRANGE', K_OPEN, 0, 7, 'WITHSCORES')
-  for i = 1, #pt, 2 do candidates[#candidates + 1] = {1, tonumber(pt[i + 1]), pt[i], false} end
+  for i = 1, #pt, 2 do candidates[#candidates + 1] = {1, tonumber(pt[i + 1]), pt[i], false, 0} end
   local pm = redis.call('ZRANGE', K_OPEN_MAPS, 0, 63, 'WITHSCORES')
   for i = 1, #pm, 2 do
     local ref = pm[i]
     local job, name, pass = parse_pass_ref(ref)
     local bk = K_pass_builders(job, name, pass)
-    local rank = 2
+    local rank, others = 2, 0
     if held[ref] or redis.call('SISMEMBER', bk, wid) == 1 then rank = 0
-    elseif redis.call('SCARD', bk) == 0 then rank = 1 end
-    candidates[#candidates + 1] = {rank, tonumber(pm[i + 1]), ref, true}
+    else
+      others = other_builders(bk)
+      if others == 0 then rank = 1 end
+    end
+    candidates[#candidates + 1] = {rank, tonumber(pm[i + 1]), ref, true, others}
   end
   table.sort(candidates, function(a, b)
     if a[1] ~= b[1] then return a[1] < b[1] end
@@ -305,14 +367,16 @@ if #out < n then
   local shared = false
   for _, c in ipairs(candidates) do
     if #out >= n then break end
-    local job = parse_pass_ref(c[3])
+    local job, name, pass = parse_pass_ref(c[3])
     if batch_job == nil or job == batch_job then
       if not shared then
         local queued = num(redis.call('HGET', K_job(job), 'tasks_queued'), 0)
         n = math.min(n, #out + math.max(1, math.ceil(queued / live)))
         shared = true
       end
-      take(c[3], n - #out, c[4])
+      local want = n - #out
+      if c[1] == 2 then want = math.min(want, steal_share(job, name, pass, c[5])) end
+      if want > 0 then take(c[3], want, c[4]) end
     end
   end
 end
@@ -442,6 +506,10 @@ if redis.call('EXISTS', wk) == 1 then
   if tonumber(redis.call('HGET', wk, 'leases') or '0') > 0 then redis.call('HINCRBY', wk, 'leases', -1) end
 end
 if tonumber(ARGV[at + 4]) > 0 then redis.call('HINCRBY', rk, 'photon_maps_built', ARGV[at + 4]) end
+-- a photon-mapping pass (it has builders while in flight): what its tile took, for build_cost
+if redis.call('EXISTS', K_pass_builders(job, name, pass)) == 1 then
+  note_tile_time(rk, tonumber(ARGV[at + 3]), tonumber(ARGV[at + 4]) > 0)
+end
 
 local r = redis.call('HMGET', rk, 'tiles', 'passes_done', 'started_at', 'err_sum', 'err_unknown', 'pixels', 'err_sq')
 -- the tile event, when the tile's merged sums changed; the estimate and its

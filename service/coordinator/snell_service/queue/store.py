@@ -48,11 +48,17 @@ def builds_photon_maps(render: Render) -> bool:
 
 def window(render: Render, settings: Settings, live_workers: int) -> int:
     """Passes of a render in flight. A photon-mapping pass is best rendered by one
-    worker, which builds its map once: with N workers, N + 1 passes in flight give
-    each worker a pass of its own and one spare, so a worker done with its pass
-    finds a fresh one instead of stealing tiles (and building the map again)."""
+    worker, which builds its map once, so a worker done with its pass should find a
+    fresh one rather than steal tiles (and build a map again). A worker leases its
+    next pass as soon as it has rendered the last tiles of its pass, while those are
+    still on their way to being committed, and the window moves only once they are.
+    So when the last of N workers leases its next pass, the others may each hold two
+    and it one: 2N passes in flight leave it a fresh one. With N + 1 (measured on 2
+    workers, tests/bench pm), the two often finished their passes together, and the
+    second stole half of the one spare: 1.125-1.375 maps per pass. What it costs: a
+    tile's results of up to 2N - 1 passes may wait as deltas for an earlier pass."""
     if builds_photon_maps(render):
-        return max(settings.pass_window, live_workers + 1)
+        return max(settings.pass_window, 2 * live_workers)
     return settings.pass_window
 
 
