@@ -1,7 +1,6 @@
 """Queue logic against a real redis-server and a real coordinator, over real gRPC.
 A small Python client plays the worker, reporting a constant value, so these
 tests need no renderer and check only leasing, reclaiming and committing."""
-import signal
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -141,22 +140,28 @@ def test_release_hands_a_lease_back_at_once_without_costing_a_try(cluster, clien
 
 def test_a_lease_granted_to_a_call_its_worker_cancelled_is_handed_back_at_once(make_cluster):
     """A worker told to stop cancels its Lease call in flight. Here the call is cancelled
-    while its lease script waits on a stopped Redis: the script still runs once Redis
-    resumes and grants the task, which never reaches the worker; the coordinator hands
-    it back (free of a try) instead of leaving it to the lease timeout (10 s here)."""
+    while its lease script waits on a paused Redis (CLIENT PAUSE WRITE): the script still
+    runs once Redis resumes and grants the task, which never reaches the worker; the
+    coordinator hands it back (free of a try) instead of leaving it to the lease timeout
+    (10 s here)."""
     cluster = make_cluster(lease_timeout_s=10.0)
     job = submit(cluster)
     gone, other = worker(cluster, "py-gone"), worker(cluster, "py-next")
-    redis = cluster.redis.proc.popen
-    redis.send_signal(signal.SIGSTOP)
+    r = cluster.redis.client()
+
+    def scripts_waiting() -> set:
+        return {c["id"] for c in r.client_list() if c["cmd"] == "evalsha" and "b" in c["flags"]}
+    r.execute_command("CLIENT", "PAUSE", 30_000, "WRITE")
     try:
+        time.sleep(0.2)
+        before = scripts_waiting()  # the coordinator's own background scripts, if any
         call = gone.stub.Lease.future(queue_pb2.LeaseRequest(worker=gone.me, wait_ms=0, max_tasks=1),
                                       timeout=30, metadata=gone.metadata)
-        time.sleep(0.5)  # the coordinator has sent the script to the stopped Redis
+        wait_until(lambda: scripts_waiting() - before, 20, "the lease script to wait on the paused Redis")
         assert call.cancel()
     finally:
-        redis.send_signal(signal.SIGCONT)
-    wait_until(lambda: cluster.metrics()["snell_tasks_unsent_total"] == 1, 5, "the unsent lease to be handed back")
+        r.execute_command("CLIENT", "UNPAUSE")
+    wait_until(lambda: cluster.metrics()["snell_tasks_unsent_total"] == 1, 10, "the unsent lease to be handed back")
     started = time.monotonic()
     again = other.lease(wait_ms=2000)
     assert again is not None and again.attempt == 2  # the cancelled call's attempt 1, then this one
