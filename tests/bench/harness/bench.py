@@ -133,6 +133,22 @@ def merged_parts(env: Env, results: dict) -> dict:
         merged[part] = saved["data"]
         merged["timings"] = {**merged["timings"], part: saved["seconds"]}
         merged.setdefault("earlier_parts", {})[part] = saved["date"]
+    return with_pm_rerun(env, merged)
+
+
+def with_pm_rerun(env: Env, merged: dict) -> dict:
+    """The service part's photon-mapping rows from the pm-only run (python -m
+    harness.service, results/service_pm.json) when that run is the newer one."""
+    path = env.out / "service_pm.json"
+    service = merged.get("service")
+    if not path.exists() or not service:
+        return merged
+    rerun = json.loads(path.read_text())
+    service_date = merged.get("earlier_parts", {}).get("service", merged["date"])
+    if rerun["machine"]["date"] <= service_date:
+        return merged
+    merged["service"] = {**service, "pm": rerun["rows"]}
+    merged["pm_rerun"] = rerun["machine"]
     return merged
 
 

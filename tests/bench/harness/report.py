@@ -201,6 +201,14 @@ def cluster_targets(results: dict) -> list[list]:
     return rows
 
 
+def pm_rerun_note(m: dict | None) -> str:
+    if not m:
+        return ""
+    return (f" The service part's photon-mapping rows are from the pm-only run of {m['date']}"
+            f" (python -m harness.service; commit {m['commit']}, {m['cpu']}, load average at start"
+            f" {', '.join(f'{x:.1f}' for x in m['load_avg'])}).")
+
+
 def summary(results: dict) -> str:
     m = results["machine"]
     out = [f"# Snell benchmark summary{' (smoke run)' if results.get('smoke') else ''}", "",
@@ -208,7 +216,8 @@ def summary(results: dict) -> str:
            f"commit {m['commit']}; load average at start {', '.join(f'{x:.1f}' for x in m['load_avg'])}. "
            "The machine is shared: every figure is a ratio to a baseline measured in the same run.", "",
            "Parts took " + ", ".join(f"{k} {v:.0f} s" for k, v in results["timings"].items()) + "."
-           + ("".join(f" Part {k} is from the run of {d}." for k, d in results.get("earlier_parts", {}).items())),
+           + ("".join(f" Part {k} is from the run of {d}." for k, d in results.get("earlier_parts", {}).items()))
+           + pm_rerun_note(results.get("pm_rerun")),
            ""]
     out += ["## Targets", "", table(["target", "measured", "reached"], targets(results)), ""]
     trade = results.get("trade")
