@@ -75,6 +75,26 @@ def test_cornell_with_two_workers_equals_the_cli(make_cluster, references, capsy
         print(f"\n  cornell {SIZE}x{SIZE}, 2 workers: pt 40 spp {pt}, pm 4 passes {pm}")
 
 
+def test_cornell_at_811_spp_in_one_tile_equals_the_cli(make_cluster, references, capsys):
+    """The case that once differed from the CLI by up to 940 ulp: one 64x64 tile at
+    811 spp, which the coordinator cuts into passes of 1, 2, 4, ..., 32 spp, then 32
+    at a time (the last [799, 811)), leased by two workers. A camera ray through an
+    edge of the short block met two faces at one t, and Embree's choice between them
+    followed its traversal, which each worker's batches pick by timing; the closest
+    hit is now a function of the ray alone (renderer/src/embree/bvh.cpp). Bounds as
+    above: within 1 ulp (compare()), and a value differs only where the double sums
+    straddle a float32 boundary, about n 2^-29 = 1.5e-6 per value at n = 811, so
+    none of the 12288 is expected to; 0.1% is allowed."""
+    cluster = make_cluster(workers=2)
+    job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 811}], seed=0, tile_size=SIZE))
+    done = cluster.wait_job(job["id"], 600)
+    assert done["status"] == "done", done["error"]
+    pt = compare(cluster.exr(job["id"], "pt"), references("cornell", "pt", 811, seed=0))
+    assert pt["colour_bit_identical"] >= 0.999, pt
+    with capsys.disabled():
+        print(f"\n  cornell {SIZE}x{SIZE} in one tile, 811 spp: {pt}")
+
+
 def test_a_worker_killed_mid_job_loses_no_tile_and_counts_none_twice(make_cluster, references):
     cluster = make_cluster(workers=2)
     job = submit(cluster, job_body("cornell", [{"name": "pt", "integrator": "pt", "spp": 96}], seed=1, tile_size=32))

@@ -4,10 +4,82 @@
 
 #include <algorithm>
 #include <cstring>
+#include <limits>
 #include <stdexcept>
 
 namespace snell {
 namespace {
+
+// --- Ties: the closest hit is the least (t, geometry, primitive) -----------------
+//
+// A ray through an edge that two triangles share (a quad's diagonal, the corner
+// edge of a box), or onto a face lying on another, meets several primitives at
+// the same t, or at t's a rounding apart: watertight traversal counts a point of
+// an edge as inside both triangles. Embree keeps a candidate when its own test
+// t <= tfar passes, so on its own it returns whichever of them it happens to
+// test last, and that order differs between its coherent packet traversal, its
+// incoherent one and its single-ray one, and with the other rays of a packet.
+// The renderer rebuilds a hit from its primitive (plane, normal, material), so
+// a tie decided the other way is another sample value: across a box's edge,
+// another face. The batched path tracer picks the traversal by timing
+// (integrators/ray_queue.h) and a pass's first sample decides which rays share
+// a batch and a packet, so a sample's value depended on where its pass began
+// (the Cornell box at 64x64, 811 spp in the service's passes differed from the
+// CLI by up to 940 ulp).
+//
+// So every closest-hit query runs keep_least_hit, which keeps a candidate only
+// if it is less than the hit kept so far in (t, geometry id, primitive id), t
+// being the candidate's t as Embree computed it. With a filter installed,
+// Embree offers it every candidate that passes t <= tfar, each of a leaf's in
+// turn (kernels/geometry/intersector_epilog.h, 3.13). That test compares T <=
+// den * tfar before dividing, which can reject a candidate whose t is the kept
+// one's, so the filter leaves tfar kTieSlack above the kept t: every candidate
+// not greater is then offered, the least is kept and never displaced, and the
+// hit is a function of the ray alone (as long as Embree computes a primitive's
+// t alike in every traversal, which tests/renderer/test_bvh_ties.cpp checks).
+constexpr int kMaxPacket = 16;
+// Far above the last-bit difference between Embree's test and its t (a
+// division against a product: a few ulp). It only lets more candidates reach
+// the filter, which compares t itself, so it changes no hit: a larger one
+// would only cost more tests.
+constexpr float kTieSlack = 0x1p-20f;
+struct LeastHitContext {
+  RTCIntersectContext base;  // first: the context Embree hands the filter is this object
+  float t[kMaxPacket];       // per ray of the packet (the ray's id): the hit kept so far
+  uint64_t key[kMaxPacket];
+
+  explicit LeastHitContext(bool coherent);
+  void reset(int rays) {
+    for (int k = 0; k < rays; ++k) {
+      t[k] = std::numeric_limits<float>::infinity();
+      key[k] = ~uint64_t{0};
+    }
+  }
+};
+
+void keep_least_hit(const RTCFilterFunctionNArguments* args) {
+  auto* c = reinterpret_cast<LeastHitContext*>(args->context);
+  for (unsigned i = 0; i < args->N; ++i) {
+    if (args->valid[i] != -1) continue;
+    const unsigned k = RTCRayN_id(args->ray, args->N, i);
+    float& tfar = RTCRayN_tfar(args->ray, args->N, i);
+    const float t = tfar;  // the candidate's: Embree sets tfar to it before the filter
+    const uint64_t key = uint64_t(RTCHitN_geomID(args->hit, args->N, i)) << 32 | RTCHitN_primID(args->hit, args->N, i);
+    if (t < c->t[k] || (t == c->t[k] && key < c->key[k])) {
+      c->t[k] = t;
+      c->key[k] = key;
+      tfar = t + t * kTieSlack;
+    } else {
+      args->valid[i] = 0;  // Embree restores tfar: the kept hit's, with its slack
+    }
+  }
+}
+
+LeastHitContext::LeastHitContext(bool coherent) {
+  rtcInitIntersectContext(&base);
+  base.flags = coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
+  base.filter = keep_least_hit;
+}
 
 // Packet types by width.
 template <int K> struct Packet;
@@ -43,7 +115,7 @@ void init_constant_fields(R& ray) {
     ray.tnear[k] = 0.0f;  // origins are already offset off the surface by its error bound
     ray.time[k] = 0.0f;
     ray.mask[k] = 0xFFFFFFFFu;
-    ray.id[k] = 0;
+    ray.id[k] = unsigned(k);  // the ray's slot in LeastHitContext
     ray.flags[k] = 0;
   }
 }
@@ -61,25 +133,25 @@ void init_constant_fields(R& ray) {
 template <int K>
 void intersect_packets(RTCScene scene, const uint32_t* geom_type, const RayStream& s, size_t n, const HitStream& h,
                        bool coherent) {
+  static_assert(K <= kMaxPacket);
   alignas(64) typename Packet<K>::RayHit rh;
   alignas(64) int valid[K];
   init_constant_fields<K>(rh.ray);
-  RTCIntersectContext context;
-  rtcInitIntersectContext(&context);
-  context.flags = coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
+  LeastHitContext context(coherent);
   for (size_t i = 0; i < n; i += K) {
     load_packet<K>(s, i, n, rh.ray, valid);
     for (int k = 0; k < K; ++k) {
       rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;
       rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
     }
-    intersect_packet(valid, scene, &context, &rh);
+    context.reset(K);
+    intersect_packet(valid, scene, &context.base, &rh);
     const int m = int(std::min<size_t>(K, n - i));
     for (int k = 0; k < m; ++k) {
       const unsigned g = rh.hit.geomID[k];
       h.prim[i + k] = g == RTC_INVALID_GEOMETRY_ID ? kNoHit : rh.hit.primID[k];
       h.type[i + k] = g == RTC_INVALID_GEOMETRY_ID ? 0 : uint8_t(geom_type[g]);
-      h.t[i + k] = rh.ray.tfar[k];
+      h.t[i + k] = g == RTC_INVALID_GEOMETRY_ID ? rh.ray.tfar[k] : context.t[k];  // tfar has the slack
     }
   }
 }
@@ -120,9 +192,13 @@ Bvh::Bvh(Device& device, const GeometryArrays& a) {
   std::lock_guard lock(device.build_mutex());
   const int64_t before = device.bytes_in_use();
   auto dev = static_cast<RTCDevice>(device.handle());
+  // Without filters Embree would decide ties by traversal order (LeastHitContext).
+  if (!rtcGetDeviceProperty(dev, RTC_DEVICE_PROPERTY_FILTER_FUNCTION_SUPPORTED))
+    throw std::runtime_error("Embree was built without filter functions, which deterministic hits need");
   RTCScene scene = rtcNewScene(dev);
   // Watertight traversal: rays through shared edges never slip between triangles.
-  rtcSetSceneFlags(scene, RTC_SCENE_FLAG_ROBUST);
+  // Context filters: ties between primitives are decided by LeastHitContext.
+  rtcSetSceneFlags(scene, RTC_SCENE_FLAG_ROBUST | RTC_SCENE_FLAG_CONTEXT_FILTER_FUNCTION);
   rtcSetSceneBuildQuality(scene, RTC_BUILD_QUALITY_HIGH);
 
   auto attach = [&](RTCGeometry g, GeometryType type) {
@@ -161,8 +237,8 @@ Bvh::~Bvh() {
 }
 
 bool Bvh::intersect(Vec3 o, Vec3 d, float t_far, RayHit* hit) const {
-  RTCIntersectContext context;
-  rtcInitIntersectContext(&context);
+  LeastHitContext context(false);
+  context.reset(1);
   RTCRayHit rh;
   rh.ray.org_x = o.x;
   rh.ray.org_y = o.y;
@@ -178,9 +254,9 @@ bool Bvh::intersect(Vec3 o, Vec3 d, float t_far, RayHit* hit) const {
   rh.ray.flags = 0;
   rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
   rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-  rtcIntersect1(static_cast<RTCScene>(scene_), &context, &rh);
+  rtcIntersect1(static_cast<RTCScene>(scene_), &context.base, &rh);
   if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return false;
-  hit->t = rh.ray.tfar;
+  hit->t = context.t[0];  // tfar has the slack
   hit->u = rh.hit.u;
   hit->v = rh.hit.v;
   hit->type = GeometryType(geom_type_[rh.hit.geomID]);

@@ -61,7 +61,8 @@ class Bvh {
   Bvh(const Bvh&) = delete;
   Bvh& operator=(const Bvh&) = delete;
 
-  // Closest hit with t in [0, t_far].
+  // Closest hit with t in [0, t_far]; of primitives met at one t, the least
+  // (geometry, primitive), so that every query below agrees (bvh.cpp, ties).
   bool intersect(Vec3 origin, Vec3 dir, float t_far, RayHit* hit) const;
   // Any hit with t in [0, t_far].
   bool occluded(Vec3 origin, Vec3 dir, float t_far) const;

@@ -8,9 +8,10 @@
 // packet traversal needs (embree/bvh.cpp has the measured rates). Four cells
 // per axis (9-bit keys, one pass) traced as fast as sixteen (15-bit keys, two
 // passes) on the example scenes and sort in a third of the time; unsorted
-// incoherent packets made the renderer 20% slower (Cornell box, 1 thread). The order only decides which rays share a packet: each
-// ray's hit is recomputed from its primitive (Scene::hit_along), so the image
-// does not depend on it.
+// incoherent packets made the renderer 20% slower (Cornell box, 1 thread). The order only decides which rays share a packet: a
+// ray's primitive does not depend on its packet, even where it meets several
+// at one t (embree/bvh.cpp, ties), and its hit is recomputed from the
+// primitive (Scene::hit_along), so the image does not depend on the order.
 #pragma once
 
 #include <cstdint>
@@ -37,7 +38,8 @@ class RayLog {
 // faster one. A measuring call traces alternate packets of one stream each
 // way and times them, so both see the same kind of rays; the first calls
 // measure, and then one call in kProbeEvery. Only speed depends on the
-// choice, never a hit.
+// choice, never a hit: both traversals keep the least of tied primitives
+// (embree/bvh.cpp). Before they did, the timed choice decided ties.
 class TraversalChoice {
  public:
   bool measuring() const;
