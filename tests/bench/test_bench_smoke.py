@@ -86,3 +86,24 @@ def test_harness_end_to_end(tmp_path):
     for r in bias:
         assert 0 <= float(r["worst_region"]) < 1 and float(r["pm_region_noise"]) > 0
     assert "## 1b. Photon-mapping bias at each preset" in summary and "pm at the final preset" in summary
+
+
+@pytest.mark.needs_built(BUILD / "renderer" / "snell", SNELL_BENCH)
+def test_timed_render_is_the_cli_render(tmp_path):
+    """The peer part times Snell with `snell-bench render` (around render_image, as it
+    times Mitsuba around mi.render): that must be the render `snell render` makes,
+    bit for bit, and its timing must leave the EXR write out (reported beside it)."""
+    from harness.common import Env, read_exr, render_timed, scene_variant
+    env = Env(build=BUILD, out=tmp_path, work=tmp_path)
+    scene = scene_variant("cornell", tmp_path, 24, 16)
+    params = {"max_depth": 8, "split": 1, "rr_depth": 5}
+    timed = render_timed(env, scene, 3, tmp_path / "timed.exr", threads=2, seed=7, params=params, tile_size=8)
+    cli = tmp_path / "cli.exr"
+    subprocess.run([str(env.cli), "render", str(scene), "--spp", "3", "--threads", "2", "--seed", "7", "--tile-size",
+                    "8", "-q", "-o", str(cli), "--param", "max_depth=8", "--param", "split=1", "--param", "rr_depth=5"],
+                   check=True, timeout=120)
+    a, b = read_exr(tmp_path / "timed.exr"), read_exr(cli)
+    for channel in ("rgb", "variance", "samples"):
+        assert np.array_equal(a[channel], b[channel]), channel
+    assert timed["camera_paths"] == 24 * 16 * 3
+    assert timed["cpu_seconds"] > 0 and timed["seconds"] > 0 and timed["write_cpu_seconds"] >= 0

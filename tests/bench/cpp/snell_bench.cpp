@@ -13,6 +13,15 @@
 //       way over the same primitives, replaying the rays the renderer traced
 //       (recorded through its own loop, ray_recorder.h), on the same number of
 //       threads. Prints JSON.
+//   snell-bench render SCENE --out OUT.exr [--threads T] [--spp N] [--seed S] [--tile-size K] [--param k=v]...
+//       `snell render` of the path tracer, timed the way the peer part times
+//       Mitsuba (process_time() around mi.render): the process's CPU seconds
+//       around render_image alone, so that neither process start-up, scene
+//       load and BVH build nor the EXR write (zip compression of the 7-channel
+//       image, 20-40 ms of CPU at 256x256: more than a tenth of a 4-spp
+//       render) count as rendering. Writes the image as the CLI does and
+//       prints JSON: cpu_seconds, seconds (wall), camera_paths, rays and
+//       write_cpu_seconds (the EXR write's CPU, which the timing leaves out).
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -32,6 +41,7 @@
 #include "integrators/path_reference.h"
 #include "ray_recorder.h"
 #include "scene/scene.h"
+#include "snell/image.h"
 #include "snell/render.h"
 #include "snell/scene.h"
 
@@ -328,23 +338,49 @@ int throughput(const std::string& path, int threads, uint64_t spp, int repeats,
   return 0;
 }
 
+int render(const std::string& path, const std::string& out, int threads, uint64_t spp, uint64_t seed, int tile_size,
+           const std::vector<std::pair<std::string, std::string>>& params) {
+  check_output_path(out);
+  Loaded l = load(path);
+  auto renderer = Renderer::create(l.scene, integrator_from_params("pt", params));
+  ImageOptions options;
+  options.samples = spp;
+  options.seed = seed;
+  options.threads = threads;
+  options.tile_size = tile_size;
+  v1::RenderStats stats;
+  TileBuffer image;
+  const auto [wall, cpu] = timed([&] { image = render_image(*renderer, options, stats); });
+  const auto [write_wall, write_cpu] = timed([&] { write_image(out, image); });
+  std::printf("{\"cpu_seconds\": %.9g, \"seconds\": %.9g, \"camera_paths\": %llu, \"rays\": %llu, "
+              "\"path_state_bytes\": %llu, \"write_cpu_seconds\": %.9g}\n",
+              cpu, wall, (unsigned long long)stats.camera_paths(), (unsigned long long)stats.rays(),
+              (unsigned long long)stats.path_state_bytes(), write_cpu);
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   if (argc < 3) {
     std::fprintf(stderr, "usage: snell-bench info SCENE | throughput SCENE [--threads T] [--spp N] [--repeats R] "
-                         "[--param k=v]...\n");
+                         "[--param k=v]... | render SCENE --out OUT.exr [--threads T] [--spp N] [--seed S] "
+                         "[--tile-size K] [--param k=v]...\n");
     return 2;
   }
   const std::string command = argv[1], scene = argv[2];
-  int threads = 1, repeats = 3;
-  uint64_t spp = 4;
+  int threads = 1, repeats = 3, tile_size = 32;
+  uint64_t spp = 4, seed = 0;
+  std::string out;
   std::vector<std::pair<std::string, std::string>> params;
   for (int i = 3; i + 1 < argc; i += 2) {
     const std::string flag = argv[i], value = argv[i + 1];
     if (flag == "--threads") threads = std::stoi(value);
     else if (flag == "--spp") spp = std::stoull(value);
     else if (flag == "--repeats") repeats = std::stoi(value);
+    else if (flag == "--seed") seed = std::stoull(value);
+    else if (flag == "--tile-size") tile_size = std::stoi(value);
+    else if (flag == "--out") out = value;
     else if (flag == "--param") {
       const auto eq = value.find('=');
       params.emplace_back(value.substr(0, eq), value.substr(eq + 1));
@@ -356,6 +392,7 @@ int main(int argc, char** argv) {
   try {
     if (command == "info") return info(scene);
     if (command == "throughput") return throughput(scene, threads, spp, repeats, params);
+    if (command == "render") return render(scene, out, threads, spp, seed, tile_size, params);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "snell-bench: %s\n", e.what());
     return 2;

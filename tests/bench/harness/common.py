@@ -124,10 +124,22 @@ def render(env: Env, scene: Path, integrator: str, units: int, out: Path, thread
     return stats
 
 
+def render_timed(env: Env, scene: Path, spp: int, out: Path, threads: int = 2, seed: int = 0,
+                 params: dict | None = None, tile_size: int = 32) -> dict:
+    """`snell-bench render`: the path tracer as `snell render` runs it, timed around the
+    render call alone (cpu_seconds, seconds), the way the peer part times Mitsuba. A
+    CLI process's CPU less a start-up measured at 1x1 pixel still counts the EXR
+    write of the whole image (zip, in OpenEXR's threads) as rendering."""
+    argv = [str(env.bench_tool), "render", str(scene), "--out", str(out), "--spp", str(spp), "--threads", str(threads),
+            "--seed", str(seed), "--tile-size", str(tile_size), *param_args(params)]
+    return json.loads(subprocess.run(argv, check=True, capture_output=True, text=True, timeout=3600).stdout)
+
+
 def startup_cpu(env: Env, scene: Path, repeats: int = 3) -> float:
     """CPU seconds of `snell render --integrator pt` of the scene at 1x1 pixel and 1 spp:
-    process start, scene load and BVH build, EXR write. Subtracted from a render's
-    CPU time to get the CPU time of the render itself (photon maps included)."""
+    process start, scene load and BVH build, and the write of a 1x1 EXR. Subtracted from
+    a render's CPU time to get the CPU time of the render itself (photon maps included),
+    but for the write of the full image, which it leaves in (render_timed does not)."""
     tiny = json.loads(scene.read_text())
     tiny.setdefault("camera", {}).update(width=1, height=1)
     path = scene.with_name(scene.stem + "-1x1.json")

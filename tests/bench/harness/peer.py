@@ -8,9 +8,14 @@ budget the figure is Mitsuba's time over the time Snell takes to reach
 Mitsuba's relMSE there (issue 9 asks for >= 1 at every budget), and camera
 paths/s at split=1 over Mitsuba's, path for path: at Mitsuba's rr_depth (5),
 and beside it at Snell's default (8).
-Time is CPU seconds of the render / 2 threads (Mitsuba: process_time() around
-mi.render; Snell: the process's CPU less its start-up, load and EXR write), the
-time on 2 dedicated cores; wall times are kept beside it. Mitsuba runs in
+Time is CPU seconds of the render / 2 threads, the time on 2 dedicated cores,
+measured the same way for both: the process's CPU around the render call alone
+(Mitsuba: process_time() around mi.render; Snell: `snell-bench render`, the
+CLI's render_image with getrusage around it, common.render_timed). Neither
+counts process start-up, scene load or writing the image: the CLI's CPU less a
+start-up measured at 1x1 pixel, as this part did before, counted the zip-
+compressed EXR write of the 256x256 image (20-40 ms of CPU, about a fifth of a
+4-spp render) as Snell's render time. Wall times are kept beside it. Mitsuba runs in
 a subprocess (harness.mitsuba_run): an LLVM failure aborts its process, and the
 harness then falls back from llvm_ad_rgb to scalar_rgb and says so."""
 import glob
@@ -23,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .analysis import time_to
-from .common import Env, read_exr, render, scene_variant, startup_cpu
+from .common import Env, read_exr, render_timed, scene_variant
 from .metrics import all_metrics, region_agreement
 from .refs import reference
 
@@ -105,7 +110,6 @@ def compare(env: Env) -> dict:
             env.say(f"  mitsuba {v} failed, falling back: {e}")
     if variant is None:
         return {"skipped": "; ".join(errors)}
-    startup = startup_cpu(env, scene)
     rows = []
     for spp in snell_only + budgets:
         best = {}
@@ -124,8 +128,8 @@ def compare(env: Env) -> dict:
                                   ("snell split=1 rr_depth=5", {"max_depth": MAX_DEPTH, "split": 1,
                                                                 "rr_depth": MITSUBA_RR_DEPTH})):
                 exr = work / f"s{spp}-{rnd}.exr"
-                s = render(env, scene, "pt", spp, exr, threads=THREADS, seed=100 + spp + rnd, params=params)
-                keep(label, max(s["cpu_seconds"] - startup, 1e-3) / THREADS, s["seconds"], read_exr(exr)["rgb"])
+                s = render_timed(env, scene, spp, exr, threads=THREADS, seed=100 + spp + rnd, params=params)
+                keep(label, s["cpu_seconds"] / THREADS, s["seconds"], read_exr(exr)["rgb"])
         for label, b in best.items():
             metrics = all_metrics(b["image"], ref["pt"], with_flip=not env.smoke)
             rows.append({"renderer": label, "spp": spp, "seconds": b["seconds"], "wall_seconds": b["wall_seconds"],

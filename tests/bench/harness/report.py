@@ -331,7 +331,8 @@ def summary(results: dict) -> str:
             out += [f"Mitsuba {peer['mitsuba']} (Dr.Jit {peer['drjit']}), variant **{peer['variant']}**"
                     f"{' (LLVM ' + str(peer['llvm']) + ')' if peer.get('llvm') else ''}, `path` integrator; Snell "
                     f"`pt`; Cornell box {peer['size']}x{peer['size']}, max_depth {peer['max_depth']}, 2 threads each, "
-                    "one shared reference (Snell pt 1024 spp, max_depth 8). Budgets run alternately, best of 2. "
+                    "one shared reference (Snell pt 1024 spp, max_depth 8). Budgets run alternately, best of 2; each "
+                    "renderer's time is its process's CPU seconds around the render call alone, over 2 (harness/peer.py). "
                     f"Mitsuba's first render (JIT) took {peer['jit_first_render_seconds']:.2f} s and is not counted. "
                     f"Mitsuba vs reference region means: mean {100 * peer['agreement']['mean_rel_diff']:.2f}% apart.", "",
                     table(["renderer", "spp", "s", "Mpaths/s", "relMSE", "RMSE", "SMAPE", "FLIP", "efficiency"],
