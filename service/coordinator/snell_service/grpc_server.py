@@ -137,11 +137,7 @@ class TileQueue:
         caller = self.caller(context, request.worker.worker_id)
         if len(request.photon_maps) > MAX_PHOTON_MAPS:
             raise Refused(grpc.StatusCode.INVALID_ARGUMENT, f"photon_maps: at most {MAX_PHOTON_MAPS}")
-        tasks = await lease.lease(self.r, self.blocking, self.s, caller, request)
-        if tasks:  # a worker that stops cancels its call: if that was too late for the handler, too
-            context.add_done_callback(lambda ended: ended.cancelled() and lease.hand_back_unsent(
-                self.r, self.s, caller, tasks))
-        return queue_pb2.LeaseReply(tasks=tasks)
+        return queue_pb2.LeaseReply(tasks=await lease.lease(self.r, self.blocking, self.s, caller, request))
 
     @rpc("GetScene")
     async def GetScene(self, request, context):

@@ -25,9 +25,10 @@ leases again every BLOCK_SLICE_MS.
 A worker that is told to stop cancels its Lease call in flight. Tasks the
 script granted to a call that was then cancelled never reach the worker, so
 they are handed back at once (hand_back_unsent) instead of waiting out the
-lease timeout: when the cancel lands during the script (its result is awaited
-shielded, and handed back when it comes), or after the reply was built
-(grpc_server.py checks the call's end).
+lease timeout when the cancel lands during the script: its result is awaited
+shielded, and handed back when it comes. A cancel that lands after the handler
+returned (the reply on its way) is not seen here: that lease is reclaimed after
+its timeout, as any lost lease is.
 """
 import asyncio
 import logging
@@ -96,10 +97,8 @@ def _unsent_from(r: Redis, s: Settings, caller: Caller, script: asyncio.Future, 
 
 
 def hand_back_unsent(r: Redis, s: Settings, caller: Caller, tasks: list[queue_pb2.TileTask]) -> None:
-    """Hand back, in the background, tasks granted to a call that ended before its
-    worker had them; free of a try, like a release. The worker may still have got
-    the reply (its cancel raced the send): then its hold is lost and its heartbeat
-    stops it, as for any reclaimed lease."""
+    """Hand back, in the background, tasks granted to a call that was cancelled
+    before its handler returned; free of a try, like a release."""
     if not tasks:
         return
 
