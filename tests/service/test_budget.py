@@ -26,10 +26,12 @@ on every example scene. The service's clock starts when the submission arrives
 passes at the recent passes' rate, ahead of the pass in flight only when they
 end in time with 10% to spare, and decides the last pass when nothing is in
 flight: cut to what fits at the rate just measured (schedule._plan_time).
-What is left in the +-5%: passes double, so the last can be half the budget,
-and the passes' rates move by ~10% and at times 20-30% from one pass to the
-next on a shared machine (printed); and the time before the submission reaches
-the service (printed: 0.03-0.3 s at load averages of 8-16 on 2 cores).
+Passes are capped at 1/16 of the budget (schedule.PASS_SHARE), so the last pass
+is short. What is left in the +-5%: the passes' rates move by ~10% and at times
+20-30% from one pass to the next on a shared machine (printed), which moves the
+end by that times the last pass's length (a 25% swing: ~2% of the budget); and
+the time before the submission reaches the service (printed: 0.03-0.3 s at load
+averages of 8-16 on 2 cores).
 """
 import re
 import time
@@ -113,13 +115,6 @@ def seen_ending(cluster, job_id: str) -> float:
     raise AssertionError(f"the events of job {job_id} stopped before its end")
 
 
-# Issue 13's +-5% is not met reliably: passes double, so the last pass can be half the
-# budget, and a pass's rate moved by up to 25% from the one before it even on a quiet
-# machine (underwater: 80 then 60 spp/s, 1.113x; the other scenes 0.968-1.023x in the
-# same run). The test still runs and prints its figures; meeting it needs passes capped
-# in time rather than doubling, which a lease in flight cannot have changed under it.
-@pytest.mark.xfail(strict=False, reason="issue 13: a time budget's last pass can overrun by the rate's swing "
-                   "(up to 1.11x seen); passes capped in time are not built")
 @pytest.mark.parametrize("name", EVERY_SCENE)
 def test_time_budget_is_met_by_the_clock(cluster, tmp_path, name, capsys):
     """64x64, so that the budget ends before the open-ended cap of samples (max_spp)."""

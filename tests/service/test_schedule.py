@@ -1,7 +1,11 @@
 """The pass schedule and the queueing plan are pure functions: checked here without Redis."""
+from dataclasses import replace
+
 import pytest
 
-from snell_service.queue.schedule import AHEAD_SLACK, Plan, Progress, Schedule, pass_cap, plan, units_that_fit
+from snell_service.queue import schedule
+from snell_service.queue.schedule import (AHEAD_SLACK, PASS_SHARE, Plan, Progress, Schedule, pass_cap, plan,
+                                          units_that_fit)
 
 
 def test_pt_passes_start_at_one_sample_and_double_up_to_the_cap():
@@ -73,10 +77,12 @@ def test_time_budget_queues_passes_that_end_in_time_and_cuts_the_first_that_woul
     # with 2.5 s, pass 4 would not end in time: it waits for pass 3 (in flight) to end
     assert plan("time_budget_s", 2.5, s, Progress(3, 4, 1.0, None), 2, 1 << 30) == Plan(4, False, None)
     # pass 3 ended at 2 s, at 8 spp/s: pass 4 gets the 0.5 s left, 4 spp, and is the last
-    cut = plan("time_budget_s", 2.5, s, Progress(4, 4, 2.0, None, rate=8.0), 2, 1 << 30)
-    assert cut == Plan(5, False, 19)
+    # (its tail, decided before, left pass 4 at 16 spp)
+    tailed = Schedule(cap=1 << 20, tail_from=4, tail_cap=16)
+    cut = plan("time_budget_s", 2.5, tailed, Progress(4, 4, 2.0, None, rate=8.0), 2, 1 << 30)
+    assert cut == Plan(5, False, 19, (4, 16))
     # from then on it is a fixed budget of 19 spp
-    fixed = Schedule(cap=1 << 20, total=cut.total)
+    fixed = Schedule(cap=1 << 20, total=cut.total, tail_from=4, tail_cap=16)
     assert fixed.count(4) == 4 and fixed.passes() == 5
     assert plan("time_budget_s", 2.5, fixed, Progress(5, 5, 2.5, None), 2, 1 << 30).finished
 
@@ -89,7 +95,73 @@ def test_time_budget_queues_a_pass_ahead_only_with_slack():
     assert plan("time_budget_s", ahead + 0.01, s, Progress(3, 4, 1.0, None), 2, 1 << 30).enqueue_until == 5
     assert plan("time_budget_s", ahead - 0.01, s, Progress(3, 4, 1.0, None), 2, 1 << 30) == Plan(4, False, None)
     # with nothing in flight, a pass that ends in time is queued whole, without slack
-    assert plan("time_budget_s", 4.44, s, Progress(4, 4, 1.0 + 8 / 7, None, rate=7.0), 2, 1 << 30).enqueue_until == 5
+    tailed = Schedule(cap=1 << 20, tail_from=4, tail_cap=16)
+    assert plan("time_budget_s", 4.44, tailed, Progress(4, 4, 1.0 + 8 / 7, None, rate=7.0), 2,
+                1 << 30).enqueue_until == 5
+
+
+def test_a_time_budgets_passes_are_capped_at_a_share_of_it():
+    """At 100 spp/s and 16 s, a pass is at most PASS_SHARE * 16 s * 100 spp/s = 100 spp:
+    from the first pass not queued that would be longer (pass 7, 128 spp), passes are 100."""
+    p = plan("time_budget_s", 16.0, Schedule(cap=1 << 20), Progress(7, 7, 1.5, None, rate=100.0), 2, 1 << 30)
+    assert p.tail == (7, int(100 * PASS_SHARE * 16)) == (7, 100)
+    tailed = Schedule(cap=1 << 20, tail_from=7, tail_cap=100)
+    assert [tailed.count(k) for k in range(5, 10)] == [32, 64, 100, 100, 100]
+    assert tailed.first(8) == 127 + 100
+    # passes already queued keep their bounds: the tail starts at the first not queued
+    assert plan("time_budget_s", 16.0, Schedule(cap=1 << 20), Progress(6, 8, 1.0, None, rate=100.0), 2,
+                1 << 30).tail == (8, 100)
+
+
+def test_a_time_budgets_tail_waits_for_a_measured_rate_and_is_decided_once():
+    """No tail from the start-up's rate (rate None: the first pass carried the scene's
+    fetch and build), and once decided it stays, whatever the rate does later."""
+    assert plan("time_budget_s", 16.0, Schedule(cap=1 << 20), Progress(1, 2, 1.0, None), 2, 1 << 30).tail is None
+    tailed = Schedule(cap=1 << 20, tail_from=7, tail_cap=100)
+    assert plan("time_budget_s", 16.0, tailed, Progress(8, 8, 2.5, None, rate=400.0), 2, 1 << 30).tail == (7, 100)
+    # a cap below the share: no pass is ever longer, no tail
+    assert plan("time_budget_s", 16.0, Schedule(cap=64), Progress(7, 7, 1.5, None, rate=100.0), 2,
+                1 << 30).tail is None
+
+
+def render_by_the_plan(budget: float, rate_at, window: int = 2) -> float:
+    """When a time-budget render ends if its passes are rendered one after another at
+    rate_at(t) spp/s, planned as the coordinator plans them after each pass (the
+    rate: the last pass's), with what the plan decides stored as Redis would."""
+    s, t, done, rate = Schedule(cap=1 << 20), 0.0, 0, None
+    enqueued = plan("time_budget_s", budget, s, Progress(0, 0, 0.0, None), window, 1 << 30).enqueue_until
+    for _ in range(10_000):
+        start, units = t, s.count(done)
+        while units > 1e-9:  # integrate the rate, piecewise constant over 1 ms steps
+            step = min(units, rate_at(t) * 1e-3)
+            units, t = units - step, t + step / rate_at(t)
+        rate, done = s.count(done) / (t - start), done + 1
+        p = plan("time_budget_s", budget, s, Progress(done, enqueued, t, None, rate=rate), window, 1 << 30)
+        if p.tail and s.tail_from is None:
+            s = replace(s, tail_from=p.tail[0], tail_cap=p.tail[1])
+        if p.total is not None and s.total is None:
+            s = replace(s, total=p.total)
+        enqueued = max(enqueued, p.enqueue_until)
+        if p.finished:
+            return t
+        assert enqueued > done, "the plan left nothing in flight and did not finish"
+    raise AssertionError("the render did not end")
+
+
+@pytest.mark.parametrize("slow_from", [3.0, 3.5, 4.5])
+def test_a_slowdown_in_the_last_pass_moves_the_end_by_less_than_five_percent(monkeypatch, slow_from):
+    """Underwater in test_budget.py: 80 spp/s, then 60 (-25%) in the last pass. With
+    doubling passes (PASS_SHARE = 1: no tail before the end) the last pass, up to half the
+    budget, was planned at 80 and ran at 60: 6 s became 6.5-6.8 s. Capped at PASS_SHARE
+    of the budget, the last pass is planned at the slower rate (the passes before it ran
+    at it) and the end moves by what is left of one short pass."""
+    def rate_at(t):
+        return 80.0 if t < slow_from else 60.0
+    capped = render_by_the_plan(6.0, rate_at)
+    assert 0.95 * 6.0 <= capped <= 1.05 * 6.0, capped
+    monkeypatch.setattr(schedule, "PASS_SHARE", 1.0)
+    doubling = render_by_the_plan(6.0, rate_at)
+    assert doubling > 1.05 * 6.0, doubling
 
 
 def test_the_last_units_are_rounded_to_the_nearest():

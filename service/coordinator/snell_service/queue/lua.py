@@ -210,7 +210,7 @@ end
 # [14] number of held maps m, then m pass refs, then n secret hashes, then the time
 # after which a worker counts as live. Returns {tasks, doorbell id}; a task is {task id,
 # attempt, slot, width, height, tile_size, seed, scene_id, config, cap, budget
-# kind, budget value, total units}.
+# kind, budget value, total units, tail from, tail cap}.
 LEASE = r"""
 local caller = ARGV[5]
 local wid = ARGV[6]
@@ -250,8 +250,10 @@ local function grant(job, name, pass, tile, attempt, tries)
   redis.call('SADD', K_job_leases(job), tid)
   redis.call('HINCRBY', K_job(job), 'leases', 1)
   local j = redis.call('HMGET', K_job(job), 'width', 'height', 'tile_size', 'seed', 'scene_id')
-  local r = redis.call('HMGET', K_render(job, name), 'config', 'cap', 'budget_kind', 'budget_value', 'total_units')
-  out[slot] = {tid, attempt, slot, j[1], j[2], j[3], j[4], j[5], r[1], r[2], r[3], r[4], r[5] or ''}
+  local r = redis.call('HMGET', K_render(job, name), 'config', 'cap', 'budget_kind', 'budget_value', 'total_units',
+                       'tail_from', 'tail_cap')
+  out[slot] = {tid, attempt, slot, j[1], j[2], j[3], j[4], j[5], r[1], r[2], r[3], r[4], r[5] or '', r[6] or '',
+               r[7] or ''}
   batch_job = job
 end
 
@@ -654,12 +656,13 @@ return 0
 # [7] the passes_done it was made for, [8] queue passes up to this, [9] the time
 # budget's final sample count ('' none), [10] '1' if the render is done, [11] its
 # error estimate ('' unknown), [12] samples per pixel after passes_done, [13] '1'
-# if its passes build photon maps. Returns 1, or 0 when passes_done moved on (or
-# the plan was applied already): plan again.
+# if its passes build photon maps, [14] [15] a time budget's tail_from and tail_cap
+# ('' none; like the final count, set once). Returns 1, or 0 when passes_done moved
+# on (or the plan was applied already): plan again.
 APPLY_PLAN = r"""
 local job, name, expected = ARGV[5], ARGV[6], tonumber(ARGV[7])
 local rk = K_render(job, name)
-local f = redis.call('HMGET', rk, 'passes_done', 'planned', 'enqueued', 'started_at', 'total_units')
+local f = redis.call('HMGET', rk, 'passes_done', 'planned', 'enqueued', 'started_at', 'total_units', 'tail_from')
 if num(f[1], 0) ~= expected or num(f[2], -1) == expected then return 0 end
 local ref = K_render_ref(job, name)
 if job_problem(job) ~= '' then
@@ -673,6 +676,7 @@ if ARGV[11] ~= '' then rel = tonumber(ARGV[11]) end
 redis.call('RPUSH', K_history(job, name),
            cjson.encode({elapsed_s = elapsed, rel_error = rel, samples = tonumber(ARGV[12])}))
 if ARGV[9] ~= '' and not f[5] then redis.call('HSET', rk, 'total_units', ARGV[9]) end
+if ARGV[14] ~= '' and not f[6] then redis.call('HSET', rk, 'tail_from', ARGV[14], 'tail_cap', ARGV[15]) end
 local tiles = tonumber(redis.call('HGET', K_job(job), 'tiles'))
 local enqueued = num(f[3], 0)
 for p = enqueued, tonumber(ARGV[8]) - 1 do enqueue_pass(job, name, p, tiles, ARGV[13] == '1') end

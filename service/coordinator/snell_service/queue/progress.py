@@ -48,7 +48,8 @@ async def advance(r: Redis, s: Settings, job_id: str, name: str) -> None:
         applied = await lua.apply_plan(
             r, s, job_id, name, render.passes_done, p.enqueue_until, "" if p.total is None else p.total,
             "1" if p.finished else "0", "" if rel is None else repr(rel),
-            render.schedule.units_after(render.passes_done), "1" if builds_photon_maps(render) else "0")
+            render.schedule.units_after(render.passes_done), "1" if builds_photon_maps(render) else "0",
+            *(("", "") if p.tail is None else p.tail))
         if applied:
             return
 

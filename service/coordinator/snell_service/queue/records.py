@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 
 from . import keys
 from .estimate import interval
-from .schedule import FIXED, Progress, Schedule
+from .schedule import Progress, Schedule
 from .status import FINAL, JobStatus  # noqa: F401  (FINAL re-exported)
 
 
@@ -116,10 +116,13 @@ class Render:
     planned: int = 0       # the passes_done the last plan was made for
     photon_maps_built: int = 0  # summed over workers, from the results' RenderStats
     err_sq: float = 0.0    # sum of the squares of the pixels' terms of err_sum (for the interval)
+    tail_from: int | None = None  # a time budget's tail (schedule.PASS_SHARE), once the plan decides it
+    tail_cap: int | None = None
 
     @property
     def schedule(self) -> Schedule:
-        return Schedule(self.cap, int(self.budget_value) if self.budget_kind in FIXED else self.total_units)
+        return Schedule.of(self.cap, self.budget_kind, self.budget_value, self.total_units, self.tail_from,
+                           self.tail_cap)
 
     @property
     def passes_total(self) -> int | None:
@@ -168,7 +171,8 @@ class Render:
                    maybe(f, "finished_at"), number(f, "err_sum"), int(number(f, "err_unknown")),
                    int(number(f, "pixels")), maybe(f, "achieved_time_s"), maybe(f, "achieved_rel_error"),
                    _int_or_none(maybe(f, "total_units")), int(number(f, "planned")),
-                   int(number(f, "photon_maps_built")), number(f, "err_sq"))
+                   int(number(f, "photon_maps_built")), number(f, "err_sq"),
+                   _int_or_none(maybe(f, "tail_from")), _int_or_none(maybe(f, "tail_cap")))
 
 
 def _int_or_none(v: float | None) -> int | None:

@@ -7,8 +7,9 @@ sample indices [first, first + count) of every pixel of a tile: the first pass i
 cap chosen so that one task is `task_paths` camera paths, which keeps the
 per-task queue overhead (lease, report, merge: a few ms) a few percent of its
 render time. A photon-mapping pass is one progressive pass (first = pass, count = 1).
+A time budget's passes are also capped in time (the tail, _plan_time).
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 
 import snell_renderer  # the renderer's module (make build)
@@ -30,13 +31,28 @@ def pass_cap(integrator: str, tile_area: int, task_paths: int) -> int:
 
 @dataclass(frozen=True)
 class Schedule:
-    """Pass k covers sample units [first(k), first(k) + count(k)); `total` truncates the last."""
+    """Pass k covers sample units [first(k), first(k) + count(k)); `total` truncates the last.
+    From pass tail_from on, passes are tail_cap units (a time budget's tail, _plan_time)."""
     cap: int  # a power of two
     total: int | None = None  # sample units asked for (spp or passes), None when open-ended
+    tail_from: int | None = None
+    tail_cap: int | None = None
 
-    def _unbounded_first(self, k: int) -> int:
+    @classmethod
+    def of(cls, cap: int, budget_kind: str, budget_value: float, total_units: int | None,
+           tail_from: int | None, tail_cap: int | None) -> "Schedule":
+        """A render's schedule from its stored fields (records.Render and the lease script's row)."""
+        total = int(budget_value) if budget_kind in FIXED else total_units
+        return cls(cap, total, tail_from, tail_cap)
+
+    def _doubling_first(self, k: int) -> int:
         m = self.cap.bit_length() - 1  # passes 0..m double: 1, 2, ..., cap
         return (1 << k) - 1 if k <= m else (1 << m) - 1 + (k - m) * self.cap
+
+    def _unbounded_first(self, k: int) -> int:
+        if self.tail_from is None or k <= self.tail_from:
+            return self._doubling_first(k)
+        return self._doubling_first(self.tail_from) + (k - self.tail_from) * self.tail_cap
 
     def first(self, k: int) -> int:
         f = self._unbounded_first(k)
@@ -73,6 +89,7 @@ class Plan:
     enqueue_until: int  # queue passes enqueued..enqueue_until-1
     finished: bool      # no pass in flight and none wanted: the render is done
     total: int | None = None  # a time budget's final sample count, once decided (truncates the last pass)
+    tail: tuple[int, int] | None = None  # a time budget's (tail_from, tail_cap), once decided
 
 
 # A target error is trusted only after an integrator's min_units_for_target
@@ -93,9 +110,9 @@ def plan(kind: str, value: float, sched: Schedule, p: Progress, window: int, max
     (`total`), after which it is a fixed budget. Deciding the last pass from the
     clock and rate just measured is what holds the end to the budget: decided a
     pass ahead, from a rate measured over the small early passes (their per-pass
-    costs weigh more), the job ended 16-22% early. Passes double, so the last can
-    be half the budget, and a change of the machine's speed during it is what is
-    left. A target error queues a pass only while the samples before it fall
+    costs weigh more), the job ended 16-22% early. Passes are capped in time
+    (PASS_SHARE), so a change of the machine's speed during the last pass moves
+    the end by a small share of the budget. A target error queues a pass only while the samples before it fall
     short of n * (e / target)^2 (error ~ 1/sqrt(n)), so it overshoots by at most
     one pass; the target counts as met from min_units on.
     """
@@ -143,6 +160,17 @@ def _target_total(target: float, sched: Schedule, p: Progress, until: int, min_u
 # that the last pass is decided on the clock and rate measured when it starts.
 AHEAD_SLACK = 0.1
 
+# A time budget's passes take at most this share of the budget (at the rate the
+# tail is decided with): the tail. A change of the machine's speed during the
+# last pass moves the end by the rate's error times that pass's length. With
+# doubling passes the last was up to half the budget, and underwater's last pass,
+# at 60 spp/s after 80 (a quiet machine), ended the job 11% late. Passes of 1/16
+# leave the last at most about 1/16 + AHEAD_SLACK of the look-ahead, so a 25%
+# swing moves the end by ~2%. What smaller passes cost: a plan each (a few ms of
+# coordinator time, off the workers' path while passes are queued ahead), and the
+# last one waits for the pipeline to drain, as it did before.
+PASS_SHARE = 1 / 16
+
 
 def _plan_time(budget: float, sched: Schedule, p: Progress, limit: int, max_units: int) -> Plan:
     if p.passes_done == 0:  # nothing measured yet: fill the window
@@ -151,6 +179,8 @@ def _plan_time(budget: float, sched: Schedule, p: Progress, limit: int, max_unit
     # Sample units per second: the recent passes' (progress.recent_rate) when
     # known, else over the whole render, start-up included (pessimistic).
     rate = p.rate if p.rate else done_units / max(p.elapsed_s, 1e-6)
+    sched = _with_tail(budget, sched, p)
+    tail = None if sched.tail_from is None else (sched.tail_from, sched.tail_cap)
 
     def end_of(k: int) -> float:
         """When pass k would end, passes in flight first, at `rate` from now."""
@@ -163,15 +193,32 @@ def _plan_time(budget: float, sched: Schedule, p: Progress, limit: int, max_unit
                 until += 1
                 continue
             # else wait: when nothing is in flight, the last pass is cut from a fresh clock and rate
-            return Plan(until, False)
+            return Plan(until, False, tail=tail)
         if end_of(until) <= budget:
             until += 1
             continue
         fits = units_that_fit(budget - p.elapsed_s, rate)
         if fits >= 1:  # cut it to what fits: it is the last pass
-            return Plan(until + 1, False, sched.first(until) + fits)
-        return Plan(until, True, sched.first(until))  # the passes done are the last
-    return Plan(until, until == p.passes_done)
+            return Plan(until + 1, False, sched.first(until) + fits, tail)
+        return Plan(until, True, sched.first(until), tail)  # the passes done are the last
+    return Plan(until, until == p.passes_done, tail=tail)
+
+
+def _with_tail(budget: float, sched: Schedule, p: Progress) -> Schedule:
+    """The schedule with its tail (PASS_SHARE), decided once: from the first pass not yet
+    queued that would take longer than PASS_SHARE of the budget, passes are what that
+    share renders at the recent passes' rate. Only once that rate is known (progress.
+    recent_rate, from the second pass on): the rate over the start-up is far too low,
+    and would make passes of a unit or two. Queued passes keep their bounds."""
+    if sched.tail_from is not None or not p.rate:
+        return sched
+    units = max(1, int(p.rate * PASS_SHARE * budget))
+    if sched.cap <= units:
+        return sched  # no pass takes longer (counts grow to the cap): no tail yet
+    k = p.enqueued
+    while sched.count(k) <= units:
+        k += 1
+    return replace(sched, tail_from=k, tail_cap=units)
 
 
 def units_that_fit(seconds_left: float, rate: float) -> int:
