@@ -42,3 +42,9 @@ def test_two_renders_updating_decode_in_workers_and_apply_every_tile(static_web,
     assert all(have >= announced for have, announced in zip(result["tiles_with_data"], result["announced_tiles"])), result
     assert result["live"]["frames"] > 0 and result["exposure_drag"]["frames"] > 0, result
     assert result["histograms"] > 0, "the histograms were recomputed as tiles arrived, as the job view does"
+    # Two 512^2 renders are PREVIEW_MIN_PIXELS (draw.js): the drag drew previews, and once it
+    # stopped the full images replaced them, byte for byte what one full tone map makes.
+    assert result["exposure_drag"]["draw_ms"]["previews"] > 0, result["exposure_drag"]
+    settled = result["settled"]
+    assert not settled["previews_left"] and settled["compared_bytes"] > 0, settled
+    assert settled["mismatched_bytes"] == 0, settled

@@ -8,6 +8,7 @@
 import { JobImages } from './images.js';
 import { logLuminanceHistogram } from './histogram.js';
 import { Viewer } from './draw.js';
+import { toneMapRect } from './tonemap.js';
 import { DecoderPool } from './decode.js';
 import { TileFeed } from './tiles.js';
 
@@ -108,8 +109,8 @@ async function run() {
   };
   const live = await measure(updates);
   const liveDraw = { ...viewer.stats };
-  viewer.stats = { frames: 0, lastMs: 0, maxMs: 0, totalMs: 0 };
-  const drag = await measure(async () => {
+  viewer.stats = { frames: 0, lastMs: 0, maxMs: 0, totalMs: 0, previews: 0 };
+  const dragExposure = async () => {
     const t0 = performance.now();
     let e = 0;
     while (performance.now() - t0 < 2000) {
@@ -117,8 +118,15 @@ async function run() {
       viewer.set({ exposure: e - 2 });
       await new Promise((r) => requestAnimationFrame(r));
     }
-  });
+  };
+  const drag = await measure(dragExposure);
+  const dragDraw = drawStats(viewer.stats);
   clearInterval(histogramTimer);
+  const settled = await settle(viewer, images);
+  // Baseline of the drag, same page and images: every frame a full re-tone-map (no previews).
+  viewer.previewMinPixels = Infinity;
+  viewer.stats = { frames: 0, lastMs: 0, maxMs: 0, totalMs: 0, previews: 0 };
+  const dragFull = await measure(dragExposure);
   // Nothing lost: every tile announced holds data (announcement k goes to pt when k is even).
   const announcedTiles = [Math.ceil(sent / 2), Math.floor(sent / 2)].map((n) => Math.min(total, n));
   const tilesWithData = images.names().map((n) => images.get(n).tileStamps.filter((s) => s >= 0).length);
@@ -129,11 +137,45 @@ async function run() {
     announced: sent, ...feed.stats,
     decode_ms_mean: decodes ? decodeMs / decodes : null,
     live: { ...live, draw_ms: { frames: liveDraw.frames, mean: liveDraw.totalMs / Math.max(1, liveDraw.frames), max: liveDraw.maxMs } },
-    exposure_drag: { ...drag, draw_ms: { frames: viewer.stats.frames, mean: viewer.stats.totalMs / Math.max(1, viewer.stats.frames), max: viewer.stats.maxMs } },
+    exposure_drag: { ...drag, draw_ms: dragDraw },
+    exposure_drag_full: { ...dragFull, draw_ms: drawStats(viewer.stats) },
+    settled,
   };
   const el = document.getElementById('result');
   el.textContent = JSON.stringify(result, null, 2);
   el.dataset.result = JSON.stringify(result);
+}
+
+function drawStats(stats) {
+  return { frames: stats.frames, mean: stats.totalMs / Math.max(1, stats.frames), max: stats.maxMs, previews: stats.previews ?? 0 };
+}
+
+// Once the drag stops, the previews (draw.js lookChanged) give way to the full
+// images: every byte of every tile with data is what one full tone map at the
+// final look makes. Waits at most 5 s of frames for the previews to go.
+async function settle(viewer, images) {
+  const t0 = performance.now();
+  const previewing = () => [...viewer.layers.values()].some((l) => l.preview);
+  while (previewing() && performance.now() - t0 < 5000) await new Promise((r) => requestAnimationFrame(r));
+  let mismatched = 0;
+  let compared = 0;
+  for (const name of images.names()) {
+    const img = images.get(name);
+    const want = new Uint8ClampedArray(img.width * img.height * 4);
+    const full = { x: 0, y: 0, width: img.width, height: img.height };
+    toneMapRect(img.rgb, img.width, want, full, viewer.opts);
+    const have = viewer.layers.get(name).pixels.data;
+    for (let t = 0; t < img.tileStamps.length; t++) {
+      if (!img.tileHasData(t)) continue;
+      const r = img.tileRect(t);
+      for (let y = r.y; y < r.y + r.height; y++) {
+        for (let i = 4 * (y * img.width + r.x); i < 4 * (y * img.width + r.x + r.width); i++, compared++) {
+          if (have[i] !== want[i]) mismatched++;
+        }
+      }
+    }
+  }
+  return { previews_left: previewing(), settle_ms: performance.now() - t0, compared_bytes: compared, mismatched_bytes: mismatched };
 }
 
 run().catch((err) => {

@@ -15,6 +15,19 @@ import { CHANNELS, channelRect, channelPixel } from './channels.js';
 import { formatLinear } from './format.js';
 
 const DIFF_STATS_INTERVAL_MS = 250;
+// A change of the look (exposure, offset, gamma, curve, false-colour range)
+// re-tone-maps every pixel of every image: at 1024^2 with two renders that was
+// 25 ms a frame here (tests/bench viewer part), so an exposure drag ran at a
+// third of the frame rate. From PREVIEW_MIN_PIXELS pixels over the images, a
+// look change first tone-maps every PREVIEW_STRIDE-th pixel in each direction
+// (a quarter of the work: what a panel that shows the image at zoom 1/2 or less
+// draws anyway), and the full image follows in bands of rows, REFINE_MS of work
+// per frame, once the look stops changing. Below it the whole image is cheaper
+// than a frame: done at once, as before.
+const PREVIEW_MIN_PIXELS = 1 << 19;
+const PREVIEW_STRIDE = 2;
+const REFINE_MS = 6;
+const REFINE_ROWS = 32;
 const MIN_ZOOM = 1 / 64;
 const MAX_ZOOM = 256;
 /** From this zoom (screen pixels per image pixel) on, values are printed inside the pixels. */
@@ -31,7 +44,7 @@ export class Viewer {
     this.container = container;
     this.hooks = hooks;
     this.images = null;
-    this.layers = new Map(); // image name -> {canvas, ctx, pixels: ImageData, values: Float32Array | null}
+    this.layers = new Map(); // image name -> {canvas, ctx, pixels: ImageData, values: Float32Array | null, preview (lookChanged)}
     this.diff = null;
     this.panels = [];
     this.opts = {
@@ -43,7 +56,8 @@ export class Viewer {
     this.hover = null;
     this.labels = []; // pixel values printed in the last frame: [{panel, render, x, y, lines}]
     this.frameRequested = false;
-    this.stats = { frames: 0, lastMs: 0, maxMs: 0, totalMs: 0 };
+    this.stats = { frames: 0, lastMs: 0, maxMs: 0, totalMs: 0, previews: 0 };
+    this.previewMinPixels = PREVIEW_MIN_PIXELS; // the bench's baseline drag sets Infinity: no previews
     this.resizeObserver = new ResizeObserver(() => this.resizePanels());
   }
 
@@ -73,7 +87,7 @@ export class Viewer {
       canvas.width = this.images.width;
       canvas.height = this.images.height;
       const ctx = canvas.getContext('2d');
-      this.layers.set(name, { canvas, ctx, pixels: ctx.createImageData(this.images.width, this.images.height), values: null });
+      this.layers.set(name, { canvas, ctx, pixels: ctx.createImageData(this.images.width, this.images.height), values: null, preview: null });
       this.images.get(name).markAllDirty();
     }
     for (const k of ['a', 'b', 'ref']) if (!names.has(this.opts[k])) this.opts[k] = this.images?.renderNames()[0] ?? null;
@@ -85,9 +99,14 @@ export class Viewer {
     const before = { ...this.opts };
     Object.assign(this.opts, opts);
     const o = this.opts;
-    const look = ['exposure', 'offset', 'gamma', 'tonemap', 'channel'];
-    if (look.some((k) => o[k] !== before[k]) || String(o.range) !== String(before.range)) this.markAllDirty();
-    if (o.channel !== before.channel) for (const l of this.layers.values()) l.values = null;
+    const look = ['exposure', 'offset', 'gamma', 'tonemap'];
+    if (o.channel !== before.channel) {
+      for (const l of this.layers.values()) {
+        l.values = null;
+        l.preview = null; // its values are the old channel's: everything again, at full resolution
+      }
+      this.markAllDirty();
+    } else if (look.some((k) => o[k] !== before[k]) || String(o.range) !== String(before.range)) this.lookChanged();
     if (o.layout !== before.layout) this.layout(true);
     else if (['a', 'b', 'ref', 'metric'].some((k) => o[k] !== before[k])) this.layout(false);
     else this.invalidate();
@@ -95,6 +114,22 @@ export class Viewer {
 
   markAllDirty() {
     if (this.images) for (const name of this.images.names()) this.images.get(name).markAllDirty();
+  }
+
+  /** The look changed: every pixel again, through a preview when the images are large (PREVIEW_MIN_PIXELS). */
+  lookChanged() {
+    if (!this.images) return;
+    let pixels = 0;
+    for (const name of this.layers.keys()) pixels += this.images.get(name).width * this.images.get(name).height;
+    if (pixels < this.previewMinPixels) {
+      this.markAllDirty();
+      return;
+    }
+    for (const layer of this.layers.values()) {
+      layer.preview ??= makePreview(this.images.width, this.images.height);
+      layer.preview.due = true;
+      layer.preview.band = 0;
+    }
   }
 
   /** Text shown over an image's panel while it has no data (null: none). */
@@ -310,6 +345,7 @@ export class Viewer {
     const t0 = performance.now();
     if (this.images) {
       this.updateLayers();
+      this.updatePreviews();
       this.updateDiff();
     }
     this.labels = [];
@@ -338,23 +374,100 @@ export class Viewer {
         src = layer.values;
       }
       for (const r of rects) {
-        const tiles = img.tilesIn(r);
-        // Tile by tile only where some tile has no data yet; else the whole rectangle at once.
-        const parts = tiles.every((t) => img.tileHasData(t)) ? [r] : tiles.map((t) => clip(img.tileRect(t), r));
-        for (const [k, part] of parts.entries()) {
-          if (parts.length > 1 && !img.tileHasData(tiles[k])) {
-            paintChecker(layer.pixels.data, img.width, part);
-            continue;
-          }
-          if (src !== img.rgb) channelRect(img, o.channel, src, part);
-          toneMapRect(src, img.width, layer.pixels.data, part, o);
-        }
-        layer.ctx.putImageData(layer.pixels, 0, 0, r.x, r.y, r.width, r.height);
+        this.paintRect(layer, img, src, r, true);
+        if (layer.preview && !layer.preview.due) this.paintPreview(layer, img, src, r);
       }
       if (this.diff && (name === this.diff.a || name === this.diff.ref)) this.diff.rects.push(...rects);
       noteChange ||= img.hasData && this.notes.has(name);
     }
     if (noteChange) this.updateNotes();
+  }
+
+  /**
+   * Tone-map a rectangle of an image into its byte image, tile by tile where
+   * some tile has no data yet (the checkerboard); fill: compute the channel's
+   * values first (new data), else they are there already (a look change).
+   */
+  paintRect(layer, img, src, r, fill) {
+    const o = this.opts;
+    const tiles = img.tilesIn(r);
+    const parts = tiles.every((t) => img.tileHasData(t)) ? [r] : tiles.map((t) => clip(img.tileRect(t), r));
+    for (const [k, part] of parts.entries()) {
+      if (parts.length > 1 && !img.tileHasData(tiles[k])) {
+        paintChecker(layer.pixels.data, img.width, part);
+        continue;
+      }
+      if (fill && src !== img.rgb) channelRect(img, o.channel, src, part);
+      toneMapRect(src, img.width, layer.pixels.data, part, o);
+    }
+    layer.ctx.putImageData(layer.pixels, 0, 0, r.x, r.y, r.width, r.height);
+  }
+
+  /** Tone-map the preview's pixels of a rectangle of an image (every PREVIEW_STRIDE-th, from its values). */
+  paintPreview(layer, img, src, r) {
+    const p = layer.preview;
+    const k = PREVIEW_STRIDE;
+    const pr = { x: Math.floor(r.x / k), y: Math.floor(r.y / k) };
+    pr.width = Math.ceil((r.x + r.width) / k) - pr.x;
+    pr.height = Math.ceil((r.y + r.height) / k) - pr.y;
+    for (let y = pr.y; y < pr.y + pr.height; y++) {
+      for (let x = pr.x; x < pr.x + pr.width; x++) {
+        const i = 3 * (k * y * img.width + k * x);
+        const j = 3 * (y * p.width + x);
+        p.values[j] = src[i];
+        p.values[j + 1] = src[i + 1];
+        p.values[j + 2] = src[i + 2];
+      }
+    }
+    toneMapRect(p.values, p.width, p.pixels.data, pr, this.opts);
+    for (const t of img.tilesIn(r)) {
+      if (img.tileHasData(t)) continue;
+      const tr = clip(img.tileRect(t), r);
+      const cell = { x: Math.floor(tr.x / k), y: Math.floor(tr.y / k) };
+      cell.width = Math.ceil((tr.x + tr.width) / k) - cell.x;
+      cell.height = Math.ceil((tr.y + tr.height) / k) - cell.y;
+      paintChecker(p.pixels.data, p.width, cell, CHECKER_PX / k);
+    }
+    p.ctx.putImageData(p.pixels, 0, 0, pr.x, pr.y, pr.width, pr.height);
+  }
+
+  // After a look change: the previews in the frame it happened, then the full
+  // images in bands of rows, REFINE_MS of work per frame (lookChanged).
+  updatePreviews() {
+    let refining = false;
+    const t0 = performance.now();
+    for (const [name, layer] of this.layers) {
+      const p = layer.preview;
+      if (!p) continue;
+      const img = this.images.get(name);
+      const src = this.opts.channel === 'rgb' ? img.rgb : layer.values;
+      if (p.due) {
+        this.paintPreview(layer, img, src, { x: 0, y: 0, width: img.width, height: img.height });
+        p.due = false;
+        this.stats.previews = (this.stats.previews ?? 0) + 1;
+        refining = true;
+        continue;
+      }
+      while (p.band < img.height && performance.now() - t0 < REFINE_MS) {
+        const rows = Math.min(REFINE_ROWS, img.height - p.band);
+        this.paintRect(layer, img, src, { x: 0, y: p.band, width: img.width, height: rows }, false);
+        p.band += rows;
+      }
+      if (p.band >= img.height) layer.preview = null;
+      else refining = true;
+    }
+    if (refining) this.invalidate();
+  }
+
+  /** An image's byte image as drawn: its preview under the rows refined so far, while it has one. */
+  drawLayer(ctx, layer) {
+    const p = layer.preview;
+    if (!p) {
+      ctx.drawImage(layer.canvas, 0, 0);
+      return;
+    }
+    ctx.drawImage(p.canvas, 0, 0, p.width * PREVIEW_STRIDE, p.height * PREVIEW_STRIDE);
+    if (p.band > 0) ctx.drawImage(layer.canvas, 0, 0, layer.canvas.width, p.band, 0, 0, layer.canvas.width, p.band);
   }
 
   updateDiff() {
@@ -410,7 +523,7 @@ export class Viewer {
       const layer = this.layers.get(spec.render);
       if (!layer) return;
       place();
-      ctx.drawImage(layer.canvas, 0, 0);
+      this.drawLayer(ctx, layer);
     } else if (spec.kind === 'diff') {
       if (!this.diff) return;
       place();
@@ -425,7 +538,7 @@ export class Viewer {
         ctx.rect(x0, 0, x1 - x0, canvas.height);
         ctx.clip();
         place();
-        ctx.drawImage(layer.canvas, 0, 0);
+        this.drawLayer(ctx, layer);
         ctx.restore();
       }
     }
@@ -511,10 +624,21 @@ function clip(a, b) {
   return { x, y, width: Math.min(a.x + a.width, b.x + b.width) - x, height: Math.min(a.y + a.height, b.y + b.height) - y };
 }
 
-function paintChecker(out, width, rect) {
+function makePreview(width, height) {
+  const canvas = document.createElement('canvas');
+  canvas.width = Math.ceil(width / PREVIEW_STRIDE);
+  canvas.height = Math.ceil(height / PREVIEW_STRIDE);
+  const ctx = canvas.getContext('2d');
+  return {
+    canvas, ctx, width: canvas.width, height: canvas.height, pixels: ctx.createImageData(canvas.width, canvas.height),
+    values: new Float32Array(canvas.width * canvas.height * 3), due: false, band: 0,
+  };
+}
+
+function paintChecker(out, width, rect, cell = CHECKER_PX) {
   for (let y = rect.y; y < rect.y + rect.height; y++) {
     for (let x = rect.x, i = y * width + x; x < rect.x + rect.width; x++, i++) {
-      const c = CHECKER[((x / CHECKER_PX) ^ (y / CHECKER_PX)) & 1];
+      const c = CHECKER[((x / cell) ^ (y / cell)) & 1];
       out[4 * i] = c[0];
       out[4 * i + 1] = c[1];
       out[4 * i + 2] = c[2];

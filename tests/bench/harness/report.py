@@ -405,16 +405,19 @@ def summary(results: dict) -> str:
         out += ["## 5. Viewer responsiveness", "",
                 f"web/bench.html in Debian's Chromium: two {r['size']}x{r['size']} renders, {r['tile_updates_per_s']} "
                 "tile updates per second (real 32x32 EXRs decoded in workers) and both histograms recomputed "
-                "every 500 ms as the job view does, then an exposure drag (a full re-tone-map of both images per "
-                "frame); the page runs under the viewer's CSP. Baseline, same run: the same page with no updates. "
-                "Frame intervals of a CPU-starved browser say more about the machine's load (in the header) than "
-                "about the viewer.", "",
+                "every 500 ms as the job view does, then an exposure drag (a preview of every second pixel per "
+                "frame, the full images once it stops: draw.js lookChanged) and the same drag with previews off "
+                "(a full re-tone-map of both images per frame); the page runs under the viewer's CSP. Baseline, "
+                "same run: the same page with no updates. Frame intervals of a CPU-starved browser say more about "
+                "the machine's load (in the header) than about the viewer.", "",
                 table(["decoder", "tiles applied", "errors", "idle frame p95 ms", "live frame p95 ms", "live/idle",
-                       "live draw ms/frame", "drag frame p95 ms", "drag/idle", "drag draw ms/frame", "decode ms/tile",
-                       "histograms ms"],
+                       "live draw ms/frame", "drag frame p95 ms", "drag/idle", "drag draw ms/frame",
+                       "drag without previews: frame p95 ms", "draw ms/frame", "drag draw / without previews",
+                       "decode ms/tile", "histograms ms"],
                       [[r["decoder"], r["tiles_applied"], r["errors"], r["idle_frame_ms_p95"], r["live_frame_ms_p95"],
                         r["live_frame_p95_vs_idle"], r["live_draw_ms_mean"], r["drag_frame_ms_p95"],
-                        r["drag_frame_p95_vs_idle"], r["drag_draw_ms_mean"], r["decode_ms_mean"],
+                        r["drag_frame_p95_vs_idle"], r["drag_draw_ms_mean"], r.get("drag_full_frame_ms_p95"),
+                        r.get("drag_full_draw_ms_mean"), r.get("drag_draw_vs_full"), r["decode_ms_mean"],
                         r.get("histogram_ms_mean")]]), ""]
     return "\n".join(out) + "\n"
 

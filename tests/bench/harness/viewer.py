@@ -3,10 +3,13 @@
 web/bench.html drives the viewer's real modules (tile feed, decode workers,
 images.js, draw.js): two 1024x1024 renders get 400 tile updates a second, each
 a real 32x32 EXR decoded in a worker, and both histograms recomputed every
-500 ms as the job view does; then the exposure slider is dragged (a full
-re-tone-map of both images every frame). The page runs under the viewer's CSP. Baseline, same run, same page:
-rate 0, the browser drawing the same two images with nothing arriving. Every
-figure is stated against it.
+500 ms as the job view does; then the exposure slider is dragged (draw.js
+lookChanged: a preview of every second pixel each frame, the full images once
+it stops), and dragged again with previews off (a full re-tone-map of both
+images every frame). The page runs under the viewer's CSP. Baseline, same run,
+same page: rate 0, the browser drawing the same two images with nothing
+arriving. Every figure is stated against it; the drag's draw time also against
+the drag without previews, same page.
 """
 import json
 import sys
@@ -48,10 +51,14 @@ def responsiveness(env: Env) -> dict:
         "drag_frame_ms_p95": loaded["exposure_drag"]["frame_interval_ms"]["p95"],
         "drag_frame_p95_vs_idle": loaded["exposure_drag"]["frame_interval_ms"]["p95"] / base["p95"],
         "drag_draw_ms_mean": loaded["exposure_drag"]["draw_ms"]["mean"],
+        "drag_full_frame_ms_p95": loaded["exposure_drag_full"]["frame_interval_ms"]["p95"],
+        "drag_full_draw_ms_mean": loaded["exposure_drag_full"]["draw_ms"]["mean"],
+        "drag_draw_vs_full": loaded["exposure_drag"]["draw_ms"]["mean"] / loaded["exposure_drag_full"]["draw_ms"]["mean"],
         "decode_ms_mean": loaded["decode_ms_mean"],
         "histogram_ms_mean": loaded["histogram_ms_mean"],
     }
     env.say(f"  {size}^2 x2 renders at 400 tiles/s: frame p95 {row['live_frame_ms_p95']:.1f} ms "
             f"({row['live_frame_p95_vs_idle']:.2f}x idle), draw {row['live_draw_ms_mean']:.2f} ms/frame; "
-            f"exposure drag frame p95 {row['drag_frame_ms_p95']:.1f} ms ({row['drag_frame_p95_vs_idle']:.2f}x idle)")
+            f"exposure drag frame p95 {row['drag_frame_ms_p95']:.1f} ms ({row['drag_frame_p95_vs_idle']:.2f}x idle), "
+            f"draw {row['drag_draw_vs_full']:.2f}x the drag without previews")
     return {"rows": [row], "idle": idle, "loaded": loaded}
