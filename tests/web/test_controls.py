@@ -83,7 +83,7 @@ def test_the_histogram_marks_the_display_range_and_follows_exposure(job_page):
     assert histogram(page, "pt", "rgb")["display"] == (-8.0, 1.0)
 
 
-@pytest.mark.parametrize("channel", ["luminance", "variance", "rsd", "samples"])
+@pytest.mark.parametrize("channel", ["luminance", "variance", "rsd", "samples", "error"])
 def test_channel_values_under_the_cursor_match_the_exr(channel, job_page, exrs):
     page = job_page
     page.select_option("#channel", channel)
@@ -97,10 +97,13 @@ def test_channel_values_under_the_cursor_match_the_exr(channel, job_page, exrs):
             e = exrs[name]
             rgb, var = e["rgb"][y, x].astype(np.float64), e["variance"][y, x].astype(np.float64)
             want = {"luminance": [lum(e["rgb"][y, x])], "variance": var, "samples": [e["samples"][y, x]],
-                    "rsd": np.where(rgb != 0, np.sqrt(var) / np.abs(np.where(rgb != 0, rgb, 1)), 0)}[channel]
+                    "rsd": np.where(rgb != 0, np.sqrt(var) / np.abs(np.where(rgb != 0, rgb, 1)), 0),
+                    "error": [e["error"][y, x]]}[channel]
             got = json.loads(readout(page, name)["values"])
             assert np.allclose(got, want, rtol=1e-6, atol=0), (channel, name, x, y, got, list(want))
     assert float(page.locator('#readout tr[data-render="pt"]').get_attribute("data-r")) > 0 or channel == "rsd"
+    if channel == "error":  # the replicas' spread of a pixel of a converging render: not zero
+        assert json.loads(readout(page, "pt")["values"])[0] > 0
 
 
 VIRIDIS = [(68, 1, 84), (71, 45, 123), (59, 82, 139), (44, 114, 142), (33, 145, 140), (39, 173, 129),

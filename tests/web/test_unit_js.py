@@ -16,12 +16,13 @@ UNIT = Path(__file__).parent / "unit"
 
 def tile_exr_bytes() -> bytes:
     """64x48 pixels at (32, 16) of a 128x128 image: R = x, G = y, B = 0.25,
-    variance (x/1000, y/1000, 0.5) and samples x + y."""
+    variance (x/1000, y/1000, 0.5), samples x + y and error (x - y) / 64."""
     w, h = 64, 48
     xs, ys = 32 + np.arange(w)[None, :] + 0 * np.arange(h)[:, None], 16 + np.arange(h)[:, None] + 0 * np.arange(w)[None, :]
     rgb = np.stack([xs, ys, np.full((h, w), 0.25)], axis=-1).astype(np.float32)
     variance = np.stack([xs / 1000, ys / 1000, np.full((h, w), 0.5)], axis=-1).astype(np.float32)
-    return exr_bytes(rgb, 32, 16, (128, 128), variance=variance, samples=(xs + ys).astype(np.float32))
+    return exr_bytes(rgb, 32, 16, (128, 128), variance=variance, samples=(xs + ys).astype(np.float32),
+                     error=((xs - ys) / 64).astype(np.float32))
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
+from snell_service.queue.estimate import CHANNELS  # the layout the service writes
+
 ROOT = Path(__file__).resolve().parents[2]
 ARTIFACTS = ROOT / "tests" / "artifacts" / "web"
 CHROMIUM = "/usr/bin/chromium"
@@ -86,19 +88,22 @@ def png_to_array(png: bytes) -> np.ndarray:
 
 
 def exr_bytes(rgb: np.ndarray, x: int = 0, y: int = 0, full: tuple[int, int] | None = None,
-              variance: np.ndarray | None = None, samples: np.ndarray | None = None) -> bytes:
-    """An EXR laid out as the service writes them (R, G, B, variance.*, samples; zip),
-    its data window at (x, y) of a full image of size `full`."""
+              variance: np.ndarray | None = None, samples: np.ndarray | None = None,
+              error: np.ndarray | None = None) -> bytes:
+    """An EXR laid out as the service writes them (estimate.CHANNELS: R, G, B, variance.*,
+    samples, error; zip), its data window at (x, y) of a full image of size `full`."""
     h, w, _ = rgb.shape
-    spec = oiio.ImageSpec(w, h, 7, oiio.FLOAT)
-    spec.channelnames = ("R", "G", "B", "variance.R", "variance.G", "variance.B", "samples")
+    assert CHANNELS == ("R", "G", "B", "variance.R", "variance.G", "variance.B", "samples", "error")
+    spec = oiio.ImageSpec(w, h, len(CHANNELS), oiio.FLOAT)
+    spec.channelnames = CHANNELS
     spec.x, spec.y = x, y
     spec.full_width, spec.full_height = full or (w, h)
     spec.attribute("compression", "zip")
-    pixels = np.zeros((h, w, 7), np.float32)
+    pixels = np.zeros((h, w, len(CHANNELS)), np.float32)
     pixels[..., :3] = rgb
     pixels[..., 3:6] = 0 if variance is None else variance
     pixels[..., 6] = 1 if samples is None else samples
+    pixels[..., 7] = 0 if error is None else error
     with _temp_file(".exr") as path:
         out = oiio.ImageOutput.create(str(path))
         assert out.open(str(path), spec) and out.write_image(pixels), oiio.geterror()

@@ -1,7 +1,9 @@
 // Channels a render's image can show, after tev's channel groups: the RGB
 // mean, its luminance, the variance of the mean (the EXR's variance.R/G/B),
-// the relative standard deviation sqrt(variance) / |mean| per channel, and
-// the sample count. Each is laid out as 3 values per pixel (scalars repeated)
+// the relative standard deviation sqrt(variance) / |mean| per channel, the
+// sample count, and the error: the pixel's standard error from the spread of
+// its independent replicas (the estimate a target error stops on, which the
+// variance overstates under QMC). Each is laid out as 3 values per pixel (scalars repeated)
 // so that one tone map and one histogram serve them all. Pure.
 import { luminance } from './tonemap.js';
 
@@ -11,6 +13,7 @@ export const CHANNELS = Object.freeze({
   variance: { label: 'variance', needs: 'variance', names: ['var R', 'var G', 'var B'] },
   rsd: { label: 'relative std. dev.', needs: 'variance', names: ['rsd R', 'rsd G', 'rsd B'] },
   samples: { label: 'samples', needs: 'samples', names: ['samples'] },
+  error: { label: 'error (replicas)', needs: 'error', names: ['error'] },
 });
 
 /** Whether an image (images.js RenderImage) holds what a channel needs. */
@@ -35,6 +38,8 @@ export function channelPixel(img, channel, x, y) {
       return [rsd(img.variance[3 * i], r), rsd(img.variance[3 * i + 1], g), rsd(img.variance[3 * i + 2], b)];
     case 'samples':
       return [img.samples[i]];
+    case 'error':
+      return [img.error[i]];
     default:
       return [r, g, b];
   }
@@ -47,7 +52,7 @@ export function channelPixel(img, channel, x, y) {
 export function channelRect(img, channel, out, rect) {
   const x1 = rect.x + rect.width;
   const y1 = rect.y + rect.height;
-  const { rgb, variance: v, samples } = img;
+  const { rgb, variance: v, samples, error } = img;
   if (!hasChannel(img, channel)) {
     for (let y = rect.y; y < y1; y++) out.fill(0, 3 * (y * img.width + rect.x), 3 * (y * img.width + x1));
     return;
@@ -71,6 +76,9 @@ export function channelRect(img, channel, out, rect) {
           break;
         case 'samples':
           out[j] = out[j + 1] = out[j + 2] = samples[i];
+          break;
+        case 'error':
+          out[j] = out[j + 1] = out[j + 2] = error[i];
           break;
         default:
           out[j] = rgb[j];

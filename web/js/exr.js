@@ -1,27 +1,32 @@
 // EXR decoding with three.js's maintained EXRLoader (no hand-written decoder).
 // A decoded file becomes a rectangle update for images.js: the data window's
 // position and size, the R, G, B channels as planar Float32Arrays, top row
-// first, and, when the file has them and they are asked for, the variance
-// and sample channels the service writes. This module imports nothing, so
-// the decode workers and the Node unit tests can each hand it the loader
-// they load their own way.
+// first, and, when the file has them and they are asked for, the variance,
+// sample and per-pixel error channels the service writes. This module imports
+// nothing, so the decode workers and the Node unit tests can each hand it the
+// loader they load their own way.
 
-const EXTRA = Object.freeze({ 'variance.R': 'VR', 'variance.G': 'VG', 'variance.B': 'VB', samples: 'S' });
+// The extra channels, renamed to what EXRLoader decodes: variance and samples
+// as R, G, B, A in one pass, the error as Y (a one-channel file) in another.
+const VARIANCE_AS_RGBA = Object.freeze({ 'variance.R': 'R', 'variance.G': 'G', 'variance.B': 'B', samples: 'A' });
+const ERROR_AS_Y = Object.freeze({ error: 'Y' });
 
 /**
  * A decode function around three's EXRLoader class: (buffer, {extras}) ->
  * {x, y, width, height, fullWidth, fullHeight, channels: {R, G, B}, names,
- * extra?: {VR, VG, VB, S}}.
+ * extra?: {VR, VG, VB, S, E?}} (E: the error, when the file has it).
  */
 export function makeDecoder(EXRLoader, FloatType) {
   const loader = new EXRLoader().setDataType(FloatType);
   return (buffer, { extras = false } = {}) => {
-    // The renamed copy first: parse() may keep views of its input.
+    // The renamed copies first: parse() may keep views of its input.
     const renamed = extras ? extraChannelsAsRgba(buffer) : null;
+    const errorRenamed = extras ? extraChannelsAsRgba(buffer, ERROR_AS_Y) : null;
     const update = toUpdate(loader.parse(buffer));
     if (renamed) {
       const { R, G, B, A } = planes(loader.parse(renamed), true);
       update.extra = { VR: R, VG: G, VB: B, S: A };
+      if (errorRenamed) update.extra.E = planes(loader.parse(errorRenamed)).R; // Y is expanded to R, G, B
     }
     return update;
   };
@@ -67,15 +72,15 @@ function toUpdate(parsed) {
 }
 
 /**
- * EXRLoader decodes only channels named R, G, B (and A). To read the
- * variance and sample channels with the same maintained decoder, a copy of
- * the file gets a channel list in which variance.R/G/B are named R/G/B,
- * samples is named A, and the colour channels get names EXRLoader skips.
- * Only the header's `channels` attribute changes (EXRLoader reads the chunks
- * of a single-part file in order, not through the offset table). Returns
- * null when the file is not a single-part file with all four channels.
+ * EXRLoader decodes only channels named R, G, B (and A), or Y. To read the
+ * extra channels with the same maintained decoder, a copy of the file gets a
+ * channel list renamed by `as` (by default variance.R/G/B named R/G/B and
+ * samples named A), and the colour channels get names EXRLoader skips. Only
+ * the header's `channels` attribute changes (EXRLoader reads the chunks of a
+ * single-part file in order, not through the offset table). Returns null when
+ * the file is not a single-part file with every channel `as` names.
  */
-export function extraChannelsAsRgba(buffer) {
+export function extraChannelsAsRgba(buffer, as = VARIANCE_AS_RGBA) {
   const bytes = new Uint8Array(buffer);
   const view = new DataView(buffer);
   if (bytes.length < 8 || view.getUint32(0, true) !== 20000630) return null;
@@ -95,7 +100,7 @@ export function extraChannelsAsRgba(buffer) {
     const valueAt = pos + 4;
     if (size < 0 || valueAt + size > bytes.length) throw new Error('EXR header is truncated');
     if (name === 'channels' && type === 'chlist') {
-      const value = renameChannelList(bytes.subarray(valueAt, valueAt + size));
+      const value = renameChannelList(bytes.subarray(valueAt, valueAt + size), as);
       if (!value) return null;
       const out = new Uint8Array(bytes.length - size + value.length);
       out.set(bytes.subarray(0, pos));
@@ -109,9 +114,7 @@ export function extraChannelsAsRgba(buffer) {
   return null;
 }
 
-const TO_RGBA = { 'variance.R': 'R', 'variance.G': 'G', 'variance.B': 'B', samples: 'A' };
-
-function renameChannelList(list) {
+function renameChannelList(list, as) {
   const enc = new TextEncoder();
   const dec = new TextDecoder();
   const parts = [];
@@ -122,12 +125,12 @@ function renameChannelList(list) {
     if (end < 0 || end + 17 > list.length) return null;
     const name = dec.decode(list.subarray(pos, end));
     // Names EXRLoader does not decode keep their place and their bytes.
-    const renamed = TO_RGBA[name] ?? (['R', 'G', 'B', 'A', 'Y', 'RY', 'BY'].includes(name) ? `${name}.skip` : name);
-    if (name in EXTRA) seen.add(name);
+    const renamed = as[name] ?? (['R', 'G', 'B', 'A', 'Y', 'RY', 'BY'].includes(name) ? `${name}.skip` : name);
+    if (name in as) seen.add(name);
     parts.push(enc.encode(renamed), new Uint8Array([0]), list.subarray(end + 1, end + 17));
     pos = end + 17; // pixel type, pLinear + reserved, x and y sampling
   }
-  if (seen.size !== Object.keys(EXTRA).length) return null;
+  if (seen.size !== Object.keys(as).length) return null;
   parts.push(new Uint8Array([0]));
   const out = new Uint8Array(parts.reduce((n, p) => n + p.length, 0));
   let at = 0;

@@ -25,6 +25,7 @@ export class RenderImage {
     this.rgb = new Float32Array(width * height * 3);
     this.variance = null; // Float32Array, 3 per pixel, once an update has it
     this.samples = null; // Float32Array, 1 per pixel, once an update has it
+    this.error = null; // Float32Array, 1 per pixel (the replicas' standard error), once an update has it
     this.tileStamps = new Float64Array(this.tilesX * this.tilesY).fill(-1);
     this.tileSamples = new Float64Array(this.tilesX * this.tilesY);
     this.hasData = false;
@@ -63,7 +64,7 @@ export class RenderImage {
   /**
    * Apply a rectangle of pixels. update: {x, y, width, height, channels:
    * {R, G, B}} with one Float32Array per channel, row-major, top row first;
-   * optional extra: {VR, VG, VB, S} (variance and samples, same layout),
+   * optional extra: {VR, VG, VB, S, E?} (variance, samples, error, same layout),
    * stamp and samples. Returns false when every tile the update covers
    * already holds newer data (nothing changes).
    */
@@ -84,6 +85,7 @@ export class RenderImage {
     if (extra) {
       this.variance ??= new Float32Array(this.width * this.height * 3);
       this.samples ??= new Float32Array(this.width * this.height);
+      if (extra.E) this.error ??= new Float32Array(this.width * this.height);
     }
     for (const t of tiles) {
       const tr = this.tileRect(t);
@@ -103,6 +105,7 @@ export class RenderImage {
             this.variance[dst + 1] = extra.VG[src];
             this.variance[dst + 2] = extra.VB[src];
             this.samples[dst / 3] = extra.S[src];
+            if (extra.E) this.error[dst / 3] = extra.E[src];
           }
         }
       }

@@ -1,6 +1,6 @@
 // Needs SNELL_TEST_EXR: a file tests/web/test_unit_js.py writes with OpenImageIO
 // (64x48 at data window (32, 16) of a 128x128 display window; R = x, G = y,
-// B = 0.25, variance.R/G/B = x/1000, y/1000, 0.5 and samples = x + y).
+// B = 0.25, variance.R/G/B = x/1000, y/1000, 0.5, samples = x + y and error = (x - y) / 64).
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { readFileSync } from 'node:fs';
@@ -39,6 +39,7 @@ test('the variance and sample channels decode through the same loader', { skip: 
     assert.equal(u.extra.VG[k], Math.fround((16 + j) / 1000), `variance.G at ${i},${j}`);
     assert.equal(u.extra.VB[k], 0.5);
     assert.equal(u.extra.S[k], 32 + i + 16 + j, `samples at ${i},${j}`);
+    assert.equal(u.extra.E[k], Math.fround((32 + i - 16 - j) / 64), `error at ${i},${j}`);
   }
 });
 
