@@ -92,18 +92,72 @@ HWY_INLINE Listed ListedAt(const uint32_t* list, uint32_t e, uint32_t scratch) {
   return {hn::BitCast(DI(), hn::LoadU(DU(), list + e)), hn::Set(DI(), int32_t(scratch))};
 }
 
-// Store the lanes of m of v at p, packed; returns how many. Compress in a
-// register and a whole-vector store (the arrays have the room): a compressing
-// store to memory is microcoded and slow on Intel's AVX-512.
-template <class D>
-HWY_INLINE size_t Pack(hn::Vec<D> v, hn::Mask<D> m, D d, hn::TFromD<D>* p) {
-  hn::StoreU(hn::Compress(v, m), d, p);
-  return hn::CountTrue(d, m);
-}
+// Stores the lanes of a mask at p, packed, for every array the mask packs
+// (ShadeAt packs seven with one mask): the permutation is worked out once.
+// Whole-vector stores (the arrays have the room), never a compressing store
+// to memory, which is microcoded and slow on Intel's AVX-512.
+//
+// On AVX2 the permutation comes from a static table rather than from
+// hn::Compress: Highway 1.0.3's AVX2 Compress of 32-bit lanes declares its
+// 1 KiB index table as a non-static local, and GCC rebuilds it on the stack
+// at every call (a `rep movsq` of 128 words). perf put those copies at 29% of
+// ShadeAt<Diffuse> and a fifth of Hits (Cornell box, split 1, 1 thread).
+#if HWY_TARGET == HWY_AVX2
+// Entry m: for each output lane k, in nibble k, the input lane it takes: the
+// lanes of m in order, then the others (which the stores leave past the end).
+struct CompressTable {
+  uint32_t nibbles[256];
+  constexpr CompressTable() : nibbles() {
+    for (uint32_t m = 0; m < 256; ++m) {
+      uint32_t packed = 0, out = 0;
+      for (uint32_t pass = 0; pass < 2; ++pass)
+        for (uint32_t lane = 0; lane < 8; ++lane)
+          if (((m >> lane) & 1u) == (pass == 0 ? 1u : 0u)) packed |= lane << (4 * out++);
+      nibbles[m] = packed;
+    }
+  }
+};
+inline constexpr CompressTable kCompress;
+
+class Packer {
+ public:
+  explicit Packer(MF m) {
+    const DU du;
+    uint8_t bits[8] = {};
+    hn::StoreMaskBits(DF(), m, bits);
+    alignas(32) static constexpr uint32_t kShifts[8] = {0, 4, 8, 12, 16, 20, 24, 28};
+    idx_ = hn::And(hn::Shr(hn::Set(du, kCompress.nibbles[bits[0]]), hn::Load(du, kShifts)), hn::Set(du, 7u));
+    count_ = size_t(hwy::PopCount(bits[0]));
+  }
+  template <class D>
+  size_t Store(hn::Vec<D> v, D d, hn::TFromD<D>* p) const {
+    hn::StoreU(hn::TableLookupLanes(v, hn::IndicesFromVec(d, idx_)), d, p);
+    return count_;
+  }
+
+ private:
+  VU idx_;
+  size_t count_;
+};
+#else
+class Packer {
+ public:
+  explicit Packer(MF m) : m_(m) {}
+  template <class D>
+  size_t Store(hn::Vec<D> v, D d, hn::TFromD<D>* p) const {
+    const auto m = hn::RebindMask(d, m_);
+    hn::StoreU(hn::Compress(v, m), d, p);
+    return hn::CountTrue(d, m);
+  }
+
+ private:
+  MF m_;
+};
+#endif
 
 // Append the lanes of m to a list.
 HWY_INLINE void Append(uint32_t* list, uint32_t& count, VI lanes, MF m) {
-  count += uint32_t(Pack(hn::BitCast(DU(), lanes), UMask(m), DU(), list + count));
+  count += uint32_t(Packer(m).Store(hn::BitCast(DU(), lanes), DU(), list + count));
 }
 
 // --- Camera rays ------------------------------------------------------------------
@@ -491,14 +545,15 @@ void ShadeAt(const KernelScene& s, const PathSettings& settings, PathLanes& l, c
       const V3 value = Mul3(Mul3(f, radiance), hn::Div(weight, pdf));
       at.Put3(l.nee, Mul3(at.Get3(l.beta), value), ok);
       const size_t c = shadows.count;
-      Pack(hn::BitCast(du, at.Lanes()), UMask(ok), du, shadows.owner + c);
-      Pack(origin.x, ok, d, shadows.ox + c);
-      Pack(origin.y, ok, d, shadows.oy + c);
-      Pack(origin.z, ok, d, shadows.oz + c);
-      Pack(dir.x, ok, d, shadows.dx + c);
-      Pack(dir.y, ok, d, shadows.dy + c);
-      Pack(dir.z, ok, d, shadows.dz + c);
-      shadows.count += Pack(one, ok, d, shadows.t_far + c);
+      const Packer pack(ok);
+      pack.Store(hn::BitCast(du, at.Lanes()), du, shadows.owner + c);
+      pack.Store(origin.x, d, shadows.ox + c);
+      pack.Store(origin.y, d, shadows.oy + c);
+      pack.Store(origin.z, d, shadows.oz + c);
+      pack.Store(dir.x, d, shadows.dx + c);
+      pack.Store(dir.y, d, shadows.dy + c);
+      pack.Store(dir.z, d, shadows.dz + c);
+      shadows.count += pack.Store(one, d, shadows.t_far + c);
     }
   }
 
