@@ -3,6 +3,7 @@
 #include <embree3/rtcore.h>
 
 #include <algorithm>
+#include <bit>
 #include <cstring>
 #include <limits>
 #include <stdexcept>
@@ -57,21 +58,29 @@ struct LeastHitContext {
   }
 };
 
+// Embree calls this for every candidate of a leaf, for a packet's rays or a
+// single one (N is the packet's width, and in its hybrid traversal mostly one
+// lane is valid), so it is written to be cheap: the valid lanes are visited as
+// the bits of a mask and the choice is made without branches, which cost a
+// misprediction per candidate when the valid pattern is random.
 void keep_least_hit(const RTCFilterFunctionNArguments* args) {
   auto* c = reinterpret_cast<LeastHitContext*>(args->context);
-  for (unsigned i = 0; i < args->N; ++i) {
-    if (args->valid[i] != -1) continue;
-    const unsigned k = RTCRayN_id(args->ray, args->N, i);
-    float& tfar = RTCRayN_tfar(args->ray, args->N, i);
+  const unsigned n = args->N;
+  int* valid = args->valid;
+  uint32_t live = 0;
+  for (unsigned i = 0; i < n; ++i) live |= uint32_t(valid[i] == -1) << i;
+  while (live != 0) {
+    const unsigned i = unsigned(std::countr_zero(live));
+    live &= live - 1;
+    const unsigned k = RTCRayN_id(args->ray, n, i);
+    float& tfar = RTCRayN_tfar(args->ray, n, i);
     const float t = tfar;  // the candidate's: Embree sets tfar to it before the filter
-    const uint64_t key = uint64_t(RTCHitN_geomID(args->hit, args->N, i)) << 32 | RTCHitN_primID(args->hit, args->N, i);
-    if (t < c->t[k] || (t == c->t[k] && key < c->key[k])) {
-      c->t[k] = t;
-      c->key[k] = key;
-      tfar = t + t * kTieSlack;
-    } else {
-      args->valid[i] = 0;  // Embree restores tfar: the kept hit's, with its slack
-    }
+    const uint64_t key = uint64_t(RTCHitN_geomID(args->hit, n, i)) << 32 | RTCHitN_primID(args->hit, n, i);
+    const bool keep = t < c->t[k] || (t == c->t[k] && key < c->key[k]);
+    c->t[k] = keep ? t : c->t[k];
+    c->key[k] = keep ? key : c->key[k];
+    tfar = keep ? t + t * kTieSlack : t;
+    valid[i] = keep ? -1 : 0;  // a rejected one: Embree restores tfar, the kept hit's, with its slack
   }
 }
 
