@@ -37,6 +37,21 @@ HWY_INLINE VU GatherBytes(const uint8_t* p, VI idx) {
 
 // --- Access to a batch's lanes -----------------------------------------------------
 
+// v into the lanes of m at p (aligned, a whole vector of the thread's own
+// lanes). AVX-512 has a masked store; AVX2's (vmaskmovps) is microcoded on
+// AMD's cores, and perf put the instructions after Hits' run of them at a
+// third of its samples (AMD EPYC, Cornell box, split 1). There the lanes
+// outside m are rewritten with what they held: the arrays belong to one
+// thread's batch, so nothing else writes them meanwhile.
+template <class D>
+HWY_INLINE void StoreMasked(hn::Vec<D> v, hn::Mask<D> m, D d, hn::TFromD<D>* p) {
+#if HWY_TARGET == HWY_AVX3 || HWY_TARGET == HWY_AVX3_DL
+  hn::BlendedStore(v, m, d, p);
+#else
+  hn::Store(hn::IfThenElse(m, v, hn::Load(d, p)), d, p);
+#endif
+}
+
 // A run of lanes [i, i + N): whole-vector loads, stores masked to the lanes given.
 struct Dense {
   size_t i;
@@ -44,8 +59,8 @@ struct Dense {
   VU GetU(const LaneArray<uint32_t>& a) const { return hn::Load(DU(), a.data() + i); }
   V3 Get3(const Vec3Lanes& v) const { return Load3(v.x.data(), v.y.data(), v.z.data(), i); }
   V3 Get3(const RgbLanes& v) const { return Load3(v.r.data(), v.g.data(), v.b.data(), i); }
-  void PutF(LaneArray<float>& a, VF v, MF m) const { hn::BlendedStore(v, m, DF(), a.data() + i); }
-  void PutU(LaneArray<uint32_t>& a, VU v, MF m) const { hn::BlendedStore(v, UMask(m), DU(), a.data() + i); }
+  void PutF(LaneArray<float>& a, VF v, MF m) const { StoreMasked(v, m, DF(), a.data() + i); }
+  void PutU(LaneArray<uint32_t>& a, VU v, MF m) const { StoreMasked(v, UMask(m), DU(), a.data() + i); }
   void Put3(Vec3Lanes& a, const V3& v, MF m) const {
     PutF(a.x, v.x, m);
     PutF(a.y, v.y, m);
@@ -375,9 +390,9 @@ HWY_INLINE VU FirstBounce(const KernelScene& s, const PathSettings& settings, Pa
     const Wide index = LoadWide(l.index.data() + at.i);
     const Wide slot = PromoteWide(at.GetU(l.slot));
     const Wide keep = PromoteWide(hn::VecFromMask(du, UMask(expand)));
-    hn::BlendedStore(hn::Add(Mul64(index.lo, settings.split), slot.lo), hn::Ne(keep.lo, hn::Zero(d64)), d64,
+    StoreMasked(hn::Add(Mul64(index.lo, settings.split), slot.lo), hn::Ne(keep.lo, hn::Zero(d64)), d64,
                      l.index.data() + at.i);
-    hn::BlendedStore(hn::Add(Mul64(index.hi, settings.split), slot.hi), hn::Ne(keep.hi, hn::Zero(d64)), d64,
+    StoreMasked(hn::Add(Mul64(index.hi, settings.split), slot.hi), hn::Ne(keep.hi, hn::Zero(d64)), d64,
                      l.index.data() + at.i + hn::Lanes(d64));
   }
 #endif
