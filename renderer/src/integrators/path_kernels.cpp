@@ -142,7 +142,7 @@ class Packer {
     hn::StoreMaskBits(DF(), m, bits);
     alignas(32) static constexpr uint32_t kShifts[8] = {0, 4, 8, 12, 16, 20, 24, 28};
     idx_ = hn::And(hn::Shr(hn::Set(du, kCompress.nibbles[bits[0]]), hn::Load(du, kShifts)), hn::Set(du, 7u));
-    count_ = size_t(hwy::PopCount(bits[0]));
+    count_ = hn::CountTrue(DF(), m);  // popcnt (hwy::PopCount, compiled for the baseline, counts in software)
   }
   template <class D>
   size_t Store(hn::Vec<D> v, D d, hn::TFromD<D>* p) const {
