@@ -52,6 +52,16 @@
 // dependent loads, the sample's record and then its slot, in rings that
 // outgrow L1 at 2048 lanes.
 //
+// On AVX2 (2026-12-23, a shared 2-core AMD EPYC, Cornell box at split 1 and
+// rr_depth 5, 1 thread) two Highway 1.0.3 operations took a large part of the kernels'
+// time, not the arithmetic: Compress rebuilt its 1 KiB table on the stack at
+// every call, and BlendedStore is vmaskmovps, microcoded on AMD (path_kernels.cpp
+// has both replacements). Before: Embree 37%, ShadeAt 17%, Hits 11%, TriangleHits
+// 3%, deposit 3.5%, the tie filter 2.9%; after: Embree 49%, ShadeAt 12%, Hits 5%,
+// TriangleHits 4%, deposit 3%, the tie filter 1.5-2.7%; 1.2-1.4x the rate
+// (interleaved runs; tests/bench throughput and peer ratios).
+// Removing the tie filter altogether would gain 11-15% more (measured, not kept).
+//
 // The photon mapper does not run on this loop. Its profile (the same
 // conditions; underwater 4 passes / cornell 8 passes): Embree 10% / 25%,
 // k-d tree lookups 37% / 20%, k-d tree build 12% / 10%, photon and camera
