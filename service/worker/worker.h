@@ -20,10 +20,12 @@ struct Options {
   int threads = 0;  // render threads (0: all cores)
   uint32_t lease_wait_ms = 2000;
   double grace_s = 2.0;    // on SIGTERM, finish a tile that ends within this, else hand it back
-  // Tasks asked for per Lease (the coordinator caps it at the job's fair share):
-  // a quarter of the Lease round trips, while a job's last tiles still spread
-  // over the workers and a killed worker's batch is a few tiles.
-  uint32_t max_tasks = 4;
+  // Tasks asked for per Lease (the coordinator caps it at its lease_batch_max and at
+  // the job's fair share, so a job's last tiles still spread over the workers): the
+  // coordinator's CPU per task is mostly per call, and 16 tasks a call halved it
+  // against 4 at tile 16 (tests/bench part queue). A killed worker's batch is
+  // reclaimed whole after the lease timeout.
+  uint32_t max_tasks = 16;
   uint64_t memory_budget_bytes = 0;
   double max_build_s = 300;  // one scene build, import included, at most this long
 };

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import queue_pb2
 from cluster import Process, wait_until
-from queue_client import QueueClient
+from queue_client import QueueClient, code_of
 
 from snell_service.queue import keys, workers
 
@@ -489,28 +489,41 @@ def test_workers_that_finish_their_passes_together_each_find_a_fresh_one(make_cl
     b.close()
 
 
+ONE_TILE = {"scene": {**SCENE, "camera": {"width": 16, "height": 16}},
+            "renders": [{"name": "pt", "integrator": "pt", "spp": 7}], "tile_size": 16}
+
+
+def merged_in_both_orders(cluster, w: QueueClient, send) -> dict:
+    """The merged sums of a one-tile job whose three passes (values 0.1, 0.2, 0.3) are
+    sent by `send(results)` in pass order and in reverse."""
+    sums = {}
+    for order in ("forward", "reverse"):
+        job = submit(cluster, ONE_TILE)
+        tasks = w.lease_many(3)
+        assert [getattr(t, "pass") for t in tasks] == [0, 1, 2]
+        results = []
+        for t in (tasks if order == "forward" else tasks[::-1]):
+            res = w.result(t)
+            res.sum = np.full(3 * 256, (0.1, 0.2, 0.3)[getattr(t, "pass")], "<f8").tobytes()
+            results.append(res)
+        send(results)
+        assert cluster.wait_job(job["id"], 30)["status"] == "done"
+        acc = cluster.redis.client().hget(keys.accumulators(job["id"], "pt"), keys.acc_field(0))
+        sums[order] = np.frombuffer(acc[:24 * 256], "<f8")
+    assert sums["forward"][0] == (0.1 + 0.2) + 0.3 != (0.3 + 0.2) + 0.1
+    return sums
+
+
 def test_a_tiles_passes_merge_in_pass_order_whatever_order_they_arrive_in(make_cluster):
     """Double addition is not associative: ((0.1 + 0.2) + 0.3) != (0.3 + 0.2) + 0.1.
     Passes of one tile committed in reverse are merged as if in order, so the
     merged sums equal the in-order ones bit for bit."""
     cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, pass_window=3)
-    one_tile = {"scene": {**SCENE, "camera": {"width": 16, "height": 16}},
-                "renders": [{"name": "pt", "integrator": "pt", "spp": 7}], "tile_size": 16}
     w = worker(cluster, "order")
-    sums = {}
-    for order in ("forward", "reverse"):
-        job = submit(cluster, one_tile)
-        tasks = w.lease_many(3)
-        assert [getattr(t, "pass") for t in tasks] == [0, 1, 2]
-        for t in (tasks if order == "forward" else tasks[::-1]):
-            res = w.result(t)
-            value = (0.1, 0.2, 0.3)[getattr(t, "pass")]
-            res.sum = np.full(3 * 256, value, "<f8").tobytes()
-            assert w.report(t, result=res).accepted
-        assert cluster.wait_job(job["id"], 30)["status"] == "done"
-        acc = cluster.redis.client().hget(keys.accumulators(job["id"], "pt"), keys.acc_field(0))
-        sums[order] = np.frombuffer(acc[:24 * 256], "<f8")
-    assert sums["forward"][0] == (0.1 + 0.2) + 0.3 != (0.3 + 0.2) + 0.1
+
+    def one_by_one(results):
+        assert all(w.stub.Report(res, timeout=30, metadata=w.metadata).accepted for res in results)
+    sums = merged_in_both_orders(cluster, w, one_by_one)
     assert np.array_equal(sums["forward"], sums["reverse"])
     w.close()
 
@@ -667,3 +680,67 @@ def test_a_batch_is_at_most_a_fair_share_of_what_is_left(make_cluster):
     assert cluster.wait_job(job["id"], 30)["status"] == "done"
     a.close()
     b.close()
+
+
+# --- batched commits ---------------------------------------------------------------------------------------
+
+def scripts_run(r) -> int:
+    stats = r.info("commandstats")
+    return sum(stats.get(f"cmdstat_{c}", {}).get("calls", 0) for c in ("eval", "evalsha"))
+
+
+def test_a_report_many_of_distinct_tiles_commits_in_one_script_call(cluster, client):
+    """The results of one ReportMany go to Redis in one commit script (one round trip),
+    each fenced on its own: one posing as a later attempt is refused alone."""
+    job = submit(cluster)  # 4 tiles, pass 0 first
+    r = cluster.redis.client()
+    tasks = client.lease_many(4)
+    assert len({task_of(t) for t in tasks}) == 4
+    assert client.report(tasks[0]).accepted  # the script is loaded now
+    before = scripts_run(r)
+    posing = client.result(tasks[3], attempt=tasks[3].attempt + 1)
+    replies = client.report_many([client.result(t) for t in tasks[1:3]] + [posing])
+    assert scripts_run(r) - before == 1
+    assert [x.accepted for x in replies] == [True, True, False] and replies[2].code == grpc.StatusCode.PERMISSION_DENIED.value[0]
+    assert client.report(tasks[3]).accepted
+    client.drain(max_tasks=4)
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    image = cluster.exr(job["id"], "pt")
+    assert set(image["rgb"].ravel()) == {0.5} and set(image["samples"].ravel()) == {7.0}
+
+
+def test_passes_of_one_tile_in_one_report_many_merge_in_pass_order(make_cluster):
+    """Results of one tile in one call are committed one after the other, each merge
+    starting from the tile the one before wrote: in reverse pass order, the merged sums
+    equal the in-order ones bit for bit, as with separate Reports."""
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200, pass_window=3)
+    w = worker(cluster, "order-many")
+
+    def in_one_call(results):
+        assert [x.accepted for x in w.report_many(results)] == [True] * 3
+    sums = merged_in_both_orders(cluster, w, in_one_call)
+    assert np.array_equal(sums["forward"], sums["reverse"])
+    w.close()
+
+
+def test_large_results_read_from_the_wire_bytes_are_checked_and_merged_as_any(make_cluster):
+    """A result over grpc_server.SPLIT_ABOVE (a 64^2 tile: 278 KB) has its sums read as
+    views of the request's bytes, not through the message: the same checks refuse a
+    short one, and what is merged is what was sent, alone and in a ReportMany."""
+    from snell_service.grpc_server import SPLIT_ABOVE
+    cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200)
+    body = {"scene": SCENE, "renders": [{"name": "pt", "integrator": "pt", "spp": 3}], "tile_size": 64}  # passes 1, 2
+    w = worker(cluster, "large")
+    job = submit(cluster, body)
+    first = w.lease()
+    assert w.result(first).ByteSize() > SPLIT_ABOVE
+    short = w.result(first)
+    short.replica_sum = short.replica_sum[:-8]
+    assert code_of(lambda: w.report(first, result=short)) == grpc.StatusCode.INVALID_ARGUMENT
+    assert w.report(first, 0.25).accepted
+    second = w.lease(wait_ms=2000)
+    assert [x.accepted for x in w.report_many([w.result(second, 0.25)])] == [True]
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    image = cluster.exr(job["id"], "pt")
+    assert set(image["rgb"].ravel()) == {0.25} and set(image["samples"].ravel()) == {3.0}
+    w.close()

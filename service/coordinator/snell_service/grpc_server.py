@@ -21,6 +21,7 @@ import logging
 import re
 
 import grpc
+from google.protobuf.message import DecodeError
 from redis.exceptions import ConnectionError as RedisConnectionError
 from redis.exceptions import ReadOnlyError
 from redis.exceptions import TimeoutError as RedisTimeoutError
@@ -56,14 +57,114 @@ class Refused(Exception):
         self.code, self.message = code, message
 
 
+class Unfit:
+    """In place of a request that is over its RPC's limit (never parsed) or does not parse."""
+
+    def __init__(self, code: grpc.StatusCode, message: str):
+        self.refused = Refused(code, message)
+
+
+def sized(name: str, parse):
+    """The request deserializer of an RPC, checking its wire size against LIMITS first
+    (rather than the message's ByteSize(), which serializes it again: 10% of the
+    coordinator's CPU at tile 64, py-spy)."""
+    limit = LIMITS[name]
+
+    def deserialize(data: bytes):
+        if len(data) > limit:
+            return Unfit(grpc.StatusCode.RESOURCE_EXHAUSTED, f"{name} request over {limit} bytes")
+        try:
+            return parse(data)
+        except DecodeError as e:
+            return Unfit(grpc.StatusCode.INVALID_ARGUMENT, f"{name} request does not parse: {e}")
+    return deserialize
+
+
+# --- results on the wire: their sums kept as views of the request's bytes ---------------------------
+
+SUM_FIELDS = {queue_pb2.TileResult.DESCRIPTOR.fields_by_name[name].number: name for name in commit.PAYLOADS}
+RESULTS_FIELD = queue_pb2.ReportBatch.DESCRIPTOR.fields_by_name["results"].number
+SPLIT_ABOVE = 128 << 10  # bytes of a result (tile 64: 278 KB, tile 32: 70 KB): measured break-even 100-150 KB
+RESULT_FIELDS_MAX = 4 * len(queue_pb2.TileResult.DESCRIPTOR.fields)  # a result's fields scanned at most
+
+
+def _read_varint(data: memoryview, i: int) -> tuple[int, int]:
+    shift = value = 0
+    while True:
+        if i >= len(data) or shift > 63:
+            raise DecodeError("truncated varint")
+        byte = data[i]
+        value |= (byte & 0x7F) << shift
+        i, shift = i + 1, shift + 7
+        if not byte & 0x80:
+            return value, i
+
+
+def _fields(data: memoryview, limit: int):
+    """(field number, wire type, the field's bytes, a length-delimited field's value) of each
+    field, at most `limit` of them (a scan in Python: hostile bytes must not make it long)."""
+    i, n = 0, len(data)
+    while i < n:
+        limit -= 1
+        if limit < 0:
+            raise DecodeError("too many fields")
+        start = i
+        key, i = _read_varint(data, i)
+        wire, value = key & 7, None
+        if wire == 0:
+            _, i = _read_varint(data, i)
+        elif wire == 1:
+            i += 8
+        elif wire == 2:
+            length, i = _read_varint(data, i)
+            value = data[i:i + length]
+            i += length
+        elif wire == 5:
+            i += 4
+        else:
+            raise DecodeError(f"wire type {wire}")
+        if i > n:
+            raise DecodeError("truncated field")
+        yield key >> 3, wire, data[start:i], value
+
+
+def parse_result(data) -> tuple[queue_pb2.TileResult, dict | None]:
+    """A TileResult's small fields parsed, and a large one's sums (nearly all of its
+    bytes) left as views of the wire bytes: upb copies them into the message and
+    again on every read (py-spy: 8% of the coordinator's CPU at tile 64), while this
+    Python scan costs about 20 us a result, more than upb below SPLIT_ABOVE."""
+    if len(data) <= SPLIT_ABOVE:
+        return queue_pb2.TileResult.FromString(data), None
+    rest, sums = [], {}
+    for number, wire, raw, value in _fields(memoryview(data), RESULT_FIELDS_MAX):
+        if wire == 2 and number in SUM_FIELDS:
+            sums[SUM_FIELDS[number]] = value  # the last one wins, as in a parse
+        else:
+            rest.append(raw)
+    return queue_pb2.TileResult.FromString(b"".join(rest)), sums
+
+
+def parse_batch(data) -> list[tuple[queue_pb2.TileResult, dict | None]]:
+    """A ReportBatch's results as parse_result has them (other fields are skipped, unknown
+    as they are); it stops at the first result over MAX_BATCH_RESULTS, which ReportMany
+    refuses."""
+    out = []
+    for number, wire, _, value in _fields(memoryview(data), 4 * MAX_BATCH_RESULTS):
+        if number == RESULTS_FIELD and wire == 2:
+            out.append(parse_result(value))
+            if len(out) > MAX_BATCH_RESULTS:
+                break
+    return out
+
+
 def rpc(name: str):
     """Size check, authentication and error mapping for one unary handler."""
     def wrap(fn):
         @functools.wraps(fn)
         async def handler(self, request, context):
             try:
-                if request.ByteSize() > LIMITS[name]:
-                    raise Refused(grpc.StatusCode.RESOURCE_EXHAUSTED, f"{name} request over {LIMITS[name]} bytes")
+                if isinstance(request, Unfit):
+                    raise request.refused
                 return await fn(self, request, context)
             except Refused as e:
                 await self.refuse(context, e)
@@ -151,8 +252,8 @@ class TileQueue:
 
     async def GetBlob(self, request, context):
         try:
-            if request.ByteSize() > LIMITS["GetBlob"]:
-                raise Refused(grpc.StatusCode.RESOURCE_EXHAUSTED, "GetBlob request too large")
+            if isinstance(request, Unfit):
+                raise request.refused
             job = await self.held(context, request.lease_id)
             if request.sha256 not in job["blobs"]:
                 raise Refused(grpc.StatusCode.PERMISSION_DENIED, f"blob {request.sha256[:64]} is not this task's")
@@ -177,35 +278,34 @@ class TileQueue:
 
     @rpc("Report")
     async def Report(self, request, context):
-        caller = self.caller(context, request.worker_id)
-        accepted, reason = await commit.report(self.r, self.s, caller, request)
+        res, sums = request  # parse_result
+        caller = self.caller(context, res.worker_id)
+        accepted, reason = await commit.report(self.r, self.s, caller, res, sums)
         return queue_pb2.ReportReply(accepted=accepted, reason=reason)
 
     @rpc("ReportMany")
     async def ReportMany(self, request, context):
         """Each result committed as Report would, in order (two results of one tile
         then merge without conflict); a refusal answers that result alone."""
-        if len(request.results) > MAX_BATCH_RESULTS:
+        if len(request) > MAX_BATCH_RESULTS:
             raise Refused(grpc.StatusCode.INVALID_ARGUMENT, f"results: at most {MAX_BATCH_RESULTS}")
         principal = self.principal(context)
-        replies = []
-        for i, res in enumerate(request.results):
-            replies.append(await self.report_one(principal, i, res))
-        return queue_pb2.ReportBatchReply(replies=replies)
-
-    async def report_one(self, principal: str, i: int, res) -> queue_pb2.ReportReply:
-        refused = grpc.StatusCode.INVALID_ARGUMENT
-        try:
-            if not WORKER_ID.match(res.worker_id):
-                raise commit.Malformed(f"results[{i}].worker_id: 1 to 128 of A-Z a-z 0-9 _ . : @ -")
-            accepted, reason = await commit.report(self.r, self.s, lease.Caller(principal, res.worker_id), res)
-            return queue_pb2.ReportReply(accepted=accepted, reason=reason)
-        except commit.Denied as e:
-            await self.r.hincrby(keys.METRICS, "requests_denied", 1)
-            refused, reason = grpc.StatusCode.PERMISSION_DENIED, str(e)
-        except commit.Malformed as e:
-            reason = str(e)
-        return queue_pb2.ReportReply(accepted=False, reason=reason, code=refused.value[0])
+        results = request  # parse_batch: (result, its sums)
+        outcomes: list = [None] * len(results)
+        valid = []
+        for i, (res, _) in enumerate(results):
+            if WORKER_ID.match(res.worker_id):
+                valid.append(i)
+            else:
+                outcomes[i] = commit.Malformed(f"results[{i}].worker_id: 1 to 128 of A-Z a-z 0-9 _ . : @ -")
+        committed = await commit.report_many(self.r, self.s, [(lease.Caller(principal, results[i][0].worker_id),
+                                                                *results[i]) for i in valid])
+        for i, outcome in zip(valid, committed):
+            outcomes[i] = outcome
+        denied = sum(isinstance(o, commit.Denied) for o in outcomes)
+        if denied:
+            await self.r.hincrby(keys.METRICS, "requests_denied", denied)
+        return queue_pb2.ReportBatchReply(replies=[batch_reply(o) for o in outcomes])
 
     @rpc("Release")
     async def Release(self, request, context):
@@ -223,6 +323,16 @@ class TileQueue:
             await control.fail_task(self.r, self.s, caller, request.lease_id, request.attempt, request.field,
                                     request.message)
         return queue_pb2.FailReply()
+
+
+def batch_reply(outcome) -> queue_pb2.ReportReply:
+    """A result's reply in a ReportBatchReply: a refusal carries the status code Report would have had."""
+    if isinstance(outcome, commit.Denied):
+        return queue_pb2.ReportReply(accepted=False, reason=str(outcome), code=grpc.StatusCode.PERMISSION_DENIED.value[0])
+    if isinstance(outcome, commit.Malformed):
+        return queue_pb2.ReportReply(accepted=False, reason=str(outcome), code=grpc.StatusCode.INVALID_ARGUMENT.value[0])
+    accepted, reason = outcome
+    return queue_pb2.ReportReply(accepted=accepted, reason=reason)
 
 
 def _varint(n: int) -> bytes:
@@ -247,19 +357,21 @@ def scene_reply(scene: bytes, blobs: list[str]) -> bytes:
 def _handlers(q: TileQueue) -> grpc.GenericRpcHandler:
     pb, unary = queue_pb2, grpc.unary_unary_rpc_method_handler
 
-    def u(fn, req, rep):
-        return unary(fn, request_deserializer=req.FromString, response_serializer=rep.SerializeToString)
+    def u(name, req, rep):
+        return unary(getattr(q, name), request_deserializer=sized(name, getattr(req, "FromString", req)),
+                     response_serializer=rep.SerializeToString)
     return grpc.method_handlers_generic_handler("snell.v1.TileQueue", {
-        "Lease": u(q.Lease, pb.LeaseRequest, pb.LeaseReply),
-        "GetScene": unary(q.GetScene, request_deserializer=pb.GetSceneRequest.FromString,
+        "Lease": u("Lease", pb.LeaseRequest, pb.LeaseReply),
+        "GetScene": unary(q.GetScene, request_deserializer=sized("GetScene", pb.GetSceneRequest.FromString),
                           response_serializer=bytes),
-        "GetBlob": grpc.unary_stream_rpc_method_handler(q.GetBlob, request_deserializer=pb.GetBlobRequest.FromString,
+        "GetBlob": grpc.unary_stream_rpc_method_handler(q.GetBlob,
+                                                        request_deserializer=sized("GetBlob", pb.GetBlobRequest.FromString),
                                                         response_serializer=pb.BlobChunk.SerializeToString),
-        "Heartbeat": u(q.Heartbeat, pb.HeartbeatRequest, pb.HeartbeatReply),
-        "ReportMany": u(q.ReportMany, pb.ReportBatch, pb.ReportBatchReply),
-        "Report": u(q.Report, pb.TileResult, pb.ReportReply),
-        "Release": u(q.Release, pb.ReleaseRequest, pb.ReleaseReply),
-        "Fail": u(q.Fail, pb.FailRequest, pb.FailReply),
+        "Heartbeat": u("Heartbeat", pb.HeartbeatRequest, pb.HeartbeatReply),
+        "ReportMany": u("ReportMany", parse_batch, pb.ReportBatchReply),
+        "Report": u("Report", parse_result, pb.ReportReply),
+        "Release": u("Release", pb.ReleaseRequest, pb.ReleaseReply),
+        "Fail": u("Fail", pb.FailRequest, pb.FailReply),
     })
 
 

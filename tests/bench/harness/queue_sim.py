@@ -26,7 +26,10 @@ from .common import REPO, Env, render, scene_variant
 SIZES = (8, 32, 128)
 TILES = (16, 32, 64)
 IMAGE = 2048
-BATCH = 4         # tasks a simulated worker leases at once (the real worker's default)
+BATCH = 16        # tasks a simulated worker leases at once (the real worker's default, service/worker/worker.h)
+# One ReportMany's bounds, the real worker's (service/worker/reporter.cpp kMaxBatch, kMaxBatchBytes):
+# at tile 64 (278 KB a result) three results share a call.
+REPORT_RESULTS, REPORT_BYTES = 16, 1 << 20
 HEARTBEAT_MS = 2000
 WARMUP_S, WINDOW_S = 1.0, 5.0
 SMOKE = {"sizes": (8,), "tiles": (32,), "image": 256, "warmup": 0.5, "window": 1.5}
@@ -63,7 +66,7 @@ def snapshot(c, r) -> dict:
 
 
 def run_one(c, r, env: Env, n: int, tile: int, image: int, warmup: float, window: float,
-            report_each: bool = False) -> dict:
+            report_each: bool = False, batch: int = BATCH) -> dict:
     job = {"scene": {"camera": {"width": image, "height": image}, "shapes": [{"sphere": {"radius": 1}}]},
            "renders": [{"name": "pt", "integrator": "pt", "spp": 1 << 20}], "tile_size": tile}
     resp = c.submit(job)
@@ -79,7 +82,7 @@ def run_one(c, r, env: Env, n: int, tile: int, image: int, warmup: float, window
             stale.unlink(missing_ok=True)
         argv = [sys.executable, "-m", "harness.queue_sim", "--address", coordinator.grpc_address,
                 "--token", c.tokens["worker"], "--clients", str(n // 2 + (n % 2 if i == 0 else 0)),
-                "--name", f"sim{i}", "--out", str(path)] + (["--report-each"] if report_each else [])
+                "--name", f"sim{i}", "--out", str(path), "--batch", str(batch)] + (["--report-each"] if report_each else [])
         procs.append((subprocess.Popen(argv, cwd=REPO / "tests" / "bench", env=_cluster_module().child_env()),
                       path))
     deadline = time.monotonic() + 120
@@ -103,7 +106,7 @@ def run_one(c, r, env: Env, n: int, tile: int, image: int, warmup: float, window
     httpx.delete(f"{c.url}/api/v1/jobs/{job_id}", headers=c.headers(), timeout=30)
     tasks = b["tasks"] - a["tasks"]
     leases = [x for s in sims for x in s["lease_ms"]]
-    return {"coordinators": len(c.coordinators), "workers": n, "tile_size": tile, "tasks": tasks,
+    return {"coordinators": len(c.coordinators), "workers": n, "tile_size": tile, "tasks": tasks, "batch": batch,
             "reports": "each" if report_each else "batched",
             "tasks_per_s": tasks / (b["t"] - a["t"]),
             "lease_p50_ms": percentile(leases, 0.5), "lease_p99_ms": percentile(leases, 0.99),
@@ -179,7 +182,8 @@ def report_section(q: dict) -> list[str]:
     rows = q["rows"]
     out = ["## 6. Queue scaling, simulated", "",
            f"Simulated workers (asyncio gRPC clients in two processes, leasing {q['batch']} tasks at a time and "
-           "reporting their results in one ReportMany call as a worker's short tasks do, heartbeating every 2 s, "
+           "reporting their results in ReportMany calls as a worker's short tasks do (up to 16 results and 1 MiB a "
+           "call), heartbeating every 2 s, "
            "real-sized synthetic results, no rendering) against one and two "
            f"coordinators on one Redis, {q['image_size']}^2 pt job, on this machine's 2 shared cores (simulators, "
            "coordinators and Redis compete for them, so tasks/s is what 2 cores gave; CPU per task is the figure "
@@ -263,6 +267,20 @@ def capacity(rows: list[dict]) -> dict:
 
 # --- the simulator process ---------------------------------------------------------------------------------
 
+def report_batches(results: list) -> list[list]:
+    """Results in ReportMany calls as the worker's reporter groups them: in order, up to
+    REPORT_RESULTS a call and REPORT_BYTES (a larger result goes alone)."""
+    out, size = [], 0
+    for res in results:
+        n = res.ByteSize()
+        if not out or len(out[-1]) == REPORT_RESULTS or size + n > REPORT_BYTES:
+            out.append([])
+            size = 0
+        out[-1].append(res)
+        size += n
+    return out
+
+
 async def simulate(args) -> dict:
     import grpc
     import numpy as np
@@ -315,7 +333,7 @@ async def simulate(args) -> dict:
         while not state["stop"]:
             try:
                 t0, measuring = time.perf_counter(), state["measure"]
-                reply = await stub.Lease(queue_pb2.LeaseRequest(worker=me, wait_ms=1000, max_tasks=BATCH),
+                reply = await stub.Lease(queue_pb2.LeaseRequest(worker=me, wait_ms=1000, max_tasks=args.batch),
                                          metadata=metadata, timeout=10)
                 if measuring:
                     lease_ms.append(1000 * (time.perf_counter() - t0))
@@ -329,8 +347,9 @@ async def simulate(args) -> dict:
                 if args.report_each:
                     for res in results:
                         await stub.Report(res, metadata=metadata, timeout=10)
-                elif results:  # the results of a lease go in one call, as a real worker's short tasks do
-                    await stub.ReportMany(queue_pb2.ReportBatch(results=results), metadata=metadata, timeout=10)
+                else:  # the results of a lease share calls, as a real worker's short tasks do
+                    for batch in report_batches(results):
+                        await stub.ReportMany(queue_pb2.ReportBatch(results=batch), metadata=metadata, timeout=10)
                 held.clear()
             except grpc.RpcError:
                 errors[0] += 1
@@ -352,6 +371,7 @@ def main() -> None:
     ap.add_argument("--clients", type=int, required=True)
     ap.add_argument("--name", required=True)
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--batch", type=int, default=BATCH, help="tasks asked for per Lease")
     ap.add_argument("--report-each", action="store_true", help="one Report call per result (the baseline)")
     args = ap.parse_args()
     sys.path.insert(0, str(_cluster_module().GEN_PYTHON))

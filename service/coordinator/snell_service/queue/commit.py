@@ -1,4 +1,5 @@
-"""Report: commit a tile result, exactly once per task, in one Lua script.
+"""Report: commit tile results, exactly once per task, in one Lua script per
+call (a ReportMany's results together, each fenced on its own).
 
 The script (lua.COMMIT) fences the result: it counts only if the caller holds
 the lease (its secret and worker) at the task's current attempt and the job is
@@ -114,7 +115,7 @@ def accumulators(s: Settings) -> Accumulators:
 class Merge:
     """What the commit script is given for one result."""
     state: str          # the tile's state this was computed from
-    acc: bytes          # the new accumulator ('' when the result is kept as a delta)
+    acc: bytes | bytearray  # the new accumulator (empty when the result is kept as a delta)
     new_state: str
     delta_field: str    # where the delta goes ('' when merged)
     delta: bytes
@@ -124,39 +125,134 @@ class Merge:
     old_acc: bytes | None = None  # the accumulator it started from
 
 
-async def report(r: Redis, s: Settings, caller: Caller, res: queue_pb2.TileResult) -> tuple[bool, str]:
+Outcome = tuple[bool, str] | Denied | Malformed  # (accepted, why not), or what Report would refuse it with
+
+
+@dataclass
+class Entry:
+    """One result on its way to the commit script."""
+    index: int          # its place in the batch
+    caller: Caller
+    res: queue_pb2.TileResult
+    ref: keys.TaskRef
+    proof: str          # the hash of its lease secret
+    rect: tuple[int, int, int, int]
+    result: Accumulator
+    merge: Merge | None = None
+
+    @property
+    def key(self) -> tuple:
+        return tile_key(self.ref)
+
+    @property
+    def pixels(self) -> int:
+        return self.rect[2] * self.rect[3]
+
+    def args(self) -> list:
+        """Its arguments to lua.COMMIT, in the script's order."""
+        m, ref, rect, res = self.merge, self.ref, self.rect, self.res
+        event = {"render": ref.render, "index": ref.tile, "x": rect[0], "y": rect[1], "width": rect[2],
+                 "height": rect[3], "pass": keys.parse_acc_state(m.new_state)[0] - 1, "samples": m.samples}
+        # The sums as memoryviews: redis-py then packs the command in Python, each big value
+        # a chunk of its own, not copied; hiredis's packer copied them all into one buffer
+        # (14% of the coordinator's CPU at tile 64, py-spy).
+        return [self.caller.key, ref.id, res.attempt, self.proof, m.state, memoryview(m.acc), m.new_state,
+                m.delta_field, memoryview(m.delta),
+                len(m.folded), *m.folded, m.error, m.samples, self.pixels * res.count, repr(res.stats.seconds),
+                res.stats.photon_maps_built, res.worker_id, json.dumps(event)]
+
+
+Sums = dict[str, bytes | memoryview]  # a result's PAYLOADS fields by name
+
+
+async def report(r: Redis, s: Settings, caller: Caller, res: queue_pb2.TileResult, sums: Sums | None = None
+                 ) -> tuple[bool, str]:
+    """Commit one result; raises Denied or Malformed. `sums`: its PAYLOADS fields when
+    they were kept out of the message (views of the request's bytes), else read from it."""
+    (outcome,) = await report_many(r, s, [(caller, res, sums)])
+    if isinstance(outcome, Exception):
+        raise outcome
+    return outcome
+
+
+async def report_many(r: Redis, s: Settings, items: list[tuple[Caller, queue_pb2.TileResult, Sums | None]]
+                      ) -> list[Outcome]:
+    """Commit results in order, each as report() would, with one script call for
+    all of them (measured: per-result round trips were the largest share of the
+    coordinator's CPU per task after gRPC). Two results of one tile go in separate
+    calls, so that each merge starts from the tile the one before it wrote."""
+    outcomes: list[Outcome | None] = [None] * len(items)
+    due: dict[tuple[str, str], None] = {}  # renders whose passes_done moved, in order
+    cache = accumulators(s)
+    entries: list[Entry] = []
+    batch: list[Entry] = []
+    for i, (caller, res, sums) in enumerate(items):
+        try:
+            e = await prepare(r, i, caller, res, sums)
+        except (Denied, Malformed) as err:
+            outcomes[i] = err
+            continue
+        if e is None:
+            outcomes[i] = (False, "job gone")
+        else:
+            entries.append(e)
+    # The tiles this coordinator does not hold, read in one round trip (a big job's tiles
+    # cycle through the cache: py-spy had one read per result at 20% of its CPU, tile 16).
+    unheld = {e.key: e.ref for e in entries if cache.take(e.key) is None}
+    read = await read_tiles(r, list(unheld.values()))
+    for e in entries:
+        if any(x.key == e.key for x in batch):
+            await commit_batch(r, s, batch, outcomes, due)
+            batch = []
+        e.merge = await merge(r, e.ref, e.result, e.pixels, cache.take(e.key) or read.pop(e.key, None))
+        batch.append(e)
+    if batch:
+        await commit_batch(r, s, batch, outcomes, due)
+    for job_id, render in due:
+        await progress.advance(r, s, job_id, render)
+    return outcomes
+
+
+async def prepare(r: Redis, i: int, caller: Caller, res: queue_pb2.TileResult, sums: Sums | None) -> Entry | None:
+    """The result checked against its task (None when the job is gone)."""
     try:
         ref, secret = keys.parse_lease_id(res.lease_id)
     except ValueError:
         raise Denied("not a lease id") from None
     geometry = await GEOMETRY.get_for(r, ref.job_id)
     if geometry is None:
-        return False, "job gone"
+        return None
     rect = tile_rect(*geometry, ref.tile)
-    result = check_result(res, ref, rect)
-    proof = keys.secret_hash(secret)
-    cache, key = accumulators(s), (ref.job_id, ref.render, ref.tile)
+    return Entry(i, caller, res, ref, keys.secret_hash(secret), rect, check_result(res, ref, rect, sums))
+
+
+async def commit_batch(r: Redis, s: Settings, batch: list[Entry], outcomes: list, due: dict) -> None:
+    """One script call for the batch (tiles all distinct); a result whose tile changed
+    since its merge is merged again from Redis and committed again."""
+    cache = accumulators(s)
     for _ in range(MAX_CONFLICTS):
-        m = await merge(r, ref, result, rect[2] * rect[3], cache.take(key))
-        event = {"render": ref.render, "index": ref.tile, "x": rect[0], "y": rect[1], "width": rect[2],
-                 "height": rect[3], "pass": keys.parse_acc_state(m.new_state)[0] - 1, "samples": m.samples}
-        status, detail = await lua.commit(
-            r, s, caller.key, ref.id, res.attempt, proof, m.state, m.acc, m.new_state, m.delta_field, m.delta,
-            len(m.folded), *m.folded, m.error, m.samples, rect[2] * rect[3] * res.count, repr(res.stats.seconds),
-            res.stats.photon_maps_built, res.worker_id, json.dumps(event))
-        status = status.decode()
-        if status == "conflict":
-            cache.drop(key)
-            continue
-        if status == "ok":
-            cache.put(key, m.acc or m.old_acc, m.new_state)
-            if int(detail) >= 0:
-                await progress.advance(r, s, ref.job_id, ref.render)
-            return True, ""
-        if status == "denied":
-            raise Denied(f"lease {ref.id} is not held by this worker")
-        return False, why_dropped(status, detail, res.attempt)
-    raise RuntimeError(f"tile {ref.id} kept changing under {MAX_CONFLICTS} merges")
+        replies = await lua.commit(r, s, len(batch), *[a for e in batch for a in e.args()])
+        conflicts = []
+        for e, (status, detail) in zip(batch, replies):
+            status = status.decode()
+            if status == "conflict":
+                cache.drop(e.key)
+                conflicts.append(e)
+            elif status == "ok":
+                cache.put(e.key, e.merge.acc or e.merge.old_acc, e.merge.new_state)
+                if int(detail) >= 0:
+                    due[(e.ref.job_id, e.ref.render)] = None
+                outcomes[e.index] = (True, "")
+            elif status == "denied":
+                outcomes[e.index] = Denied(f"lease {e.ref.id} is not held by this worker")
+            else:
+                outcomes[e.index] = (False, why_dropped(status, detail, e.res.attempt))
+        if not conflicts:
+            return
+        for e in conflicts:
+            e.merge = await merge(r, e.ref, e.result, e.pixels)
+        batch = conflicts
+    raise RuntimeError(f"tile {batch[0].ref.id} kept changing under {MAX_CONFLICTS} merges")
 
 
 def why_dropped(status: str, detail, attempt: int) -> str:
@@ -167,7 +263,11 @@ def why_dropped(status: str, detail, attempt: int) -> str:
     return detail.decode() if isinstance(detail, bytes) else str(detail)
 
 
-def check_result(res: queue_pb2.TileResult, ref: keys.TaskRef, rect: tuple[int, int, int, int]) -> Accumulator:
+PAYLOADS = {"sum": 24, "sum_sq": 24, "samples": 4, "replica_sum": 8 * REPLICAS}  # TileResult's sums: bytes per pixel
+
+
+def check_result(res: queue_pb2.TileResult, ref: keys.TaskRef, rect: tuple[int, int, int, int],
+                 sums: Sums | None = None) -> Accumulator:
     """The result's sums as arrays (views of its bytes), if they fit the task's tile."""
     t = res.tile
     if (t.x, t.y, t.width, t.height) != rect:
@@ -175,11 +275,14 @@ def check_result(res: queue_pb2.TileResult, ref: keys.TaskRef, rect: tuple[int, 
     if getattr(res, "pass") != ref.pass_index:
         raise Malformed(f"pass: {getattr(res, 'pass')} is not the task's pass {ref.pass_index}")
     pixels = rect[2] * rect[3]
-    for name, per_pixel in (("sum", 24), ("sum_sq", 24), ("samples", 4), ("replica_sum", 8 * REPLICAS)):
-        if len(getattr(res, name)) != per_pixel * pixels:
-            raise Malformed(f"{name}: {len(getattr(res, name))} bytes for a tile of {pixels} pixels "
+    if sums is None:
+        sums = {name: getattr(res, name) for name in PAYLOADS}  # read once: each read of a bytes field copies it
+    parts = {name: sums.get(name, b"") for name in PAYLOADS}
+    for name, per_pixel in PAYLOADS.items():
+        if len(parts[name]) != per_pixel * pixels:
+            raise Malformed(f"{name}: {len(parts[name])} bytes for a tile of {pixels} pixels "
                             f"({per_pixel} per pixel)")
-    acc = Accumulator.from_parts(res.sum, res.sum_sq, res.samples, res.replica_sum)
+    acc = Accumulator.from_parts(parts["sum"], parts["sum_sq"], parts["samples"], parts["replica_sum"])
     if not (np.isfinite(acc.sum).all() and np.isfinite(acc.sum_sq).all() and np.isfinite(acc.replicas).all()):
         raise Malformed("sum: NaN or infinite values (a worker must count and zero them where it splats)")
     return acc
@@ -191,11 +294,7 @@ async def merge(r: Redis, ref: keys.TaskRef, result: Accumulator, pixels: int,
     later passes kept aside that it makes contiguous), else keep it aside. `cached`:
     the tile as this coordinator last wrote it, instead of reading it."""
     ak = keys.accumulators(ref.job_id, ref.render)
-    if cached is None:
-        acc_bytes, raw_state = await r.hmget(ak, keys.acc_field(ref.tile), keys.acc_state_field(ref.tile))
-        state = raw_state.decode() if raw_state else ""
-    else:
-        acc_bytes, state = cached
+    acc_bytes, state = cached or (await read_tiles(r, [ref]))[tile_key(ref)]
     next_pass, pending = keys.parse_acc_state(state)
     if ref.pass_index != next_pass:
         kept = sorted(set(pending) | {ref.pass_index})
@@ -206,12 +305,47 @@ async def merge(r: Redis, ref: keys.TaskRef, result: Accumulator, pixels: int,
         chain.append(next_pass + 1 + len(chain))
     if acc_bytes is not None and len(acc_bytes) != packed_size(pixels):
         raise RuntimeError(f"accumulator of tile {ref.id} has {len(acc_bytes)} bytes")
-    acc = Accumulator.from_bytes(acc_bytes, pixels).plus(result)
+    packed, acc = summed(acc_bytes, result, pixels)
     folded = [keys.delta_field(ref.tile, p) for p in chain]
     if folded:
         for delta in await r.hmget(ak, *folded):
-            acc = acc.plus(Accumulator.from_bytes(delta, pixels))
+            add_into(acc, Accumulator.from_bytes(delta, pixels), acc)
     new_next = next_pass + 1 + len(chain)
     err = error_sum(acc)
-    return Merge(state, acc.to_bytes(), keys.acc_state(new_next, [p for p in pending if p > new_next]), "", b"",
+    return Merge(state, packed, keys.acc_state(new_next, [p for p in pending if p > new_next]), "", b"",
                  folded, "" if err is None else f"{err[0]!r} {err[1]!r}", int(acc.samples.max()), acc_bytes)
+
+
+def tile_key(ref: keys.TaskRef) -> tuple[str, str, int]:
+    """A tile's key in the Accumulators cache and in read_tiles."""
+    return ref.job_id, ref.render, ref.tile
+
+
+async def read_tiles(r: Redis, refs: list[keys.TaskRef]) -> dict[tuple, tuple[bytes | None, str]]:
+    """(job, render, tile) -> the tile's accumulator and state in Redis, in one round trip."""
+    if not refs:
+        return {}
+    async with r.pipeline(transaction=False) as pipe:
+        for ref in refs:
+            pipe.hmget(keys.accumulators(ref.job_id, ref.render), keys.acc_field(ref.tile),
+                       keys.acc_state_field(ref.tile))
+        replies = await pipe.execute()
+    return {tile_key(ref): (acc, state.decode() if state else "")
+            for ref, (acc, state) in zip(refs, replies)}
+
+
+def summed(acc_bytes: bytes | None, result: Accumulator, pixels: int) -> tuple[bytearray, Accumulator]:
+    """The tile's accumulator plus the result, added straight into one packed buffer
+    (the accumulator's stored form) and the arrays that view it: the same floats as
+    Accumulator.plus then to_bytes, without their per-array copies and join (py-spy:
+    to_bytes and plus were 8% of the coordinator's CPU at tile 64)."""
+    packed = bytearray(packed_size(pixels))  # zeros: the accumulator of a tile with none yet
+    out = Accumulator.from_bytes(packed, pixels)
+    add_into(out if acc_bytes is None else Accumulator.from_bytes(acc_bytes, pixels), result, out)
+    return packed, out
+
+
+def add_into(a: Accumulator, b: Accumulator, out: Accumulator) -> None:
+    for x, y, o in ((a.sum, b.sum, out.sum), (a.sum_sq, b.sum_sq, out.sum_sq), (a.samples, b.samples, out.samples),
+                    (a.replicas, b.replicas, out.replicas)):
+        np.add(x, y, out=o)

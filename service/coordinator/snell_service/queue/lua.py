@@ -421,126 +421,139 @@ redis.call('HSET', wk, 'leases', kept)
 return out
 """
 
-# Commit one result. ARGV[5] caller, [6] task id, [7] attempt, [8] secret hash,
-# [9] the tile's accumulator state the merge was computed from, [10] new
-# accumulator ('' when the result is stored as a delta), [11] new state,
-# [12] delta field ('' when merged), [13] delta bytes, [14] number of merged delta
-# fields k, then k fields; then [15+k] tile error ('-' unchanged, '' unknown, else
-# a float), [16+k] samples per pixel now (for the tile event), [17+k] pixel
-# samples, [18+k] render seconds, [19+k] photon maps built, [20+k] tile event
-# JSON (without elapsed_s and rel_error). Returns {status, detail}: 'ok' with the
-# new passes_done (or -1), 'conflict' (the tile changed since it was read:
-# merge again), or why it does not count.
+# Commit a batch of results, each fenced and counted on its own, in order, as
+# separate scripts would (one script: one round trip for a worker's ReportMany).
+# ARGV[5] the number of results, then per result 17 + k arguments from `a`:
+# [a] caller, [+1] task id, [+2] attempt, [+3] secret hash, [+4] the tile's
+# accumulator state the merge was computed from, [+5] new accumulator ('' when the
+# result is stored as a delta), [+6] new state, [+7] delta field ('' when merged),
+# [+8] delta bytes, [+9] number of merged delta fields k, then k fields; then
+# [+10+k] tile error ('-' unchanged, '' unknown, else "terms squares"), [+11+k]
+# samples per pixel now (for the tile event), [+12+k] pixel samples, [+13+k]
+# render seconds, [+14+k] photon maps built, [+15+k] worker id, [+16+k] tile
+# event JSON (without elapsed_s and rel_error). Returns one {status, detail} per
+# result: 'ok' with the new passes_done (or -1), 'conflict' (the tile changed
+# since it was read: merge again), or why it does not count.
 COMMIT = r"""
-local caller, tid, attempt, h = ARGV[5], ARGV[6], tonumber(ARGV[7]), ARGV[8]
-local job, name, pass, tile = parse_task_id(tid)
-local state, current = check_holder(tid, attempt, h, caller)
-if state ~= 'ok' then
-  if state ~= 'denied' then redis.call('HINCRBY', K_METRICS, 'results_stale_dropped', 1) end
-  return {state, current}
-end
-local problem = job_problem(job)
-if problem ~= '' then
-  redis.call('HINCRBY', K_METRICS, 'results_stale_dropped', 1)
-  return {'over', problem}
-end
-local ak = K_accumulators(job, name)
-if (redis.call('HGET', ak, K_acc_state_field(tile)) or '') ~= ARGV[9] then return {'conflict', 0} end
-local k = tonumber(ARGV[14])
-local at = 15 + k
-local rk = K_render(job, name)
-local now, nows, now_ms = clock()
-
--- the sums: merged in pass order, or kept as a delta until the passes before it are in
-if ARGV[10] ~= '' then
-  redis.call('HSET', ak, K_acc_field(tile), ARGV[10], K_acc_state_field(tile), ARGV[11])
-  for i = 1, k do redis.call('HDEL', ak, ARGV[14 + i]) end
-else
-  redis.call('HSET', ak, ARGV[12], ARGV[13], K_acc_state_field(tile), ARGV[11])
-end
-
 -- a float's text negated as text, so that taking a share back is exact
 local function negated(v)
   if string.sub(v, 1, 1) == '-' then return string.sub(v, 2) end
   return '-' .. v
 end
--- the render's error estimate: replace the tile's share "terms squares" (sums over
--- its pixels of the relMSE terms and their squares, for the interval)
-local err = ARGV[at]
-if err ~= '-' then
-  local ek = K_tile_errors(job, name)
-  local old = redis.call('HGET', ek, tile)
-  if old and old ~= '' then
-    local t, q = string.match(old, '^(%S+) (%S+)$')
-    redis.call('HINCRBYFLOAT', rk, 'err_sum', negated(t))
-    redis.call('HINCRBYFLOAT', rk, 'err_sq', negated(q))
-  else
-    redis.call('HINCRBY', rk, 'err_unknown', -1)
+
+local function commit_one(a)
+  local caller, tid, attempt, h = ARGV[a], ARGV[a + 1], tonumber(ARGV[a + 2]), ARGV[a + 3]
+  local job, name, pass, tile = parse_task_id(tid)
+  local state, current = check_holder(tid, attempt, h, caller)
+  if state ~= 'ok' then
+    if state ~= 'denied' then redis.call('HINCRBY', K_METRICS, 'results_stale_dropped', 1) end
+    return {state, current}
   end
-  if err == '' then redis.call('HINCRBY', rk, 'err_unknown', 1)
-  else
-    local t, q = string.match(err, '^(%S+) (%S+)$')
-    redis.call('HINCRBYFLOAT', rk, 'err_sum', t)
-    redis.call('HINCRBYFLOAT', rk, 'err_sq', q)
+  local problem = job_problem(job)
+  if problem ~= '' then
+    redis.call('HINCRBY', K_METRICS, 'results_stale_dropped', 1)
+    return {'over', problem}
   end
-  redis.call('HSET', ek, tile, err)
+  local ak = K_accumulators(job, name)
+  if (redis.call('HGET', ak, K_acc_state_field(tile)) or '') ~= ARGV[a + 4] then return {'conflict', 0} end
+  local k = tonumber(ARGV[a + 9])
+  local at = a + 10 + k
+  local rk = K_render(job, name)
+  local now, nows, now_ms = clock()
+
+  -- the sums: merged in pass order, or kept as a delta until the passes before it are in
+  if ARGV[a + 5] ~= '' then
+    redis.call('HSET', ak, K_acc_field(tile), ARGV[a + 5], K_acc_state_field(tile), ARGV[a + 6])
+    for i = 1, k do redis.call('HDEL', ak, ARGV[a + 9 + i]) end
+  else
+    redis.call('HSET', ak, ARGV[a + 7], ARGV[a + 8], K_acc_state_field(tile), ARGV[a + 6])
+  end
+
+  -- the render's error estimate: replace the tile's share "terms squares" (sums over
+  -- its pixels of the relMSE terms and their squares, for the interval)
+  local err = ARGV[at]
+  if err ~= '-' then
+    local ek = K_tile_errors(job, name)
+    local old = redis.call('HGET', ek, tile)
+    if old and old ~= '' then
+      local t, q = string.match(old, '^(%S+) (%S+)$')
+      redis.call('HINCRBYFLOAT', rk, 'err_sum', negated(t))
+      redis.call('HINCRBYFLOAT', rk, 'err_sq', negated(q))
+    else
+      redis.call('HINCRBY', rk, 'err_unknown', -1)
+    end
+    if err == '' then redis.call('HINCRBY', rk, 'err_unknown', 1)
+    else
+      local t, q = string.match(err, '^(%S+) (%S+)$')
+      redis.call('HINCRBYFLOAT', rk, 'err_sum', t)
+      redis.call('HINCRBYFLOAT', rk, 'err_sq', q)
+    end
+    redis.call('HSET', ek, tile, err)
+  end
+
+  -- the task is done: its entry acknowledged and deleted, its record forgotten
+  local sk = K_pass_stream(job, name, pass)
+  redis.call('XACK', sk, GROUP, K_entry_id(tile + 1))
+  redis.call('XDEL', sk, K_entry_id(tile + 1))
+  forget_task(job, tid)
+
+  -- counters
+  local done = redis.call('HINCRBY', rk, K_done_field(pass), 1)
+  redis.call('HINCRBY', K_METRICS, 'tasks_done', 1)
+  local bucket = K_tiles_rate(math.floor(now / 10))
+  redis.call('INCR', bucket)
+  redis.call('EXPIRE', bucket, 120)
+  local wk = K_worker(ARGV[at + 5])
+  if redis.call('EXISTS', wk) == 1 then
+    redis.call('HINCRBY', wk, 'tiles_done', 1)
+    redis.call('HINCRBY', wk, 'pixel_samples', ARGV[at + 2])
+    redis.call('HINCRBYFLOAT', wk, 'render_seconds', ARGV[at + 3])
+    if tonumber(redis.call('HGET', wk, 'leases') or '0') > 0 then redis.call('HINCRBY', wk, 'leases', -1) end
+  end
+  if tonumber(ARGV[at + 4]) > 0 then redis.call('HINCRBY', rk, 'photon_maps_built', ARGV[at + 4]) end
+  -- a photon-mapping pass (it has builders while in flight): what its tile took, for build_cost
+  if redis.call('EXISTS', K_pass_builders(job, name, pass)) == 1 then
+    note_tile_time(rk, tonumber(ARGV[at + 3]), tonumber(ARGV[at + 4]) > 0)
+  end
+
+  local r = redis.call('HMGET', rk, 'tiles', 'passes_done', 'started_at', 'err_sum', 'err_unknown', 'pixels', 'err_sq')
+  -- the tile event, when the tile's merged sums changed; the estimate and its
+  -- interval as queue/estimate.py interval() has them
+  if ARGV[a + 5] ~= '' then
+    local ev = cjson.decode(ARGV[at + 6])
+    ev['elapsed_s'] = now - num(r[3], now)
+    local n = num(r[6], 0)
+    if num(r[5], 1) == 0 and n > 0 then
+      local est = math.max(num(r[4], 0), 0) / n
+      local var = 0
+      if n > 1 then var = math.max(0, (num(r[7], 0) - num(r[4], 0) * est) / (n - 1)) end
+      local half = 1.96 * math.sqrt(var / n)
+      ev['rel_error'] = math.sqrt(est)
+      ev['rel_error_interval'] = {math.sqrt(math.max(0, est - half)), math.sqrt(est + half)}
+    else ev['rel_error'] = cjson.null end
+    add_event(job, 'tile', cjson.encode(ev))
+  end
+
+  -- pass completion: passes_done moves over every complete pass, and a plan is due
+  local tiles, passes_done = tonumber(r[1]), tonumber(r[2])
+  if done < tiles then return {'ok', -1} end
+  drop_pass(job, name, pass)
+  if pass ~= passes_done then return {'ok', -1} end
+  while tonumber(redis.call('HGET', rk, K_done_field(passes_done)) or '0') >= tiles do
+    redis.call('HDEL', rk, K_done_field(passes_done))
+    passes_done = passes_done + 1
+  end
+  redis.call('HSET', rk, 'passes_done', passes_done)
+  redis.call('ZADD', K_REPLAN, now_ms, K_render_ref(job, name))
+  return {'ok', passes_done}
 end
 
--- the task is done: its entry acknowledged and deleted, its record forgotten
-local sk = K_pass_stream(job, name, pass)
-redis.call('XACK', sk, GROUP, K_entry_id(tile + 1))
-redis.call('XDEL', sk, K_entry_id(tile + 1))
-forget_task(job, tid)
-
--- counters
-local done = redis.call('HINCRBY', rk, K_done_field(pass), 1)
-redis.call('HINCRBY', K_METRICS, 'tasks_done', 1)
-local bucket = K_tiles_rate(math.floor(now / 10))
-redis.call('INCR', bucket)
-redis.call('EXPIRE', bucket, 120)
-local wk = K_worker(ARGV[at + 5])
-if redis.call('EXISTS', wk) == 1 then
-  redis.call('HINCRBY', wk, 'tiles_done', 1)
-  redis.call('HINCRBY', wk, 'pixel_samples', ARGV[at + 2])
-  redis.call('HINCRBYFLOAT', wk, 'render_seconds', ARGV[at + 3])
-  if tonumber(redis.call('HGET', wk, 'leases') or '0') > 0 then redis.call('HINCRBY', wk, 'leases', -1) end
+local out, a = {}, 6
+for i = 1, tonumber(ARGV[5]) do
+  out[i] = commit_one(a)
+  a = a + 17 + tonumber(ARGV[a + 9])
 end
-if tonumber(ARGV[at + 4]) > 0 then redis.call('HINCRBY', rk, 'photon_maps_built', ARGV[at + 4]) end
--- a photon-mapping pass (it has builders while in flight): what its tile took, for build_cost
-if redis.call('EXISTS', K_pass_builders(job, name, pass)) == 1 then
-  note_tile_time(rk, tonumber(ARGV[at + 3]), tonumber(ARGV[at + 4]) > 0)
-end
-
-local r = redis.call('HMGET', rk, 'tiles', 'passes_done', 'started_at', 'err_sum', 'err_unknown', 'pixels', 'err_sq')
--- the tile event, when the tile's merged sums changed; the estimate and its
--- interval as queue/estimate.py interval() has them
-if ARGV[10] ~= '' then
-  local ev = cjson.decode(ARGV[at + 6])
-  ev['elapsed_s'] = now - num(r[3], now)
-  local n = num(r[6], 0)
-  if num(r[5], 1) == 0 and n > 0 then
-    local est = math.max(num(r[4], 0), 0) / n
-    local var = 0
-    if n > 1 then var = math.max(0, (num(r[7], 0) - num(r[4], 0) * est) / (n - 1)) end
-    local half = 1.96 * math.sqrt(var / n)
-    ev['rel_error'] = math.sqrt(est)
-    ev['rel_error_interval'] = {math.sqrt(math.max(0, est - half)), math.sqrt(est + half)}
-  else ev['rel_error'] = cjson.null end
-  add_event(job, 'tile', cjson.encode(ev))
-end
-
--- pass completion: passes_done moves over every complete pass, and a plan is due
-local tiles, passes_done = tonumber(r[1]), tonumber(r[2])
-if done < tiles then return {'ok', -1} end
-drop_pass(job, name, pass)
-if pass ~= passes_done then return {'ok', -1} end
-while tonumber(redis.call('HGET', rk, K_done_field(passes_done)) or '0') >= tiles do
-  redis.call('HDEL', rk, K_done_field(passes_done))
-  passes_done = passes_done + 1
-end
-redis.call('HSET', rk, 'passes_done', passes_done)
-redis.call('ZADD', K_REPLAN, now_ms, K_render_ref(job, name))
-return {'ok', passes_done}
+return out
 """
 
 # Hand a lease back (Release, or a transient Fail that costs a try): ARGV[5] caller,
