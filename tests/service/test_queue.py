@@ -159,6 +159,11 @@ def test_a_lease_granted_to_a_call_its_worker_cancelled_is_handed_back_at_once(m
                                       timeout=30, metadata=gone.metadata)
         wait_until(lambda: scripts_waiting() - before, 20, "the lease script to wait on the paused Redis")
         assert call.cancel()
+        # The cancel must reach the coordinator while the script still waits: unpaused at
+        # once, the script could end first on a loaded machine, the handler return, and the
+        # lease go out to a call already gone (the lease-timeout window, not this one):
+        # failed 3 of 8 runs at load 5-10. The coordinator's loop is idle meanwhile.
+        time.sleep(1.0)
     finally:
         r.execute_command("CLIENT", "UNPAUSE")
     wait_until(lambda: cluster.metrics()["snell_tasks_unsent_total"] == 1, 10, "the unsent lease to be handed back")
@@ -723,17 +728,16 @@ def test_passes_of_one_tile_in_one_report_many_merge_in_pass_order(make_cluster)
     w.close()
 
 
-def test_large_results_read_from_the_wire_bytes_are_checked_and_merged_as_any(make_cluster):
-    """A result over grpc_server.SPLIT_ABOVE (a 64^2 tile: 278 KB) has its sums read as
-    views of the request's bytes, not through the message: the same checks refuse a
-    short one, and what is merged is what was sent, alone and in a ReportMany."""
-    from snell_service.grpc_server import SPLIT_ABOVE
+def test_large_results_are_checked_and_merged_alone_and_in_a_report_many(make_cluster):
+    """A 64^2 tile's result (278 KB, its sums packed straight into the stored layout,
+    commit.summed): the checks refuse a short one, and what is merged is what was
+    sent, alone and in a ReportMany."""
     cluster = make_cluster(lease_timeout_s=5.0, heartbeat_ms=200)
     body = {"scene": SCENE, "renders": [{"name": "pt", "integrator": "pt", "spp": 3}], "tile_size": 64}  # passes 1, 2
     w = worker(cluster, "large")
     job = submit(cluster, body)
     first = w.lease()
-    assert w.result(first).ByteSize() > SPLIT_ABOVE
+    assert w.result(first).ByteSize() > 256 << 10
     short = w.result(first)
     short.replica_sum = short.replica_sum[:-8]
     assert code_of(lambda: w.report(first, result=short)) == grpc.StatusCode.INVALID_ARGUMENT

@@ -80,83 +80,6 @@ def sized(name: str, parse):
     return deserialize
 
 
-# --- results on the wire: their sums kept as views of the request's bytes ---------------------------
-
-SUM_FIELDS = {queue_pb2.TileResult.DESCRIPTOR.fields_by_name[name].number: name for name in commit.PAYLOADS}
-RESULTS_FIELD = queue_pb2.ReportBatch.DESCRIPTOR.fields_by_name["results"].number
-SPLIT_ABOVE = 128 << 10  # bytes of a result (tile 64: 278 KB, tile 32: 70 KB): measured break-even 100-150 KB
-RESULT_FIELDS_MAX = 4 * len(queue_pb2.TileResult.DESCRIPTOR.fields)  # a result's fields scanned at most
-
-
-def _read_varint(data: memoryview, i: int) -> tuple[int, int]:
-    shift = value = 0
-    while True:
-        if i >= len(data) or shift > 63:
-            raise DecodeError("truncated varint")
-        byte = data[i]
-        value |= (byte & 0x7F) << shift
-        i, shift = i + 1, shift + 7
-        if not byte & 0x80:
-            return value, i
-
-
-def _fields(data: memoryview, limit: int):
-    """(field number, wire type, the field's bytes, a length-delimited field's value) of each
-    field, at most `limit` of them (a scan in Python: hostile bytes must not make it long)."""
-    i, n = 0, len(data)
-    while i < n:
-        limit -= 1
-        if limit < 0:
-            raise DecodeError("too many fields")
-        start = i
-        key, i = _read_varint(data, i)
-        wire, value = key & 7, None
-        if wire == 0:
-            _, i = _read_varint(data, i)
-        elif wire == 1:
-            i += 8
-        elif wire == 2:
-            length, i = _read_varint(data, i)
-            value = data[i:i + length]
-            i += length
-        elif wire == 5:
-            i += 4
-        else:
-            raise DecodeError(f"wire type {wire}")
-        if i > n:
-            raise DecodeError("truncated field")
-        yield key >> 3, wire, data[start:i], value
-
-
-def parse_result(data) -> tuple[queue_pb2.TileResult, dict | None]:
-    """A TileResult's small fields parsed, and a large one's sums (nearly all of its
-    bytes) left as views of the wire bytes: upb copies them into the message and
-    again on every read (py-spy: 8% of the coordinator's CPU at tile 64), while this
-    Python scan costs about 20 us a result, more than upb below SPLIT_ABOVE."""
-    if len(data) <= SPLIT_ABOVE:
-        return queue_pb2.TileResult.FromString(data), None
-    rest, sums = [], {}
-    for number, wire, raw, value in _fields(memoryview(data), RESULT_FIELDS_MAX):
-        if wire == 2 and number in SUM_FIELDS:
-            sums[SUM_FIELDS[number]] = value  # the last one wins, as in a parse
-        else:
-            rest.append(raw)
-    return queue_pb2.TileResult.FromString(b"".join(rest)), sums
-
-
-def parse_batch(data) -> list[tuple[queue_pb2.TileResult, dict | None]]:
-    """A ReportBatch's results as parse_result has them (other fields are skipped, unknown
-    as they are); it stops at the first result over MAX_BATCH_RESULTS, which ReportMany
-    refuses."""
-    out = []
-    for number, wire, _, value in _fields(memoryview(data), 4 * MAX_BATCH_RESULTS):
-        if number == RESULTS_FIELD and wire == 2:
-            out.append(parse_result(value))
-            if len(out) > MAX_BATCH_RESULTS:
-                break
-    return out
-
-
 def rpc(name: str):
     """Size check, authentication and error mapping for one unary handler."""
     def wrap(fn):
@@ -278,28 +201,27 @@ class TileQueue:
 
     @rpc("Report")
     async def Report(self, request, context):
-        res, sums = request  # parse_result
-        caller = self.caller(context, res.worker_id)
-        accepted, reason = await commit.report(self.r, self.s, caller, res, sums)
+        caller = self.caller(context, request.worker_id)
+        accepted, reason = await commit.report(self.r, self.s, caller, request)
         return queue_pb2.ReportReply(accepted=accepted, reason=reason)
 
     @rpc("ReportMany")
     async def ReportMany(self, request, context):
         """Each result committed as Report would, in order (two results of one tile
         then merge without conflict); a refusal answers that result alone."""
-        if len(request) > MAX_BATCH_RESULTS:
+        if len(request.results) > MAX_BATCH_RESULTS:
             raise Refused(grpc.StatusCode.INVALID_ARGUMENT, f"results: at most {MAX_BATCH_RESULTS}")
         principal = self.principal(context)
-        results = request  # parse_batch: (result, its sums)
+        results = request.results
         outcomes: list = [None] * len(results)
         valid = []
-        for i, (res, _) in enumerate(results):
+        for i, res in enumerate(results):
             if WORKER_ID.match(res.worker_id):
                 valid.append(i)
             else:
                 outcomes[i] = commit.Malformed(f"results[{i}].worker_id: 1 to 128 of A-Z a-z 0-9 _ . : @ -")
-        committed = await commit.report_many(self.r, self.s, [(lease.Caller(principal, results[i][0].worker_id),
-                                                                *results[i]) for i in valid])
+        committed = await commit.report_many(self.r, self.s, [(lease.Caller(principal, results[i].worker_id),
+                                                                results[i]) for i in valid])
         for i, outcome in zip(valid, committed):
             outcomes[i] = outcome
         denied = sum(isinstance(o, commit.Denied) for o in outcomes)
@@ -358,7 +280,7 @@ def _handlers(q: TileQueue) -> grpc.GenericRpcHandler:
     pb, unary = queue_pb2, grpc.unary_unary_rpc_method_handler
 
     def u(name, req, rep):
-        return unary(getattr(q, name), request_deserializer=sized(name, getattr(req, "FromString", req)),
+        return unary(getattr(q, name), request_deserializer=sized(name, req.FromString),
                      response_serializer=rep.SerializeToString)
     return grpc.method_handlers_generic_handler("snell.v1.TileQueue", {
         "Lease": u("Lease", pb.LeaseRequest, pb.LeaseReply),
@@ -368,8 +290,8 @@ def _handlers(q: TileQueue) -> grpc.GenericRpcHandler:
                                                         request_deserializer=sized("GetBlob", pb.GetBlobRequest.FromString),
                                                         response_serializer=pb.BlobChunk.SerializeToString),
         "Heartbeat": u("Heartbeat", pb.HeartbeatRequest, pb.HeartbeatReply),
-        "ReportMany": u("ReportMany", parse_batch, pb.ReportBatchReply),
-        "Report": u("Report", parse_result, pb.ReportReply),
+        "ReportMany": u("ReportMany", pb.ReportBatch, pb.ReportBatchReply),
+        "Report": u("Report", pb.TileResult, pb.ReportReply),
         "Release": u("Release", pb.ReleaseRequest, pb.ReleaseReply),
         "Fail": u("Fail", pb.FailRequest, pb.FailReply),
     })

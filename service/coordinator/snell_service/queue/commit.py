@@ -162,21 +162,15 @@ class Entry:
                 res.stats.photon_maps_built, res.worker_id, json.dumps(event)]
 
 
-Sums = dict[str, bytes | memoryview]  # a result's PAYLOADS fields by name
-
-
-async def report(r: Redis, s: Settings, caller: Caller, res: queue_pb2.TileResult, sums: Sums | None = None
-                 ) -> tuple[bool, str]:
-    """Commit one result; raises Denied or Malformed. `sums`: its PAYLOADS fields when
-    they were kept out of the message (views of the request's bytes), else read from it."""
-    (outcome,) = await report_many(r, s, [(caller, res, sums)])
+async def report(r: Redis, s: Settings, caller: Caller, res: queue_pb2.TileResult) -> tuple[bool, str]:
+    """Commit one result; raises Denied or Malformed."""
+    (outcome,) = await report_many(r, s, [(caller, res)])
     if isinstance(outcome, Exception):
         raise outcome
     return outcome
 
 
-async def report_many(r: Redis, s: Settings, items: list[tuple[Caller, queue_pb2.TileResult, Sums | None]]
-                      ) -> list[Outcome]:
+async def report_many(r: Redis, s: Settings, items: list[tuple[Caller, queue_pb2.TileResult]]) -> list[Outcome]:
     """Commit results in order, each as report() would, with one script call for
     all of them (measured: per-result round trips were the largest share of the
     coordinator's CPU per task after gRPC). Two results of one tile go in separate
@@ -186,9 +180,9 @@ async def report_many(r: Redis, s: Settings, items: list[tuple[Caller, queue_pb2
     cache = accumulators(s)
     entries: list[Entry] = []
     batch: list[Entry] = []
-    for i, (caller, res, sums) in enumerate(items):
+    for i, (caller, res) in enumerate(items):
         try:
-            e = await prepare(r, i, caller, res, sums)
+            e = await prepare(r, i, caller, res)
         except (Denied, Malformed) as err:
             outcomes[i] = err
             continue
@@ -213,7 +207,7 @@ async def report_many(r: Redis, s: Settings, items: list[tuple[Caller, queue_pb2
     return outcomes
 
 
-async def prepare(r: Redis, i: int, caller: Caller, res: queue_pb2.TileResult, sums: Sums | None) -> Entry | None:
+async def prepare(r: Redis, i: int, caller: Caller, res: queue_pb2.TileResult) -> Entry | None:
     """The result checked against its task (None when the job is gone)."""
     try:
         ref, secret = keys.parse_lease_id(res.lease_id)
@@ -223,7 +217,7 @@ async def prepare(r: Redis, i: int, caller: Caller, res: queue_pb2.TileResult, s
     if geometry is None:
         return None
     rect = tile_rect(*geometry, ref.tile)
-    return Entry(i, caller, res, ref, keys.secret_hash(secret), rect, check_result(res, ref, rect, sums))
+    return Entry(i, caller, res, ref, keys.secret_hash(secret), rect, check_result(res, ref, rect))
 
 
 async def commit_batch(r: Redis, s: Settings, batch: list[Entry], outcomes: list, due: dict) -> None:
@@ -266,8 +260,7 @@ def why_dropped(status: str, detail, attempt: int) -> str:
 PAYLOADS = {"sum": 24, "sum_sq": 24, "samples": 4, "replica_sum": 8 * REPLICAS}  # TileResult's sums: bytes per pixel
 
 
-def check_result(res: queue_pb2.TileResult, ref: keys.TaskRef, rect: tuple[int, int, int, int],
-                 sums: Sums | None = None) -> Accumulator:
+def check_result(res: queue_pb2.TileResult, ref: keys.TaskRef, rect: tuple[int, int, int, int]) -> Accumulator:
     """The result's sums as arrays (views of its bytes), if they fit the task's tile."""
     t = res.tile
     if (t.x, t.y, t.width, t.height) != rect:
@@ -275,9 +268,7 @@ def check_result(res: queue_pb2.TileResult, ref: keys.TaskRef, rect: tuple[int, 
     if getattr(res, "pass") != ref.pass_index:
         raise Malformed(f"pass: {getattr(res, 'pass')} is not the task's pass {ref.pass_index}")
     pixels = rect[2] * rect[3]
-    if sums is None:
-        sums = {name: getattr(res, name) for name in PAYLOADS}  # read once: each read of a bytes field copies it
-    parts = {name: sums.get(name, b"") for name in PAYLOADS}
+    parts = {name: getattr(res, name) for name in PAYLOADS}  # read once: each read of a bytes field copies it
     for name, per_pixel in PAYLOADS.items():
         if len(parts[name]) != per_pixel * pixels:
             raise Malformed(f"{name}: {len(parts[name])} bytes for a tile of {pixels} pixels "
