@@ -278,3 +278,23 @@ def test_malformed_and_oversized_requests_are_refused_without_harm(cluster):
     assert cluster.wait_job(job["id"], 30)["status"] == "done"
     w.close()
     nobody.close()
+
+
+@pytest.mark.parametrize("method", ["Report", "ReportMany", "Lease", "Heartbeat"])
+def test_bytes_that_do_not_parse_are_refused_after_the_token_check(cluster, method):
+    """The request deserializer (grpc_server.sized) turns bytes that are not the RPC's
+    message into INVALID_ARGUMENT naming the RPC, for a caller with a worker token;
+    without one the answer is UNAUTHENTICATED, as for any request. The coordinator
+    serves on."""
+    w = worker(cluster, "garbage")
+    raw = w.channel.unary_unary(f"/snell.v1.TileQueue/{method}", request_serializer=None,
+                                response_deserializer=None)
+    junk = b"\xff\xff\xff\xff\x0f"  # a varint key that never ends
+    with pytest.raises(grpc.RpcError) as e:
+        raw(junk, timeout=10, metadata=w.metadata)
+    assert e.value.code() == grpc.StatusCode.INVALID_ARGUMENT and f"{method} request does not parse" in e.value.details()
+    with pytest.raises(grpc.RpcError) as e:
+        raw(junk, timeout=10)
+    assert e.value.code() == grpc.StatusCode.UNAUTHENTICATED
+    assert code_of(lambda: w.lease(wait_ms=50)) == grpc.StatusCode.OK  # still serving
+    w.close()

@@ -86,8 +86,7 @@ def rpc(name: str):
         @functools.wraps(fn)
         async def handler(self, request, context):
             try:
-                if isinstance(request, Unfit):
-                    raise request.refused
+                self.refuse_unfit(request, context)
                 return await fn(self, request, context)
             except Refused as e:
                 await self.refuse(context, e)
@@ -107,6 +106,13 @@ class TileQueue:
         self.mtls = settings.grpc_client_ca_file is not None
 
     # --- who calls -----------------------------------------------------------------------------
+
+    def refuse_unfit(self, request, context) -> None:
+        """A request over its limit or that did not parse is refused, but only to a caller
+        with a worker token: anyone else hears UNAUTHENTICATED, as for any request."""
+        if isinstance(request, Unfit):
+            self.principal(context)
+            raise request.refused
 
     def principal(self, context) -> str:
         """The caller's authenticated identity: its worker token's principal (and certificate)."""
@@ -175,8 +181,7 @@ class TileQueue:
 
     async def GetBlob(self, request, context):
         try:
-            if isinstance(request, Unfit):
-                raise request.refused
+            self.refuse_unfit(request, context)
             job = await self.held(context, request.lease_id)
             if request.sha256 not in job["blobs"]:
                 raise Refused(grpc.StatusCode.PERMISSION_DENIED, f"blob {request.sha256[:64]} is not this task's")
