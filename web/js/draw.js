@@ -407,9 +407,7 @@ export class Viewer {
   paintPreview(layer, img, src, r) {
     const p = layer.preview;
     const k = PREVIEW_STRIDE;
-    const pr = { x: Math.floor(r.x / k), y: Math.floor(r.y / k) };
-    pr.width = Math.ceil((r.x + r.width) / k) - pr.x;
-    pr.height = Math.ceil((r.y + r.height) / k) - pr.y;
+    const pr = previewRect(r);
     for (let y = pr.y; y < pr.y + pr.height; y++) {
       for (let x = pr.x; x < pr.x + pr.width; x++) {
         const i = 3 * (k * y * img.width + k * x);
@@ -422,11 +420,7 @@ export class Viewer {
     toneMapRect(p.values, p.width, p.pixels.data, pr, this.opts);
     for (const t of img.tilesIn(r)) {
       if (img.tileHasData(t)) continue;
-      const tr = clip(img.tileRect(t), r);
-      const cell = { x: Math.floor(tr.x / k), y: Math.floor(tr.y / k) };
-      cell.width = Math.ceil((tr.x + tr.width) / k) - cell.x;
-      cell.height = Math.ceil((tr.y + tr.height) / k) - cell.y;
-      paintChecker(p.pixels.data, p.width, cell, CHECKER_PX / k);
+      paintChecker(p.pixels.data, p.width, previewRect(clip(img.tileRect(t), r)), CHECKER_PX / k);
     }
     p.ctx.putImageData(p.pixels, 0, 0, pr.x, pr.y, pr.width, pr.height);
   }
@@ -622,6 +616,14 @@ function clip(a, b) {
   const x = Math.max(a.x, b.x);
   const y = Math.max(a.y, b.y);
   return { x, y, width: Math.min(a.x + a.width, b.x + b.width) - x, height: Math.min(a.y + a.height, b.y + b.height) - y };
+}
+
+/** The preview's pixels that cover an image rectangle (PREVIEW_STRIDE to one). */
+function previewRect(r) {
+  const k = PREVIEW_STRIDE;
+  const x = Math.floor(r.x / k);
+  const y = Math.floor(r.y / k);
+  return { x, y, width: Math.ceil((r.x + r.width) / k) - x, height: Math.ceil((r.y + r.height) / k) - y };
 }
 
 function makePreview(width, height) {

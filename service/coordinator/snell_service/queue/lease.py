@@ -40,7 +40,7 @@ from redis.asyncio import Redis
 from ..core.config import Settings
 from ..proto import queue_pb2, scene_pb2
 from . import keys, lua, workers
-from .records import tile_rect
+from .records import int_or_none, tile_rect
 from .schedule import Schedule
 
 BLOCK_SLICE_MS = 500  # between slices of a blocking wait, look for expired leases again
@@ -121,16 +121,11 @@ def build_task(s: Settings, row: list, secrets_: list[str]) -> queue_pb2.TileTas
      total_units, tail_from, tail_cap) = row
     ref = keys.parse_task_id(task_id.decode())
     x, y, w, h = tile_rect(int(width), int(height), int(tile_size), ref.tile)
-    sched = Schedule.of(int(cap), budget_kind.decode(), float(budget_value), _int_or_none(total_units),
-                        _int_or_none(tail_from), _int_or_none(tail_cap))
+    sched = Schedule.of(int(cap), budget_kind.decode(), float(budget_value), int_or_none(total_units),
+                        int_or_none(tail_from), int_or_none(tail_cap))
     return queue_pb2.TileTask(
         job_id=ref.job_id, render_name=ref.render, scene_id=scene_id.decode(),
         integrator=scene_pb2.Integrator.FromString(config), tile=queue_pb2.Rect(x=x, y=y, width=w, height=h),
         first=sched.first(ref.pass_index), count=sched.count(ref.pass_index), seed=int(seed), attempt=int(attempt),
         lease_id=keys.lease_id(task_id.decode(), secrets_[int(slot) - 1]), heartbeat_ms=s.heartbeat_ms,
         **{"pass": ref.pass_index})
-
-
-def _int_or_none(field: bytes) -> int | None:
-    """A render field the lease script returns as '' while unset."""
-    return int(field) if field else None

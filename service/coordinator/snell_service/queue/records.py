@@ -170,10 +170,11 @@ class Render:
                    int(number(f, "enqueued")), int(number(f, "passes_done")), done, maybe(f, "started_at"),
                    maybe(f, "finished_at"), number(f, "err_sum"), int(number(f, "err_unknown")),
                    int(number(f, "pixels")), maybe(f, "achieved_time_s"), maybe(f, "achieved_rel_error"),
-                   _int_or_none(maybe(f, "total_units")), int(number(f, "planned")),
+                   int_or_none(maybe(f, "total_units")), int(number(f, "planned")),
                    int(number(f, "photon_maps_built")), number(f, "err_sq"),
-                   _int_or_none(maybe(f, "tail_from")), _int_or_none(maybe(f, "tail_cap")))
+                   int_or_none(maybe(f, "tail_from")), int_or_none(maybe(f, "tail_cap")))
 
 
-def _int_or_none(v: float | None) -> int | None:
-    return None if v is None else int(v)
+def int_or_none(v: float | bytes | None) -> int | None:
+    """A stored count that may be unset: None (absent) or b'' (the lease script's row) is None."""
+    return None if v is None or v == b"" else int(float(v))
