@@ -146,6 +146,10 @@ class PlyCheck {
     else if (w[1] == "binary_little_endian") encoding_ = PlyEncoding::kLittle;
     else if (w[1] == "binary_big_endian") encoding_ = PlyEncoding::kBig;
     else fail("header: unknown format '" + std::string(w[1]) + "'");
+    // PLY has one version, 1.0. Assimp ignores the word, and a header whose version
+    // was a run of NUL bytes sent its binary reader into a loop (fuzz_mesh_ply,
+    // tests/fuzz/regressions/fuzz_mesh_ply/version_of_nul_bytes.ply).
+    if (w[2] != "1.0" && w[2] != "1") fail("header: format version must be 1.0");
   }
 
   void read_element(const std::vector<std::string_view>& w) {
