@@ -106,6 +106,7 @@ class PlyCheck {
   }
 
  private:
+  bool version_ok_ = false;
   [[noreturn]] void fail(const std::string& message) const { throw InputError(field_, "PLY " + message); }
 
   // The next line of the header, without its end.
@@ -138,6 +139,11 @@ class PlyCheck {
       else if (key == "property") read_property(w);
       else fail("header line " + std::to_string(n) + ": unknown keyword '" + std::string(key) + "'");
     }
+    // PLY has one version, 1.0. Assimp ignores the word, and a header whose version
+    // was a run of NUL bytes sent its binary reader into a loop (fuzz_mesh_ply,
+    // tests/fuzz/regressions/fuzz_mesh_ply/version_of_nul_bytes.ply). Checked once
+    // the header is read, so that its other faults are named first.
+    if (!version_ok_) fail("header: format version must be 1.0");
   }
 
   void read_format(const std::vector<std::string_view>& w) {
@@ -146,10 +152,7 @@ class PlyCheck {
     else if (w[1] == "binary_little_endian") encoding_ = PlyEncoding::kLittle;
     else if (w[1] == "binary_big_endian") encoding_ = PlyEncoding::kBig;
     else fail("header: unknown format '" + std::string(w[1]) + "'");
-    // PLY has one version, 1.0. Assimp ignores the word, and a header whose version
-    // was a run of NUL bytes sent its binary reader into a loop (fuzz_mesh_ply,
-    // tests/fuzz/regressions/fuzz_mesh_ply/version_of_nul_bytes.ply).
-    if (w[2] != "1.0" && w[2] != "1") fail("header: format version must be 1.0");
+    version_ok_ = w[2] == "1.0" || w[2] == "1";
   }
 
   void read_element(const std::vector<std::string_view>& w) {
