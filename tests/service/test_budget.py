@@ -39,8 +39,9 @@ import time
 import httpx
 import numpy as np
 import pytest
-from cluster import CLI_BIN, REPO, SCENES, WORKER_BIN, Cluster, cli_render, mesh_files, scene_at
+from cluster import CLI_BIN, REPO, SCENES, WORKER_BIN, Cluster, cli_render, mesh_files, scene_at, wait_until
 
+from snell_service.queue import keys
 from snell_service.queue.estimate import REPLICAS, rel_mse
 
 pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
@@ -138,6 +139,34 @@ def test_time_budget_is_met_by_the_clock(cluster, tmp_path, name, capsys):
     image = cluster.exr(job_id, "pt")
     assert set(image["samples"].ravel()) == {float(status["samples"])}
     assert status["budget"] == {"time_budget_s": BUDGET_S} and status["achieved"]["rel_error"] is not None
+
+
+def test_a_time_budgets_decisions_survive_a_redis_restart(make_cluster, tmp_path):
+    """Redis is SIGKILLed during a time-budget render, once its passes' cap in time (the
+    tail) is decided, and comes back from its AOF (appendfsync everysec; the decision is
+    older than that). The tail is kept as it was decided, not decided again from the
+    rates after the outage: passes queued before it keep their bounds and every pixel
+    ends with the samples the render reports."""
+    cluster = make_cluster(workers=2, redis={"appendonly": True})
+    scene, _ = scene_at("cornell", tmp_path, 64, 64)
+    job_id = submit(cluster, scene, {}, seed=4, time_budget_s=BUDGET_S)
+    r = cluster.redis.client()
+    key = keys.render(job_id, "pt")
+
+    def tail():
+        got = r.hmget(key, "tail_from", "tail_cap")
+        return tuple(int(x) for x in got) if all(got) else None
+    wait_until(tail, 30, "the time budget's tail to be decided")
+    decided = tail()
+    time.sleep(1.5)  # older than the AOF's fsync window
+    cluster.redis.stop(kill=True)
+    time.sleep(1.0)
+    cluster.redis.start()
+    job = cluster.wait_job(job_id, 120)
+    assert job["status"] == "done", job["error"]
+    assert tail() == decided
+    status = job["renders"][0]
+    assert set(cluster.exr(job_id, "pt")["samples"].ravel()) == {float(status["samples"])}
 
 
 def test_pm_says_variance_only(cluster, scenes):

@@ -182,3 +182,32 @@ def test_a_target_met_too_early_is_not_trusted():
     early = plan("target_rel_error", 0.1, s, Progress(3, 4, 1.0, 0.05), 2, 1 << 20, min_units=16)
     assert early.enqueue_until == 5 and not early.finished  # pass 4 (15 to 31 spp) still wanted
     assert plan("target_rel_error", 0.1, s, Progress(5, 5, 2.0, 0.05), 2, 1 << 20, min_units=16).finished
+
+
+def test_a_fixed_budgets_small_remainder_joins_the_pass_before_it():
+    """A power-of-two budget would end in a pass of one sample (1, 2, ..., 32, 1): a task
+    per tile for 1/64 of the work. A remainder under half the pass before it joins that
+    pass; half or more stays a pass of its own."""
+    counts = lambda s: [s.count(k) for k in range(s.passes())]  # noqa: E731
+    assert counts(Schedule.of(32, "spp", 64, None, None, None)) == [1, 2, 4, 8, 16, 33]
+    assert counts(Schedule.of(32, "spp", 1024, None, None, None))[-2:] == [32, 33]
+    assert counts(Schedule.of(32, "spp", 79, None, None, None)) == [1, 2, 4, 8, 16, 32, 16]  # exactly half
+    assert counts(Schedule.of(32, "spp", 100, None, None, None)) == [1, 2, 4, 8, 16, 32, 37]
+    assert counts(Schedule.of(8, "spp", 4, None, None, None)) == [1, 2, 1]
+    # A total a time budget decided: the pass before the remainder was queued with its bounds.
+    assert counts(Schedule.of(32, "time_budget_s", 10.0, 64, None, None)) == [1, 2, 4, 8, 16, 32, 1]
+    assert counts(Schedule.of(1, "passes", 6, None, None, None)) == [1] * 6  # photon passes are passes
+
+
+@pytest.mark.parametrize("fixed", [False, True])
+def test_the_pass_count_in_closed_form_is_the_schedules(fixed):
+    """passes() is closed-form (it runs on every commit, and a 2^20-spp budget at a cap of
+    32 has 32768 passes); it must be the first pass that reaches the total, tails included."""
+    for cap in (1, 2, 8, 32, 512):
+        for tail_from, tail_cap in ((None, None), (3, 5), (6, 1), (0, 7)):
+            for total in range(1, 1200):
+                s = Schedule(cap, total, tail_from, tail_cap, fixed)
+                k = 0
+                while s.first(k) < total:
+                    k += 1
+                assert s.passes() == k, (cap, tail_from, tail_cap, total)

@@ -59,10 +59,19 @@ def percentile(values: list[float], q: float) -> float | None:
     return values[min(len(values) - 1, int(q * len(values)))]
 
 
+def machine_busy_s() -> tuple[float, float]:
+    """(busy, total) CPU seconds of the whole machine, every core, from /proc/stat: how
+    much of the cores a run used, whoever used them (simulators, coordinators, Redis)."""
+    fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    idle = fields[3] + fields[4]  # idle, iowait
+    return (sum(fields) - idle) / CLK_TCK, sum(fields) / CLK_TCK
+
+
 def snapshot(c, r) -> dict:
     m = r.hgetall(b"snell:metrics")
+    busy, total = machine_busy_s()
     return {"t": time.perf_counter(), "tasks": int(m.get(b"tasks_done", 0)), "redis_cpu": redis_cpu_s(r),
-            "coord_cpu": sum(process_cpu_s(x.proc.pid) for x in c.coordinators)}
+            "coord_cpu": sum(process_cpu_s(x.proc.pid) for x in c.coordinators), "busy": busy, "total": total}
 
 
 def run_one(c, r, env: Env, n: int, tile: int, image: int, warmup: float, window: float,
@@ -112,6 +121,7 @@ def run_one(c, r, env: Env, n: int, tile: int, image: int, warmup: float, window
             "lease_p50_ms": percentile(leases, 0.5), "lease_p99_ms": percentile(leases, 0.99),
             "coordinator_cpu_ms_per_task": 1000 * (b["coord_cpu"] - a["coord_cpu"]) / max(tasks, 1),
             "redis_cpu_ms_per_task": 1000 * (b["redis_cpu"] - a["redis_cpu"]) / max(tasks, 1),
+            "machine_busy": (b["busy"] - a["busy"]) / max(b["total"] - a["total"], 1e-9),
             "sim_errors": sum(s["errors"] for s in sims)}
 
 
@@ -189,21 +199,28 @@ def report_section(q: dict) -> list[str]:
            "coordinators and Redis compete for them, so tasks/s is what 2 cores gave; CPU per task is the figure "
            "that carries over).", "",
            table(["coordinators", "workers", "tile", "reports", "tasks/s", "lease p50 ms", "lease p99 ms",
-                  "coordinator CPU ms/task", "Redis CPU ms/task"],
+                  "coordinator CPU ms/task", "Redis CPU ms/task", "machine CPU busy"],
                  [[r["coordinators"], r["workers"], r["tile_size"], r.get("reports", "batched"), r["tasks_per_s"],
                    r["lease_p50_ms"], r["lease_p99_ms"], r["coordinator_cpu_ms_per_task"],
-                   r["redis_cpu_ms_per_task"]] for r in rows]), "",
+                   r["redis_cpu_ms_per_task"], _percent(r.get("machine_busy"))] for r in rows]), "",
            *batching_lines(rows),
            f"What one core of each can feed, from the CPU per task above and one render thread's rate here "
            f"({q['thread_paths_per_s'] / 1e6:.3f} M camera paths/s, Cornell): average task of the Cornell 256^2 "
            "64 spp job, and a full-size task (the cap, long renders):", "",
            table(["tile", "coordinator tasks/s per core", "Redis tasks/s per core", "two coordinators / one",
+                  "machine CPU busy, two", "two / one with a core each (Redis the limit)",
                   "thread-s per avg task", "threads fed per coordinator core", "threads fed per Redis core",
                   "threads fed per coordinator core, full tasks"],
                  [[t, c["coordinator_tasks_per_core_s"], c["redis_tasks_per_core_s"], c["two_over_one"],
+                   _percent(c.get("machine_busy_two")), c.get("two_over_one_own_cores"),
                    q["feed"][t]["avg_task_thread_s"], q["feed"][t]["threads_per_coordinator_core"],
                    q["feed"][t]["threads_per_redis_core"], q["feed"][t]["threads_per_coordinator_core_full_tasks"]]
-                  for t, c in q["capacity"].items()]), ""]
+                  for t, c in q["capacity"].items()]), "",
+           "Two coordinators over one, measured, is what the 2 cores gave: 'machine CPU busy' is the share of "
+           "both cores in use during the window (every process, from /proc/stat), and near 100% the cores, not "
+           "Redis, are the limit. With a core for each coordinator and one for Redis (single-threaded), N "
+           "coordinators give N times one's tasks/s until Redis's core is full: min(N x coordinator tasks/s per "
+           "core, Redis tasks/s per core), from the CPU per task measured above.", ""]
     cancel = q.get("cancel")
     if cancel:
         out += [f"Cancel of a {cancel['size']}^2 job of {cancel['renders']} renders with {cancel['tasks_queued']} "
@@ -235,6 +252,10 @@ def report_section(q: dict) -> list[str]:
     return out
 
 
+def _percent(x: float | None) -> str:
+    return "–" if x is None else f"{100 * x:.0f}%"
+
+
 def batching_lines(rows: list[dict]) -> list[str]:
     """Coordinator CPU per task with one Report per result over one ReportMany per lease, same run."""
     out = []
@@ -259,9 +280,14 @@ def capacity(rows: list[dict]) -> dict:
         one = [r for r in rows if r["tile_size"] == tile and r["coordinators"] == 1]
         two = [r for r in rows if r["tile_size"] == tile and r["coordinators"] == 2]
         best1, best2 = max(one, key=lambda r: r["tasks_per_s"]), max(two, key=lambda r: r["tasks_per_s"], default=None)
-        out[tile] = {"coordinator_tasks_per_core_s": 1000 / max(best1["coordinator_cpu_ms_per_task"], 1e-9),
-                     "redis_tasks_per_core_s": 1000 / max(best1["redis_cpu_ms_per_task"], 1e-9),
-                     "two_over_one": best2["tasks_per_s"] / best1["tasks_per_s"] if best2 else None}
+        coord = 1000 / max(best1["coordinator_cpu_ms_per_task"], 1e-9)
+        redis = 1000 / max(best1["redis_cpu_ms_per_task"], 1e-9)
+        out[tile] = {"coordinator_tasks_per_core_s": coord, "redis_tasks_per_core_s": redis,
+                     "two_over_one": best2["tasks_per_s"] / best1["tasks_per_s"] if best2 else None,
+                     "machine_busy_two": best2.get("machine_busy") if best2 else None,
+                     # With a core each (the coordinators are stateless, Redis is single-threaded):
+                     # two coordinators give twice one's tasks/s until Redis's core is the limit.
+                     "two_over_one_own_cores": min(2 * coord, redis) / min(coord, redis)}
     return out
 
 

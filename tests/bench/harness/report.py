@@ -193,11 +193,18 @@ def cluster_targets(results: dict) -> list[list]:
         cpu = [r["coordinator_cpu_ms_per_task"] for r in q if r["coordinators"] == 1]
         rows.append(["coordinator CPU per task <= 0.5 ms (simulated workers, tiles 16-64)",
                      f"{min(cpu):.2f}–{max(cpu):.2f} ms", "yes" if max(cpu) <= 0.5 else "no"])
-        two = [c["two_over_one"] for c in (results["queue"].get("capacity") or {}).values() if c.get("two_over_one")]
-        if two:
+        cap = [c for c in (results["queue"].get("capacity") or {}).values() if c.get("two_over_one")]
+        if cap:
+            two = [c["two_over_one"] for c in cap]
+            busy = [c["machine_busy_two"] for c in cap if c.get("machine_busy_two") is not None]
+            own = [c["two_over_one_own_cores"] for c in cap if c.get("two_over_one_own_cores")]
+            measured = (f"{min(two):.2f}–{max(two):.2f}x over tile sizes, with both shared cores "
+                        + (f"{100 * min(busy):.0f}–{100 * max(busy):.0f}% busy" if busy else "busy")
+                        + " (simulators, coordinators and Redis)")
+            if own:
+                measured += f"; with a core each, Redis would limit it to {min(own):.2f}–{max(own):.2f}x (section 6)"
             rows.append(["two coordinators over one, simulated saturation tasks/s >= 1.7 (or the Redis limit shown)",
-                         f"{min(two):.2f}–{max(two):.2f}x over tile sizes (2 shared cores run simulators, "
-                         "coordinators and Redis)", "yes" if min(two) >= 1.7 else "no"])
+                         measured, "yes" if min(two) >= 1.7 else "no"])
     return rows
 
 

@@ -95,8 +95,10 @@ def mean_and_variance(sum_: np.ndarray, sum_sq: np.ndarray, samples: np.ndarray)
 def replica_variance(replicas: np.ndarray, samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per pixel: the channel average's mean and the variance of that mean from the
     replicas' spread (0 below 2 samples), the renderer's replica_variance."""
-    n = samples.astype(np.float64)
     rs = replicas.reshape(-1, REPLICAS)
+    if samples.size and samples[0] >= REPLICAS and (samples == samples[0]).all():
+        return _uniform_replica_variance(rs, int(samples[0]))
+    n = samples.astype(np.float64)
     r = np.arange(REPLICAS)
     nr = (samples[:, None] // REPLICAS + (r[None, :] < (samples % REPLICAS)[:, None])).astype(np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -104,6 +106,20 @@ def replica_variance(replicas: np.ndarray, samples: np.ndarray) -> tuple[np.ndar
         d = np.where(nr > 0, rs / (3 * nr) - mean[:, None], 0.0)
         k = np.minimum(samples, REPLICAS).astype(np.float64)
         var = np.where(k > 1, (nr * d * d).sum(axis=1) / ((k - 1) * n), 0.0)
+    return mean, var
+
+
+def _uniform_replica_variance(rs: np.ndarray, samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """replica_variance where every pixel has the same samples, at least one per replica
+    (a tile's passes give each of its pixels the same samples): the counts are scalars,
+    so no per-pixel counts or masks, and the same operations on the same arrays give the
+    same floats. This runs on every commit (py-spy, tile 64: the general form was 10% of
+    the coordinator's CPU)."""
+    n = float(samples)
+    nr = (samples // REPLICAS + (np.arange(REPLICAS) < samples % REPLICAS)).astype(np.float64)
+    mean = rs.sum(axis=1) / (3 * n)
+    d = rs / (3 * nr) - mean[:, None]
+    var = (nr * d * d).sum(axis=1) / ((min(samples, REPLICAS) - 1) * n)
     return mean, var
 
 

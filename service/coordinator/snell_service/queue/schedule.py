@@ -7,7 +7,11 @@ sample indices [first, first + count) of every pixel of a tile: the first pass i
 cap chosen so that one task is `task_paths` camera paths, which keeps the
 per-task queue overhead (lease, report, merge: a few ms) a few percent of its
 render time. A photon-mapping pass is one progressive pass (first = pass, count = 1).
-A time budget's passes are also capped in time (the tail, _plan_time).
+A time budget's passes are also capped in time (the tail, _plan_time). A fixed
+budget's last pass takes in a remainder under half the pass before it rather than
+leave it a pass of its own: 64 spp are 1, 2, 4, 8, 16, 33, not ..., 16, 32, 1, whose
+last pass would be a task per tile for 1/64 of the samples (a power-of-two budget,
+the usual kind, always left one), each costing the queue what a full one does.
 """
 from dataclasses import dataclass, replace
 import math
@@ -37,13 +41,18 @@ class Schedule:
     total: int | None = None  # sample units asked for (spp or passes), None when open-ended
     tail_from: int | None = None
     tail_cap: int | None = None
+    # `total` was known before any pass was queued (a fixed budget), so its last pass may
+    # take in a small remainder. Not once a time budget or target decides it: the pass
+    # before the remainder has been queued (or rendered) with its bounds by then.
+    fixed: bool = False
 
     @classmethod
     def of(cls, cap: int, budget_kind: str, budget_value: float, total_units: int | None,
            tail_from: int | None, tail_cap: int | None) -> "Schedule":
         """A render's schedule from its stored fields (records.Render and the lease script's row)."""
-        total = int(budget_value) if budget_kind in FIXED else total_units
-        return cls(cap, total, tail_from, tail_cap)
+        fixed = budget_kind in FIXED
+        total = int(budget_value) if fixed else total_units
+        return cls(cap, total, tail_from, tail_cap, fixed)
 
     def _doubling_first(self, k: int) -> int:
         m = self.cap.bit_length() - 1  # passes 0..m double: 1, 2, ..., cap
@@ -54,9 +63,32 @@ class Schedule:
             return self._doubling_first(k)
         return self._doubling_first(self.tail_from) + (k - self.tail_from) * self.tail_cap
 
+    def _passes_to(self, units: int) -> int:
+        """The fewest passes whose unbounded schedule covers `units` (closed form: a budget
+        of 2^20 spp at a cap of 32 is 32768 passes, and this runs on every commit)."""
+        if units <= 0:
+            return 0
+        m = self.cap.bit_length() - 1
+        k = units.bit_length() if units < (1 << m) else m + -(-(units - ((1 << m) - 1)) // self.cap)
+        if self.tail_from is not None and k > self.tail_from:
+            k = self.tail_from + -(-(units - self._doubling_first(self.tail_from)) // self.tail_cap)
+        return k
+
+    def _joins_last(self, k: int) -> bool:
+        """Whether pass k is a fixed budget's remainder under half the pass before it, which
+        that pass takes in (see the module's docstring)."""
+        if not self.fixed or self.total is None or k < 1:
+            return False
+        f = self._unbounded_first(k)
+        if not f < self.total <= self._unbounded_first(k + 1):
+            return False
+        return 2 * (self.total - f) < f - self._unbounded_first(k - 1)
+
     def first(self, k: int) -> int:
         f = self._unbounded_first(k)
-        return f if self.total is None else min(f, self.total)
+        if self.total is None:
+            return f
+        return self.total if f >= self.total or self._joins_last(k) else f
 
     def count(self, k: int) -> int:
         return self.first(k + 1) - self.first(k)
@@ -69,10 +101,8 @@ class Schedule:
         """How many passes a fixed budget takes (None when open-ended)."""
         if self.total is None:
             return None
-        k = 0
-        while self._unbounded_first(k) < self.total:
-            k += 1
-        return k
+        k = self._passes_to(self.total)
+        return k - 1 if self._joins_last(k - 1) else k
 
 
 @dataclass(frozen=True)
