@@ -98,6 +98,11 @@ def replica_variance(replicas: np.ndarray, samples: np.ndarray) -> tuple[np.ndar
     rs = replicas.reshape(-1, REPLICAS)
     if samples.size and samples[0] >= REPLICAS and (samples == samples[0]).all():
         return _uniform_replica_variance(rs, int(samples[0]))
+    return _general_replica_variance(rs, samples)
+
+
+def _general_replica_variance(rs: np.ndarray, samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """replica_variance for any samples per pixel (rs: replicas by pixel)."""
     n = samples.astype(np.float64)
     r = np.arange(REPLICAS)
     nr = (samples[:, None] // REPLICAS + (r[None, :] < (samples % REPLICAS)[:, None])).astype(np.float64)
