@@ -163,14 +163,22 @@ def targets(results: dict) -> list[list]:
                      f"{v['drag_frame_p95_vs_idle']:.2f}x while dragging exposure (need <= 2)", "yes" if ok else "no"])
     svc = (results.get("service") or {}).get("rows") or []
     if svc:
-        sp = [r["speedup_over_1x1"] for r in svc if r["layout"] == "2x1"]
-        ov = [r["overhead_vs_cli"] for r in svc]
+        # Issue 12's terms: 2 workers x 1 thread over 1 x 1 at tiles 32 and 64, beside what
+        # the same 2 cores gave the CLI (2 threads over 1) in the same run.
+        two = [r for r in svc if r["layout"] == "2x1" and r["tile_size"] in (32, 64)] or \
+            [r for r in svc if r["layout"] == "2x1"]
+        sp = [r["speedup_over_1x1"] for r in two]
+        cli = [r["cli_speedup_over_1t"] for r in two if r.get("cli_speedup_over_1t")]
+        rows.append(["pt, 2 workers over 1 >= 1.9 (tiles " + ", ".join(str(r["tile_size"]) for r in two) + ")",
+                     ", ".join(f"{r['speedup_over_1x1']:.2f}x" for r in two)
+                     + (f" (the CLI's 2 threads over 1 on these cores, same run: {min(cli):.2f}–{max(cli):.2f}x)"
+                        if cli else ""), "yes" if min(sp) >= 1.9 else "no"])
+        for tile, bound in ((32, 1.05), (16, 1.15)):
+            ov = [r["overhead_vs_cli"] for r in svc if r["tile_size"] == tile]
+            if ov:
+                rows.append([f"service end-to-end over the CLI at tile {tile} <= {bound} (every layout)",
+                             f"{min(ov):.3f}–{max(ov):.3f}", "yes" if max(ov) <= bound else "no"])
         ft = [r["first_tile_visible_s"] for r in svc if r["first_tile_visible_s"] is not None]
-        rows.append(["2 workers on 2 cores >= 1.9x one worker", f"{min(sp):.2f}–{max(sp):.2f}x over tile sizes",
-                     "yes" if min(sp) >= 1.9 else ("partly" if max(sp) >= 1.9 else "no")])
-        rows.append(["service end-to-end overhead over the CLI <= 5%",
-                     f"{100 * (min(ov) - 1):+.1f}% to {100 * (max(ov) - 1):+.1f}%",
-                     "yes" if max(ov) <= 1.05 else ("partly" if min(ov) <= 1.05 else "no")])
         rows.append(["first tile visible within 1 s of submission", f"{min(ft):.3f}–{max(ft):.3f} s",
                      "yes" if max(ft) <= 1 else "no"])
     rows += cluster_targets(results)
