@@ -392,21 +392,30 @@ def summary(results: dict) -> str:
                        "service/CLI process", "image tiles/s",
                        "tasks/s", "Msamples/s", "speed-up vs 1x1", "efficiency", "CLI speed-up vs 1 thread",
                        "first tile event s",
-                       "first tile visible s", "coordinator CPU ms/task"],
+                       "first tile visible s", "coordinator CPU ms/task", "Redis CPU ms/task",
+                       "cores to coordinator + Redis", "cores to workers"],
                       [[r["layout"], r["tile_size"], r["tiles"], r.get("tasks", r["tile_events"]), r["end_to_end_s"],
                         r["cli_seconds"], r["overhead_vs_cli"], r["overhead_vs_cli_process"], r["tiles_per_s"],
                         r["tasks_per_s"], r["msamples_per_s"],
                         r.get("speedup_over_1x1"), r.get("efficiency"), r.get("cli_speedup_over_1t"),
                         r["first_tile_event_s"],
-                        r["first_tile_visible_s"], r.get("coordinator_cpu_ms_per_task")] for r in svc["rows"]]), ""]
+                        r["first_tile_visible_s"], r.get("coordinator_cpu_ms_per_task"),
+                        r.get("redis_cpu_ms_per_task"), r.get("queue_cores"), r.get("worker_cores")]
+                       for r in svc["rows"]]),
+                "'cores to ...': CPU seconds over the end-to-end time, on average over the job; the CLI has both "
+                "cores to itself, the service's workers share them with the coordinator and Redis.", ""]
         if svc.get("pm"):
             out += ["Photon mapping, 256x256, 16 passes of 100000 photons, tile 64: 2 workers x 1 thread over 1 x 1. "
                     "Maps per pass: photon maps built (RenderStats.photon_maps_built, summed over workers) over the "
                     "passes (1 = each built once).", "",
                     table(["scene", "layout", "end-to-end s", "passes/s", "speed-up vs 1x1", "maps per pass",
-                           "tasks", "coordinator CPU ms/task"],
+                           "tasks", "coordinator CPU ms/task", "Redis CPU ms/task", "worker CPU ms/task",
+                           "cores to coordinator + Redis", "cores to workers"],
                           [[r["scene"], r["layout"], r["end_to_end_s"], r["passes_per_s"], r.get("speedup_over_1x1"),
-                            r["photon_maps_per_pass"], r["tasks"], r["coordinator_cpu_ms_per_task"]]
+                            r["photon_maps_per_pass"], r["tasks"], r["coordinator_cpu_ms_per_task"],
+                            r.get("redis_cpu_ms_per_task"),
+                            1000 * r["worker_cpu_s"] / max(r["tasks"], 1) if r.get("worker_cpu_s") else None,
+                            r.get("queue_cores"), r.get("worker_cores")]
                            for r in svc["pm"]]), ""]
     elif svc:
         out += ["## 4. Worker scaling", "", f"Skipped: {svc.get('skipped')}", ""]

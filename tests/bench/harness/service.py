@@ -25,7 +25,7 @@ from pathlib import Path
 import httpx
 
 from .common import REPO, Env, render, scene_variant
-from .queue_sim import process_cpu_s
+from .queue_sim import process_cpu_s, redis_cpu_s
 
 LAYOUTS = [("1x2", 1, 2), ("2x1", 2, 1), ("1x1", 1, 1)]
 
@@ -64,10 +64,14 @@ class EventWatcher(threading.Thread):
             self.error = e
 
 
-def run_job(url: str, job: dict, headers: dict | None = None, coordinator_pids: list[int] = ()) -> dict:
-    """One job through the service, timed client-side; with the coordinators' CPU seconds
-    from submission to the end event."""
+def run_job(url: str, job: dict, headers: dict | None = None, coordinator_pids: list[int] = (),
+            redis=None, worker_pids: list[int] = ()) -> dict:
+    """One job through the service, timed client-side; with the CPU seconds of the
+    coordinators, Redis (a client of it, if given) and the workers from submission to
+    the end event."""
     cpu0 = sum(process_cpu_s(p) for p in coordinator_pids)
+    redis0 = redis_cpu_s(redis) if redis is not None else None
+    workers0 = sum(process_cpu_s(p) for p in worker_pids)
     t0 = time.perf_counter()
     r = httpx.post(f"{url}/api/v1/jobs", json=job, timeout=30, headers=headers)
     r.raise_for_status()
@@ -84,6 +88,8 @@ def run_job(url: str, job: dict, headers: dict | None = None, coordinator_pids: 
         visible = time.perf_counter() - t0
     watcher.join(900)
     cpu = sum(process_cpu_s(p) for p in coordinator_pids) - cpu0
+    redis_cpu = redis_cpu_s(redis) - redis0 if redis is not None else None
+    worker_cpu = sum(process_cpu_s(p) for p in worker_pids) - workers0
     if watcher.error or watcher.end is None:
         raise RuntimeError(f"job {job_id} did not end: {watcher.error}")
     status = httpx.get(f"{url}/api/v1/jobs/{job_id}", timeout=10, headers=headers).json()
@@ -94,16 +100,24 @@ def run_job(url: str, job: dict, headers: dict | None = None, coordinator_pids: 
     return {"job": job_id, "status": status["status"], "end_to_end_s": watcher.end - t0,
             "first_tile_event_s": watcher.first_tile - t0, "first_tile_visible_s": visible,
             "exr_download_s": time.perf_counter() - t_exr, "tile_events": watcher.tiles,
-            "samples": render["samples"], "coordinator_cpu_s": cpu,
+            "samples": render["samples"], "coordinator_cpu_s": cpu, "redis_cpu_s": redis_cpu,
+            "worker_cpu_s": worker_cpu,
             "photon_maps_per_pass": render.get("photon_maps_per_pass")}
 
 
 def measured_job(c, job: dict) -> dict:
     """run_job, with the tasks it took (the coordinators' counter) and the CPU per task."""
     before = c.metrics().get("snell_tasks_done_total", 0)
-    res = run_job(c.url, job, c.headers(), [x.proc.pid for x in c.coordinators])
+    res = run_job(c.url, job, c.headers(), [x.proc.pid for x in c.coordinators], c.redis.client(),
+                  [w.proc.pid for w in c.workers])
     tasks = c.metrics().get("snell_tasks_done_total", 0) - before
-    return {**res, "tasks": int(tasks), "coordinator_cpu_ms_per_task": 1000 * res["coordinator_cpu_s"] / max(tasks, 1)}
+    queue_cpu = res["coordinator_cpu_s"] + res["redis_cpu_s"]
+    return {**res, "tasks": int(tasks), "coordinator_cpu_ms_per_task": 1000 * res["coordinator_cpu_s"] / max(tasks, 1),
+            "redis_cpu_ms_per_task": 1000 * res["redis_cpu_s"] / max(tasks, 1),
+            # The machine's cores the coordinator and Redis took over the job, on average: on
+            # one shared machine the workers render on what is left.
+            "queue_cores": queue_cpu / res["end_to_end_s"],
+            "worker_cores": res["worker_cpu_s"] / res["end_to_end_s"]}
 
 
 def connected(cluster, c, workers: int) -> None:
