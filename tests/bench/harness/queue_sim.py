@@ -176,7 +176,7 @@ def feed(cap: dict, paths_per_s: float) -> dict:
     out = {}
     for tile, c in cap.items():
         size, spp = FEED_JOB["size"], FEED_JOB["spp"]
-        sched = Schedule(pass_cap("pt", tile * tile, task_paths), spp)
+        sched = Schedule.of(pass_cap("pt", tile * tile, task_paths), "spp", spp, None, None, None)
         tasks = (-(-size // tile)) ** 2 * sched.passes()
         avg_task_s = size * size * spp / tasks / paths_per_s
         full_task_s = sched.cap * tile * tile / paths_per_s
