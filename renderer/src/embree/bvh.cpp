@@ -7,6 +7,7 @@
 #include <cstring>
 #include <limits>
 #include <stdexcept>
+#include <type_traits>
 
 namespace snell {
 namespace {
@@ -103,20 +104,47 @@ inline void occluded_packet(const int* valid, RTCScene s, RTCIntersectContext* c
 inline void occluded_packet(const int* valid, RTCScene s, RTCIntersectContext* c, RTCRay8* r) { rtcOccluded8(valid, s, c, r); }
 inline void occluded_packet(const int* valid, RTCScene s, RTCIntersectContext* c, RTCRay16* r) { rtcOccluded16(valid, s, c, r); }
 
-// The stream's rays i .. i + K into a packet; lanes past n are invalid. The
-// fields Snell never varies (tnear, time, mask, id, flags) were set once.
-template <int K, typename R>
-void load_packet(const RayStream& s, size_t i, size_t n, R& ray, int* valid) {
-  constexpr size_t bytes = K * sizeof(float);
-  std::memcpy(ray.org_x, s.ox + i, bytes);
-  std::memcpy(ray.org_y, s.oy + i, bytes);
-  std::memcpy(ray.org_z, s.oz + i, bytes);
-  std::memcpy(ray.dir_x, s.dx + i, bytes);
-  std::memcpy(ray.dir_y, s.dy + i, bytes);
-  std::memcpy(ray.dir_z, s.dz + i, bytes);
-  std::memcpy(ray.tfar, s.t_far + i, bytes);
-  for (int k = 0; k < K; ++k) valid[k] = i + size_t(k) < n ? -1 : 0;
-}
+// Where a packet's rays come from: a stream's rays i .. i + K in order, or
+// the entries order[i .. i + K) of unsorted arrays. Lanes past n are invalid.
+// The fields Snell never varies (tnear, time, mask, id, flags) were set once.
+struct InOrder {
+  const RayStream& s;
+  template <int K, typename R>
+  void load(size_t i, size_t n, R& ray, int* valid) const {
+    constexpr size_t bytes = K * sizeof(float);
+    std::memcpy(ray.org_x, s.ox + i, bytes);
+    std::memcpy(ray.org_y, s.oy + i, bytes);
+    std::memcpy(ray.org_z, s.oz + i, bytes);
+    std::memcpy(ray.dir_x, s.dx + i, bytes);
+    std::memcpy(ray.dir_y, s.dy + i, bytes);
+    std::memcpy(ray.dir_z, s.dz + i, bytes);
+    std::memcpy(ray.tfar, s.t_far + i, bytes);
+    for (int k = 0; k < K; ++k) valid[k] = i + size_t(k) < n ? -1 : 0;
+  }
+  size_t at(size_t j) const { return j; }
+};
+struct Gathered {
+  const RayStream& s;
+  const uint32_t* order;
+  template <int K, typename R>
+  void load(size_t i, size_t n, R& ray, int* valid) const {
+    const int m = int(std::min<size_t>(K, n - i));
+    for (int k = 0; k < K; ++k) {
+      // A tail lane repeats the packet's first ray, so that every lane holds a
+      // real ray; it is invalid and so never traced.
+      const uint32_t e = order[i + size_t(k < m ? k : 0)];
+      ray.org_x[k] = s.ox[e];
+      ray.org_y[k] = s.oy[e];
+      ray.org_z[k] = s.oz[e];
+      ray.dir_x[k] = s.dx[e];
+      ray.dir_y[k] = s.dy[e];
+      ray.dir_z[k] = s.dz[e];
+      ray.tfar[k] = s.t_far ? s.t_far[e] : std::numeric_limits<float>::infinity();
+      valid[k] = k < m ? -1 : 0;
+    }
+  }
+  size_t at(size_t j) const { return order[j]; }
+};
 
 template <int K, typename R>
 void init_constant_fields(R& ray) {
@@ -139,8 +167,8 @@ void init_constant_fields(R& ray) {
 // 1280 triangles trace 6% faster incoherent), so the caller picks it by
 // measurement (RayQueue). The stream calls rtcIntersectNp/NM ran no faster
 // than these packets (16.7 / 33.7 Mrays/s) and copy no less.
-template <int K>
-void intersect_packets(RTCScene scene, const uint32_t* geom_type, const RayStream& s, size_t n, const HitStream& h,
+template <int K, typename Source, typename Hits>
+void intersect_packets(RTCScene scene, const uint32_t* geom_type, const Source& source, size_t n, const Hits& h,
                        bool coherent) {
   static_assert(K <= kMaxPacket);
   alignas(64) typename Packet<K>::RayHit rh;
@@ -148,7 +176,7 @@ void intersect_packets(RTCScene scene, const uint32_t* geom_type, const RayStrea
   init_constant_fields<K>(rh.ray);
   LeastHitContext context(coherent);
   for (size_t i = 0; i < n; i += K) {
-    load_packet<K>(s, i, n, rh.ray, valid);
+    source.template load<K>(i, n, rh.ray, valid);
     for (int k = 0; k < K; ++k) {
       rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;
       rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
@@ -158,15 +186,17 @@ void intersect_packets(RTCScene scene, const uint32_t* geom_type, const RayStrea
     const int m = int(std::min<size_t>(K, n - i));
     for (int k = 0; k < m; ++k) {
       const unsigned g = rh.hit.geomID[k];
-      h.prim[i + k] = g == RTC_INVALID_GEOMETRY_ID ? kNoHit : rh.hit.primID[k];
-      h.type[i + k] = g == RTC_INVALID_GEOMETRY_ID ? 0 : uint8_t(geom_type[g]);
-      h.t[i + k] = g == RTC_INVALID_GEOMETRY_ID ? rh.ray.tfar[k] : context.t[k];  // tfar has the slack
+      const size_t e = source.at(i + size_t(k));
+      h.prim[e] = g == RTC_INVALID_GEOMETRY_ID ? kNoHit : rh.hit.primID[k];
+      using Type = std::remove_pointer_t<decltype(h.type)>;  // a byte in a HitStream, a word in ScatteredHits
+      h.type[e] = g == RTC_INVALID_GEOMETRY_ID ? Type{0} : Type(geom_type[g]);
+      h.t[e] = g == RTC_INVALID_GEOMETRY_ID ? rh.ray.tfar[k] : context.t[k];  // tfar has the slack
     }
   }
 }
 
-template <int K>
-void occluded_packets(RTCScene scene, const RayStream& s, size_t n, uint8_t* occluded, bool coherent) {
+template <int K, typename Source>
+void occluded_packets(RTCScene scene, const Source& source, size_t n, uint8_t* occluded, bool coherent) {
   alignas(64) typename Packet<K>::Ray ray;
   alignas(64) int valid[K];
   init_constant_fields<K>(ray);
@@ -174,10 +204,33 @@ void occluded_packets(RTCScene scene, const RayStream& s, size_t n, uint8_t* occ
   rtcInitIntersectContext(&context);
   context.flags = coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
   for (size_t i = 0; i < n; i += K) {
-    load_packet<K>(s, i, n, ray, valid);
+    source.template load<K>(i, n, ray, valid);
     occluded_packet(valid, scene, &context, &ray);
     const int m = int(std::min<size_t>(K, n - i));
-    for (int k = 0; k < m; ++k) occluded[i + k] = ray.tfar[k] < 0 ? 1 : 0;  // Embree sets tfar to -inf on a hit
+    for (int k = 0; k < m; ++k) occluded[source.at(i + size_t(k))] = ray.tfar[k] < 0 ? 1 : 0;  // Embree sets tfar to -inf on a hit
+  }
+}
+
+// Packets as wide as Bvh::packet_width, but for the incoherent closest-hit
+// traversal on AVX-512: packets of 8 beat those of 16 there (the glass scene's
+// sorted rays: 12.5 against 10.9 Mrays/s), Embree's hybrid traversal falling
+// back to single rays sooner in a narrower packet.
+template <typename Source, typename Hits>
+void intersect_any(RTCScene scene, int width, const uint32_t* geom_type, const Source& source, size_t n,
+                   const Hits& hits, bool coherent) {
+  switch (coherent || width < 16 ? width : 8) {
+    case 16: return intersect_packets<16>(scene, geom_type, source, n, hits, coherent);
+    case 8: return intersect_packets<8>(scene, geom_type, source, n, hits, coherent);
+    default: return intersect_packets<4>(scene, geom_type, source, n, hits, coherent);
+  }
+}
+
+template <typename Source>
+void occluded_any(RTCScene scene, int width, const Source& source, size_t n, uint8_t* occluded, bool coherent) {
+  switch (width) {
+    case 16: return occluded_packets<16>(scene, source, n, occluded, coherent);
+    case 8: return occluded_packets<8>(scene, source, n, occluded, coherent);
+    default: return occluded_packets<4>(scene, source, n, occluded, coherent);
   }
 }
 
@@ -299,24 +352,21 @@ bool Bvh::occluded(Vec3 o, Vec3 d, float t_far) const {
 namespace snell {
 
 void Bvh::intersect_stream(const RayStream& rays, size_t n, const HitStream& hits, bool coherent) const {
-  auto scene = static_cast<RTCScene>(scene_);
-  // Incoherent packets of 8 beat those of 16 on AVX-512 (the glass scene's
-  // sorted rays: 12.5 against 10.9 Mrays/s): Embree's hybrid traversal falls
-  // back to single rays sooner in a narrower packet.
-  switch (coherent || packet_width_ < 16 ? packet_width_ : 8) {
-    case 16: return intersect_packets<16>(scene, geom_type_, rays, n, hits, coherent);
-    case 8: return intersect_packets<8>(scene, geom_type_, rays, n, hits, coherent);
-    default: return intersect_packets<4>(scene, geom_type_, rays, n, hits, coherent);
-  }
+  intersect_any(static_cast<RTCScene>(scene_), packet_width_, geom_type_, InOrder{rays}, n, hits, coherent);
 }
 
 void Bvh::occluded_stream(const RayStream& rays, size_t n, uint8_t* occluded, bool coherent) const {
-  auto scene = static_cast<RTCScene>(scene_);
-  switch (packet_width_) {
-    case 16: return occluded_packets<16>(scene, rays, n, occluded, coherent);
-    case 8: return occluded_packets<8>(scene, rays, n, occluded, coherent);
-    default: return occluded_packets<4>(scene, rays, n, occluded, coherent);
-  }
+  occluded_any(static_cast<RTCScene>(scene_), packet_width_, InOrder{rays}, n, occluded, coherent);
+}
+
+void Bvh::intersect_gathered(const RayStream& rays, const uint32_t* order, size_t n, const ScatteredHits& hits,
+                             bool coherent) const {
+  intersect_any(static_cast<RTCScene>(scene_), packet_width_, geom_type_, Gathered{rays, order}, n, hits, coherent);
+}
+
+void Bvh::occluded_gathered(const RayStream& rays, const uint32_t* order, size_t n, uint8_t* occluded,
+                            bool coherent) const {
+  occluded_any(static_cast<RTCScene>(scene_), packet_width_, Gathered{rays, order}, n, occluded, coherent);
 }
 
 }  // namespace snell

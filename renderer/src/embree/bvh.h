@@ -34,13 +34,13 @@ struct RayHit {
 // t in [0, t_far[i]]. Every array is 64-byte aligned and holds a multiple of 16
 // entries, so whole packets are read without a tail case.
 struct RayStream {
-  float* ox;
-  float* oy;
-  float* oz;
-  float* dx;
-  float* dy;
-  float* dz;
-  float* t_far;
+  const float* ox;
+  const float* oy;
+  const float* oz;
+  const float* dx;
+  const float* dy;
+  const float* dz;
+  const float* t_far;
 };
 
 // Closest hits of a stream: prim[i] is kNoHit for a miss. Only the primitive
@@ -51,6 +51,15 @@ inline constexpr uint32_t kNoHit = 0xFFFFFFFFu;
 struct HitStream {
   uint32_t* prim;
   uint8_t* type;  // GeometryType
+  float* t;
+};
+
+// Closest hits written where the rays were read from (intersect_gathered):
+// the hit of ray order[j] goes to prim[order[j]], type[order[j]], t[order[j]].
+// The type is a full word here, as a batch's lanes keep it.
+struct ScatteredHits {
+  uint32_t* prim;
+  uint32_t* type;  // GeometryType
   float* t;
 };
 
@@ -75,6 +84,15 @@ class Bvh {
   void intersect_stream(const RayStream& rays, size_t n, const HitStream& hits, bool coherent = true) const;
   // occluded[i] = 1 when ray i is blocked, 0 when it is not.
   void occluded_stream(const RayStream& rays, size_t n, uint8_t* occluded, bool coherent = true) const;
+  // The same queries for the rays order[0 .. n) of unsorted arrays, the
+  // packets filled straight from them and the answers written back to the
+  // same entries: a sorted stream would copy every ray twice (into the
+  // stream, then into Embree's packet) and every answer twice. rays.t_far
+  // may be null (infinite); the arrays need no alignment or padding here.
+  void intersect_gathered(const RayStream& rays, const uint32_t* order, size_t n, const ScatteredHits& hits,
+                          bool coherent = true) const;
+  void occluded_gathered(const RayStream& rays, const uint32_t* order, size_t n, uint8_t* occluded,
+                         bool coherent = true) const;
   // 16, 8 or 4: the widest packet Embree traces natively on this CPU.
   int packet_width() const { return packet_width_; }
 

@@ -177,6 +177,22 @@ HWY_INLINE void Append(uint32_t* list, uint32_t& count, VI lanes, MF m) {
 
 // --- Camera rays ------------------------------------------------------------------
 
+// The sampler of lanes [i, i + N), i not necessarily a multiple of N.
+HWY_INLINE LaneSampler SamplerAt(const PathLanes& l, size_t i) {
+#if HWY_TARGET == HWY_SCALAR
+  return LaneSampler({l.key[i]}, {l.index[i]}, hn::LoadU(DU(), l.dim.data() + i));
+#else
+  const D64 d64;
+  const size_t half = hn::Lanes(d64);
+  return LaneSampler({hn::LoadU(d64, l.key.data() + i), hn::LoadU(d64, l.key.data() + i + half)},
+                     {hn::LoadU(d64, l.index.data() + i), hn::LoadU(d64, l.index.data() + i + half)},
+                     hn::LoadU(DU(), l.dim.data() + i));
+#endif
+}
+
+// The new lanes are a run [first, first + n) that need not start on a vector:
+// unaligned whole-vector loads and stores, not the gathers and scatters of a
+// list (AVX2 has no scatter; Highway's takes a store per lane).
 void CameraRays(const Camera& camera, PathLanes& l, uint32_t first, uint32_t n) {
   const DF d;
   const DI di;
@@ -186,21 +202,25 @@ void CameraRays(const Camera& camera, PathLanes& l, uint32_t first, uint32_t n) 
   const VF width = hn::Set(d, float(camera.width())), height = hn::Set(d, float(camera.height()));
   const VF one = hn::Set(d, 1.0f), two = hn::Set(d, 2.0f);
   for (uint32_t e = 0; e < n; e += uint32_t(N)) {
-    // Lanes past n are free: writing them is harmless.
-    const Listed at{hn::Iota(di, int32_t(first + e)), hn::Zero(di)};
-    const MF all = hn::FirstN(d, N);
-    LaneSampler sampler = at.Sampler(l);
+    // Lanes past n are free (the scratch lane and the padding among them):
+    // writing them is harmless.
+    const size_t i = first + e;
+    LaneSampler sampler = SamplerAt(l, i);
     VF jx, jy;
     sampler.Next2D(&jx, &jy);
-    const VF x = hn::Add(hn::ConvertTo(d, GatherI(l.px.data(), at.idx)), jx);
-    const VF y = hn::Add(hn::ConvertTo(d, GatherI(l.py.data(), at.idx)), jy);
+    const VF x = hn::Add(hn::ConvertTo(d, hn::LoadU(di, l.px.data() + i)), jx);
+    const VF y = hn::Add(hn::ConvertTo(d, hn::LoadU(di, l.py.data() + i)), jy);
     // Camera::generate.
     const VF sx = hn::Sub(hn::Div(hn::Mul(two, x), width), one);
     const VF sy = hn::Sub(one, hn::Div(hn::Mul(two, y), height));
     const V3 dir = Normalize3(Add3(Add3(forward, Mul3(right, sx)), Mul3(up, sy)));
-    at.Put3(l.o, origin, all);
-    at.Put3(l.d, dir, all);
-    at.PutU(l.dim, sampler.dim(), all);
+    hn::StoreU(origin.x, d, l.o.x.data() + i);
+    hn::StoreU(origin.y, d, l.o.y.data() + i);
+    hn::StoreU(origin.z, d, l.o.z.data() + i);
+    hn::StoreU(dir.x, d, l.d.x.data() + i);
+    hn::StoreU(dir.y, d, l.d.y.data() + i);
+    hn::StoreU(dir.z, d, l.d.z.data() + i);
+    hn::StoreU(sampler.dim(), DU(), l.dim.data() + i);
   }
 }
 

@@ -54,93 +54,60 @@ RayQueue::RayQueue(size_t capacity, Vec3 scene_center, float scene_radius) {
   lo_ = scene_center - Vec3{r, r, r};
   cells_per_unit_ = float(kCells) / (2.0f * r);
   // Room for one vector past the capacity: kernels append whole vectors.
-  capacity += kLanePadding;
-  for (LaneArray<float>* a : {&ox_, &oy_, &oz_, &dx_, &dy_, &dz_, &t_far_, &sx_, &sy_, &sz_, &sdx_, &sdy_, &sdz_, &st_,
-                              &st_hit_, &t_hit_})
-    a->reset(capacity);
-  for (LaneArray<uint32_t>* a : {&owner_, &order_, &sprim_, &prim_}) a->reset(capacity);
-  for (LaneArray<uint8_t>* a : {&stype_, &sblocked_, &type_, &blocked_}) a->reset(capacity);
-  key_.reset(capacity);
+  capacity_ = capacity + kLanePadding;
+  for (LaneArray<float>* a : {&ox_, &oy_, &oz_, &dx_, &dy_, &dz_, &t_far_}) a->reset(capacity_);
+  for (LaneArray<uint32_t>* a : {&owner_, &order_, &key_}) a->reset(capacity_);
+  blocked_.reset(capacity_);
 }
 
 size_t RayQueue::bytes() const {
   size_t b = 0;
   for (const LaneArray<float>* a : {&ox_, &oy_, &oz_, &dx_, &dy_, &dz_, &t_far_, &sx_, &sy_, &sz_, &sdx_, &sdy_, &sdz_,
-                                    &st_, &st_hit_, &t_hit_})
+                                    &st_})
     b += a->bytes();
-  for (const LaneArray<uint32_t>* a : {&owner_, &order_, &sprim_, &prim_}) b += a->bytes();
-  for (const LaneArray<uint8_t>* a : {&stype_, &sblocked_, &type_, &blocked_}) b += a->bytes();
-  return b + key_.bytes();
+  for (const LaneArray<uint32_t>* a : {&owner_, &order_, &key_}) b += a->bytes();
+  return b + blocked_.bytes();
 }
 
-void RayQueue::sort(const Source& r, size_t n) {
+void RayQueue::sort(const RayStream& r, size_t n) {
   const RayArrays rays{r.ox, r.oy, r.oz, r.dx, r.dy, r.dz, r.t_far};
   kernel_ray_keys(rays, n, lo_, cells_per_unit_, key_.data());
-  // One stable counting pass, then the stream in that order.
+  // One stable counting pass.
   uint32_t count[kKeys + 1] = {};
   for (size_t i = 0; i < n; ++i) ++count[key_[i] + 1];
   for (uint32_t k = 0; k < kKeys; ++k) count[k + 1] += count[k];
   for (size_t i = 0; i < n; ++i) order_[count[key_[i]]++] = uint32_t(i);
+}
+
+// The log sees the stream Embree traces, in its order, as one sorted stream.
+void RayQueue::log_sorted(RayLog* log, RayKind kind, const RayStream& r, size_t n) {
+  if (!log) return;
+  if (sx_.size() == 0)
+    for (LaneArray<float>* a : {&sx_, &sy_, &sz_, &sdx_, &sdy_, &sdz_, &st_}) a->reset(capacity_);
   float* const out[7] = {sx_.data(), sy_.data(), sz_.data(), sdx_.data(), sdy_.data(), sdz_.data(), st_.data()};
-  kernel_gather_rays(rays, order_.data(), n, out);
-}
-
-RayStream RayQueue::sorted_stream() {
-  return {sx_.data(), sy_.data(), sz_.data(), sdx_.data(), sdy_.data(), sdz_.data(), st_.data()};
-}
-
-// A view of the stream from ray i on (i a multiple of the packet width, so
-// the view stays aligned).
-static RayStream from(const RayStream& s, size_t i) {
-  return {s.ox + i, s.oy + i, s.oz + i, s.dx + i, s.dy + i, s.dz + i, s.t_far + i};
-}
-
-void RayQueue::trace_closest(const Bvh& bvh, RayLog* log, size_t n) {
-  const RayStream s = sorted_stream();
-  if (log) log->record(RayKind::Closest, s, n);
-  trace_packets(traversal_, n, size_t(bvh.packet_width()), [&](size_t i, size_t count, bool coherent) {
-    bvh.intersect_stream(from(s, i), count, {sprim_.data() + i, stype_.data() + i, st_hit_.data() + i}, coherent);
-  });
-}
-
-void RayQueue::intersect(const Bvh& bvh, RayLog* log) {
-  if (n_ == 0) return;
-  sort(entries(), n_);
-  trace_closest(bvh, log, n_);
-  for (size_t j = 0; j < n_; ++j) {
-    const uint32_t e = order_[j];
-    prim_[e] = sprim_[j];
-    type_[e] = stype_[j];
-    t_hit_[e] = st_hit_[j];
-  }
+  kernel_gather_rays({r.ox, r.oy, r.oz, r.dx, r.dy, r.dz, r.t_far}, order_.data(), n, out);
+  log->record(kind, {sx_.data(), sy_.data(), sz_.data(), sdx_.data(), sdy_.data(), sdz_.data(), st_.data()}, n);
 }
 
 void RayQueue::occluded(const Bvh& bvh, RayLog* log) {
   if (n_ == 0) return;
-  sort(entries(), n_);
-  const RayStream s = sorted_stream();
-  if (log) log->record(RayKind::Shadow, s, n_);
+  const RayStream rays = entries();
+  sort(rays, n_);
+  log_sorted(log, RayKind::Shadow, rays, n_);
   trace_packets(traversal_, n_, size_t(bvh.packet_width()), [&](size_t i, size_t count, bool coherent) {
-    bvh.occluded_stream(from(s, i), count, sblocked_.data() + i, coherent);
+    bvh.occluded_gathered(rays, order_.data() + i, count, blocked_.data(), coherent);
   });
-  for (size_t j = 0; j < n_; ++j) blocked_[order_[j]] = sblocked_[j];
 }
-
-}  // namespace snell
-
-namespace snell {
 
 void RayQueue::intersect_dense(const Bvh& bvh, RayLog* log, const Vec3Lanes& o, const Vec3Lanes& d, size_t n,
                                uint32_t* prim, uint32_t* type, float* t) {
   if (n == 0) return;
-  sort({o.x.data(), o.y.data(), o.z.data(), d.x.data(), d.y.data(), d.z.data(), nullptr}, n);
-  trace_closest(bvh, log, n);
-  for (size_t j = 0; j < n; ++j) {
-    const uint32_t lane = order_[j];
-    prim[lane] = sprim_[j];
-    type[lane] = stype_[j];
-    t[lane] = st_hit_[j];
-  }
+  const RayStream rays{o.x.data(), o.y.data(), o.z.data(), d.x.data(), d.y.data(), d.z.data(), nullptr};
+  sort(rays, n);
+  log_sorted(log, RayKind::Closest, rays, n);
+  trace_packets(traversal_, n, size_t(bvh.packet_width()), [&](size_t i, size_t count, bool coherent) {
+    bvh.intersect_gathered(rays, order_.data() + i, count, {prim, type, t}, coherent);
+  });
 }
 
 }  // namespace snell

@@ -78,15 +78,10 @@ class RayQueue {
   }
   void set_size(size_t n) { n_ = n; }
 
-  // Closest hits of every entry: prim(entry) is kNoHit for a miss.
-  void intersect(const Bvh& bvh, RayLog* log);
   // Closest hits of the rays (o[i], d[i]) over t in [0, inf), i < n, straight
-  // from a batch's arrays, into prim[i], type[i] and t[i].
+  // from a batch's arrays, into prim[i] (kNoHit for a miss), type[i] and t[i].
   void intersect_dense(const Bvh& bvh, RayLog* log, const Vec3Lanes& o, const Vec3Lanes& d, size_t n, uint32_t* prim,
                        uint32_t* type, float* t);
-  uint32_t prim(size_t entry) const { return prim_[entry]; }
-  GeometryType type(size_t entry) const { return GeometryType(type_[entry]); }
-  float t(size_t entry) const { return t_hit_[entry]; }
   // Whether each entry is blocked.
   void occluded(const Bvh& bvh, RayLog* log);
   bool blocked(size_t entry) const { return blocked_[entry] != 0; }
@@ -94,18 +89,18 @@ class RayQueue {
   size_t bytes() const;
 
  private:
-  // Fill the sorted stream (and order_) from rays in arrays (entries, or a batch's lanes).
-  struct Source {
-    const float *ox, *oy, *oz, *dx, *dy, *dz, *t_far;
-  };
-  void sort(const Source& rays, size_t n);
-  void trace_closest(const Bvh& bvh, RayLog* log, size_t n);
-  Source entries() const {
+  // order_: the rays of arrays (the entries, or a batch's lanes) in sorted
+  // order. Embree's packets are filled from the arrays through it
+  // (Bvh::intersect_gathered), so the sorted stream itself is written only
+  // for a log.
+  void sort(const RayStream& rays, size_t n);
+  RayStream entries() const {
     return {ox_.data(), oy_.data(), oz_.data(), dx_.data(), dy_.data(), dz_.data(), t_far_.data()};
   }
-  RayStream sorted_stream();
+  void log_sorted(RayLog* log, RayKind kind, const RayStream& rays, size_t n);
 
   size_t n_ = 0;
+  size_t capacity_ = 0;  // entries, padding included
   TraversalChoice traversal_;
   Vec3 lo_;
   float cells_per_unit_ = 1;
@@ -113,13 +108,8 @@ class RayQueue {
   LaneArray<float> ox_, oy_, oz_, dx_, dy_, dz_, t_far_;  // entries, push order
   LaneArray<uint32_t> key_;
   LaneArray<uint32_t> order_;                             // sorted position -> entry
-  LaneArray<float> sx_, sy_, sz_, sdx_, sdy_, sdz_, st_;  // the sorted stream
-  LaneArray<uint32_t> sprim_;
-  LaneArray<uint8_t> stype_, sblocked_;
-  LaneArray<float> st_hit_;
-  LaneArray<uint32_t> prim_;  // results, push order
-  LaneArray<uint8_t> type_, blocked_;
-  LaneArray<float> t_hit_;
+  LaneArray<float> sx_, sy_, sz_, sdx_, sdy_, sdz_, st_;  // the sorted stream, for a log only (empty without one)
+  LaneArray<uint8_t> blocked_;                            // results, push order
 };
 
 }  // namespace snell
