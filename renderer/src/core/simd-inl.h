@@ -102,6 +102,38 @@ HWY_INLINE V3 GatherPacked3(const float* base, VI idx) {
   const VI i3 = hn::Mul(idx, hn::Set(di, 3));
   return {hn::GatherIndex(d, base, i3), hn::GatherIndex(d, base + 1, i3), hn::GatherIndex(d, base + 2, i3)};
 }
+#if HWY_TARGET == HWY_AVX2
+// Lane k's first three floats of rows[k] (four floats each), as three vectors:
+// a transpose, which moves bits and computes nothing.
+HWY_INLINE V3 TransposeRows3(const __m128* rows) {
+  // Lanes k and k + 4 share a register: the 128-bit halves transpose separately.
+  auto pair = [&](int k) { return _mm256_insertf128_ps(_mm256_castps128_ps256(rows[k]), rows[k + 4], 1); };
+  const __m256 a0 = pair(0), a1 = pair(1), a2 = pair(2), a3 = pair(3);
+  const __m256 xy01 = _mm256_unpacklo_ps(a0, a1), xy23 = _mm256_unpacklo_ps(a2, a3);  // x0 x1 y0 y1 | x4 x5 y4 y5 ...
+  const __m256 zw01 = _mm256_unpackhi_ps(a0, a1), zw23 = _mm256_unpackhi_ps(a2, a3);
+  return {VF{_mm256_shuffle_ps(xy01, xy23, _MM_SHUFFLE(1, 0, 1, 0))},
+          VF{_mm256_shuffle_ps(xy01, xy23, _MM_SHUFFLE(3, 2, 3, 2))},
+          VF{_mm256_shuffle_ps(zw01, zw23, _MM_SHUFFLE(1, 0, 1, 0))}};
+}
+#endif
+
+// GatherPacked3 from an array that stays readable one float past its last
+// element (the scene's triangle vertices: Scene pads them for Embree's
+// 16-byte loads). On AVX2, whose gathers AMD's cores run as a load per lane
+// with a long latency (perf put TriangleHits' samples after its gathers, AMD
+// EPYC), each element is one 16-byte load and the eight are transposed; the
+// values are the same bits either way.
+HWY_INLINE V3 GatherPacked3Padded(const float* base, VI idx) {
+#if HWY_TARGET == HWY_AVX2
+  alignas(32) int32_t i[8];
+  hn::Store(idx, DI(), i);
+  __m128 rows[8];
+  for (int k = 0; k < 8; ++k) rows[k] = _mm_loadu_ps(base + 3 * size_t(uint32_t(i[k])));
+  return TransposeRows3(rows);
+#else
+  return GatherPacked3(base, idx);
+#endif
+}
 
 // --- Float bits (math.h) ----------------------------------------------------------
 

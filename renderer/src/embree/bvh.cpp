@@ -1,6 +1,9 @@
 #include "embree/bvh.h"
 
 #include <embree3/rtcore.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include <algorithm>
 #include <bit>
@@ -59,6 +62,22 @@ struct LeastHitContext {
   }
 };
 
+// The lanes of a filter call's valid mask (-1: valid) as bits. Packets of 8
+// (AVX2's) take two SSE2 compares, the x86-64 baseline; a loop otherwise.
+inline uint32_t valid_lanes(const int* valid, unsigned n) {
+#if defined(__SSE2__)
+  if (n == 8) {
+    const __m128i all = _mm_set1_epi32(-1);
+    const __m128i lo = _mm_cmpeq_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(valid)), all);
+    const __m128i hi = _mm_cmpeq_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(valid + 4)), all);
+    return uint32_t(_mm_movemask_ps(_mm_castsi128_ps(lo))) | uint32_t(_mm_movemask_ps(_mm_castsi128_ps(hi))) << 4;
+  }
+#endif
+  uint32_t live = 0;
+  for (unsigned i = 0; i < n; ++i) live |= uint32_t(valid[i] == -1) << i;
+  return live;
+}
+
 // Embree calls this for every candidate of a leaf, for a packet's rays or a
 // single one (N is the packet's width, and in its hybrid traversal mostly one
 // lane is valid), so it is written to be cheap: the valid lanes are visited as
@@ -68,8 +87,7 @@ void keep_least_hit(const RTCFilterFunctionNArguments* args) {
   auto* c = reinterpret_cast<LeastHitContext*>(args->context);
   const unsigned n = args->N;
   int* valid = args->valid;
-  uint32_t live = 0;
-  for (unsigned i = 0; i < n; ++i) live |= uint32_t(valid[i] == -1) << i;
+  uint32_t live = valid_lanes(valid, n);
   while (live != 0) {
     const unsigned i = unsigned(std::countr_zero(live));
     live &= live - 1;
@@ -77,7 +95,9 @@ void keep_least_hit(const RTCFilterFunctionNArguments* args) {
     float& tfar = RTCRayN_tfar(args->ray, n, i);
     const float t = tfar;  // the candidate's: Embree sets tfar to it before the filter
     const uint64_t key = uint64_t(RTCHitN_geomID(args->hit, n, i)) << 32 | RTCHitN_primID(args->hit, n, i);
-    const bool keep = t < c->t[k] || (t == c->t[k] && key < c->key[k]);
+    // Bitwise, not ||: a short circuit compiles to a branch that a random
+    // order of candidates mispredicts.
+    const bool keep = (t < c->t[k]) | ((t == c->t[k]) & (key < c->key[k]));
     c->t[k] = keep ? t : c->t[k];
     c->key[k] = keep ? key : c->key[k];
     tfar = keep ? t + t * kTieSlack : t;

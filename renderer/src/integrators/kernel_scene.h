@@ -16,7 +16,7 @@ struct KernelScene {
   explicit KernelScene(const Scene& scene);
 
   // Geometry, by primitive within its type.
-  const float* tri_vertices = nullptr;   // x y z per vertex
+  const float* tri_vertices = nullptr;   // x y z per vertex, readable one float past the last (Scene pads it)
   const uint32_t* tri_indices = nullptr;  // 3 per triangle
   const float* normals = nullptr;         // x y z per vertex of shapes with shading normals
   std::vector<uint32_t> tri_shape, quad_shape, sphere_shape;

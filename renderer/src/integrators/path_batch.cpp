@@ -35,7 +35,8 @@ struct PathBatch::Rings {
     record_mask = r - 1;
   }
   Record& record(uint32_t index) { return records[index]; }
-  Rgb& slot(const Record& r, uint32_t k) { return slots[(r.first_slot + k) & slot_mask]; }
+  Rgb& slot(uint32_t first_slot, uint32_t k) { return slots[(first_slot + k) & slot_mask]; }
+  Rgb& slot(const Record& r, uint32_t k) { return slot(r.first_slot, k); }
   bool has_room(uint32_t split) const {
     return tail - head < records.size() && slot_tail - slot_head + split <= slots.size();
   }
@@ -124,6 +125,7 @@ bool PathBatch::admit(const BatchWork& work) {
     l.index[lane] = cursor_i_ / kReplicas;
     l.dim[lane] = 0;
     l.record[lane] = rec_index;
+    l.first_slot[lane] = rec.first_slot;
     l.slot[lane] = 0;
     l.slots[lane] = split;
     l.chain[lane] = 1;
@@ -441,8 +443,7 @@ void PathBatch::pad_list(uint32_t* list, uint32_t n) const {
 // The lane's radiance goes to the first slot it owns (and only it adds there).
 void PathBatch::deposit(uint32_t lane) {
   PathLanes& l = lanes_;
-  Rings::Record& rec = rings_->record(l.record[lane]);
-  Rgb& slot = rings_->slot(rec, l.slot[lane]);
+  Rgb& slot = rings_->slot(l.first_slot[lane], l.slot[lane]);
   slot += l.acc.get(lane);
   l.acc.set(lane, Rgb{});
 }

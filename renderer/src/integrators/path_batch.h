@@ -62,6 +62,31 @@
 // (interleaved runs; tests/bench throughput and peer ratios).
 // Removing the tie filter altogether would gain 11-15% more (measured, not kept).
 //
+// 2026-12-23 later (the same machine and scene, 64 spp, shares of all samples,
+// process start-up included: ld.so 6.5%): Embree 49%, ShadeAt 11.4%, Hits 6.0%,
+// TriangleHits 4.3%, the packet fill and write-back 3.0%, the tie filter 2.6%,
+// the sort 1.8%, compaction's moves 1.5%, admission 1.5%, camera rays 0.6%.
+// Gone since: the sorted stream (RayQueue wrote every ray into it and bvh.cpp
+// copied it again into Embree's packet: GatherRays 2.0%, the packet loads 0.9%,
+// the write-backs 1.2%; packets are now filled through the sort's order), the
+// camera rays' lane-list scatters (1.4% -> 0.6%), a deposit's load of its
+// record before its slot, and TriangleHits' 12 gathers of indices and
+// vertices (4.3% -> 3.2%: on AVX2 a 16-byte load per triangle and per vertex,
+// transposed). The tie filter's own code went from 2.6% to 2.1% (its valid
+// mask by two SSE2 compares, its choice without a branch).
+// Without the tie filter the render took 0.92-0.96x the time here (the lower
+// figures of 10 interleaved runs; not kept). Re-tracing with the filter only
+// the rays whose hit could be a tie was considered and not built: a tied
+// partner need not be near the hit. For a ray grazing a plane, Embree's t
+// for that plane's primitive is off by up to its rounding over the cosine,
+// so the ray point at that t lies within a rounding of the plane (the errors
+// of T and of the denominator cancel there), not of the primitive: any
+// primitive whose plane passes within a rounding of a hit can tie with it,
+// however far away along the ray it is. A per-primitive or per-cell "may tie"
+// flag must then cover the rounding-thin sheet of every primitive's plane
+// through the scene, which on a mesh is everything; near-edge tests on the
+// returned hit do not bound it.
+//
 // The photon mapper does not run on this loop. Its profile (the same
 // conditions; underwater 4 passes / cornell 8 passes): Embree 10% / 25%,
 // k-d tree lookups 37% / 20%, k-d tree build 12% / 10%, photon and camera

@@ -232,17 +232,44 @@ struct HitRecord {
   VU shape;
 };
 
+// The vertex indices of triangles tri (every lane a triangle of the scene).
+// On AVX2 a triangle's three are one 16-byte load (GatherPacked3Padded says
+// why), but for the last triangle's, which would read past the array.
+HWY_INLINE void TriangleIndices(const KernelScene& s, VI tri, VU& v0, VU& v1, VU& v2) {
+#if HWY_TARGET == HWY_AVX2
+  alignas(32) int32_t t[8];
+  hn::Store(tri, DI(), t);
+  __m128 rows[8];
+  const size_t last = s.tri_shape.size() - 1;
+  for (int k = 0; k < 8; ++k) {
+    const size_t j = uint32_t(t[k]);
+    const uint32_t* q = s.tri_indices + 3 * j;
+    rows[k] = _mm_castsi128_ps(j < last ? _mm_loadu_si128(reinterpret_cast<const __m128i*>(q))
+                                        : _mm_setr_epi32(int32_t(q[0]), int32_t(q[1]), int32_t(q[2]), 0));
+  }
+  const V3 v = TransposeRows3(rows);
+  v0 = hn::BitCast(DU(), v.x);
+  v1 = hn::BitCast(DU(), v.y);
+  v2 = hn::BitCast(DU(), v.z);
+#else
+  const DI di;
+  const VI i3 = hn::Mul(tri, hn::Set(di, 3));
+  v0 = GatherU(s.tri_indices, i3);
+  v1 = GatherU(s.tri_indices, hn::Add(i3, hn::Set(di, 1)));
+  v2 = GatherU(s.tri_indices, hn::Add(i3, hn::Set(di, 2)));
+#endif
+}
+
 // hit_along and make_hit for triangles (Scene::hit_along, Scene::make_hit).
 void TriangleHits(const KernelScene& s, VU prim, const V3& o, const V3& dir, MF m, HitRecord& h) {
   const DF d;
   const DI di;
   const VI tri = hn::BitCast(di, hn::IfThenElseZero(UMask(m), prim));
-  const VI i3 = hn::Mul(tri, hn::Set(di, 3));
-  const VU v0 = GatherU(s.tri_indices, i3), v1 = GatherU(s.tri_indices, hn::Add(i3, hn::Set(di, 1))),
-           v2 = GatherU(s.tri_indices, hn::Add(i3, hn::Set(di, 2)));
-  const V3 p0 = GatherPacked3(s.tri_vertices, hn::BitCast(di, v0));
-  const V3 p1 = GatherPacked3(s.tri_vertices, hn::BitCast(di, v1));
-  const V3 p2 = GatherPacked3(s.tri_vertices, hn::BitCast(di, v2));
+  VU v0, v1, v2;
+  TriangleIndices(s, tri, v0, v1, v2);
+  const V3 p0 = GatherPacked3Padded(s.tri_vertices, hn::BitCast(di, v0));
+  const V3 p1 = GatherPacked3Padded(s.tri_vertices, hn::BitCast(di, v1));
+  const V3 p2 = GatherPacked3Padded(s.tri_vertices, hn::BitCast(di, v2));
   // Moller-Trumbore relative to the first vertex.
   const V3 e1 = Sub3(p1, p0), e2 = Sub3(p2, p0);
   const V3 pv = Cross3(dir, e2);

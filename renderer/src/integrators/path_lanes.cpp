@@ -7,7 +7,7 @@ namespace {
 // The arrays a path carries from one iteration to the next:
 template <typename L, typename F>
 void for_each_lasting(L& l, F&& f) {
-  f(l.key), f(l.index), f(l.dim), f(l.record), f(l.slot), f(l.slots), f(l.chain), f(l.role), f(l.depth), f(l.px),
+  f(l.key), f(l.index), f(l.dim), f(l.record), f(l.first_slot), f(l.slot), f(l.slots), f(l.chain), f(l.role), f(l.depth), f(l.px),
       f(l.py);
   for (auto* c : {&l.beta, &l.rr, &l.acc}) f(c->r), f(c->g), f(c->b);
   for (auto* v : {&l.o, &l.d, &l.prev_p, &l.side}) f(v->x), f(v->y), f(v->z);
@@ -39,7 +39,7 @@ void PathLanes::copy(uint32_t to, uint32_t from) {
 
 void PathLanes::split_off(uint32_t to, uint32_t from) {
   auto c = [to, from](auto& a) { a[to] = a[from]; };
-  c(key), c(dim), c(record), c(chain), c(depth), c(slots), c(rr.r), c(rr.g), c(rr.b), c(d.x), c(d.y), c(d.z);
+  c(key), c(dim), c(record), c(first_slot), c(chain), c(depth), c(slots), c(rr.r), c(rr.g), c(rr.b), c(d.x), c(d.y), c(d.z);
   for (auto* v : {&p, &p_error, &ng, &ns}) c(v->x), c(v->y), c(v->z);
   c(shape), c(prim), c(type), c(t_hit);
   acc.set(to, Rgb{});

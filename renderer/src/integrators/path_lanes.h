@@ -29,6 +29,10 @@ struct PathLanes {
   // Whose radiance the lane carries: a sample record, the first of its
   // first-bounce slots (0 .. split-1 within the sample) and how many.
   LaneArray<uint32_t> record, slot, slots;
+  // The record's first_slot (the ring index of its slot 0), kept by the lane
+  // too: a deposit then loads the slot alone, not the record first (the two
+  // dependent loads were 2.3% of a render's samples, Cornell box, split 1).
+  LaneArray<uint32_t> first_slot;
   LaneArray<uint32_t> chain;  // 1: the camera segment, before the first diffuse or glossy hit
   LaneArray<uint32_t> role;   // LaneRole: what the lane does in this iteration
   LaneArray<uint32_t> depth;  // segments traced so far
