@@ -177,6 +177,22 @@ HWY_INLINE void Append(uint32_t* list, uint32_t& count, VI lanes, MF m) {
 
 // --- Camera rays ------------------------------------------------------------------
 
+// The sampler of lanes [i, i + N), i not necessarily a multiple of N.
+HWY_INLINE LaneSampler SamplerAt(const PathLanes& l, size_t i) {
+#if HWY_TARGET == HWY_SCALAR
+  return LaneSampler({l.key[i]}, {l.index[i]}, hn::LoadU(DU(), l.dim.data() + i));
+#else
+  const D64 d64;
+  const size_t half = hn::Lanes(d64);
+  return LaneSampler({hn::LoadU(d64, l.key.data() + i), hn::LoadU(d64, l.key.data() + i + half)},
+                     {hn::LoadU(d64, l.index.data() + i), hn::LoadU(d64, l.index.data() + i + half)},
+                     hn::LoadU(DU(), l.dim.data() + i));
+#endif
+}
+
+// The new lanes are a run [first, first + n) that need not start on a vector:
+// unaligned whole-vector loads and stores, not the gathers and scatters of a
+// list (AVX2 has no scatter; Highway's takes a store per lane).
 void CameraRays(const Camera& camera, PathLanes& l, uint32_t first, uint32_t n) {
   const DF d;
   const DI di;
@@ -186,21 +202,25 @@ void CameraRays(const Camera& camera, PathLanes& l, uint32_t first, uint32_t n) 
   const VF width = hn::Set(d, float(camera.width())), height = hn::Set(d, float(camera.height()));
   const VF one = hn::Set(d, 1.0f), two = hn::Set(d, 2.0f);
   for (uint32_t e = 0; e < n; e += uint32_t(N)) {
-    // Lanes past n are free: writing them is harmless.
-    const Listed at{hn::Iota(di, int32_t(first + e)), hn::Zero(di)};
-    const MF all = hn::FirstN(d, N);
-    LaneSampler sampler = at.Sampler(l);
+    // Lanes past n are free (the scratch lane and the padding among them):
+    // writing them is harmless.
+    const size_t i = first + e;
+    LaneSampler sampler = SamplerAt(l, i);
     VF jx, jy;
     sampler.Next2D(&jx, &jy);
-    const VF x = hn::Add(hn::ConvertTo(d, GatherI(l.px.data(), at.idx)), jx);
-    const VF y = hn::Add(hn::ConvertTo(d, GatherI(l.py.data(), at.idx)), jy);
+    const VF x = hn::Add(hn::ConvertTo(d, hn::LoadU(di, l.px.data() + i)), jx);
+    const VF y = hn::Add(hn::ConvertTo(d, hn::LoadU(di, l.py.data() + i)), jy);
     // Camera::generate.
     const VF sx = hn::Sub(hn::Div(hn::Mul(two, x), width), one);
     const VF sy = hn::Sub(one, hn::Div(hn::Mul(two, y), height));
     const V3 dir = Normalize3(Add3(Add3(forward, Mul3(right, sx)), Mul3(up, sy)));
-    at.Put3(l.o, origin, all);
-    at.Put3(l.d, dir, all);
-    at.PutU(l.dim, sampler.dim(), all);
+    hn::StoreU(origin.x, d, l.o.x.data() + i);
+    hn::StoreU(origin.y, d, l.o.y.data() + i);
+    hn::StoreU(origin.z, d, l.o.z.data() + i);
+    hn::StoreU(dir.x, d, l.d.x.data() + i);
+    hn::StoreU(dir.y, d, l.d.y.data() + i);
+    hn::StoreU(dir.z, d, l.d.z.data() + i);
+    hn::StoreU(sampler.dim(), DU(), l.dim.data() + i);
   }
 }
 
@@ -212,17 +232,44 @@ struct HitRecord {
   VU shape;
 };
 
+// The vertex indices of triangles tri (every lane a triangle of the scene).
+// On AVX2 a triangle's three are one 16-byte load (GatherPacked3Padded says
+// why), but for the last triangle's, which would read past the array.
+HWY_INLINE void TriangleIndices(const KernelScene& s, VI tri, VU& v0, VU& v1, VU& v2) {
+#if HWY_TARGET == HWY_AVX2
+  alignas(32) int32_t t[8];
+  hn::Store(tri, DI(), t);
+  __m128 rows[8];
+  const size_t last = s.tri_shape.size() - 1;
+  for (int k = 0; k < 8; ++k) {
+    const size_t j = uint32_t(t[k]);
+    const uint32_t* q = s.tri_indices + 3 * j;
+    rows[k] = _mm_castsi128_ps(j < last ? _mm_loadu_si128(reinterpret_cast<const __m128i*>(q))
+                                        : _mm_setr_epi32(int32_t(q[0]), int32_t(q[1]), int32_t(q[2]), 0));
+  }
+  const V3 v = TransposeRows3(rows);
+  v0 = hn::BitCast(DU(), v.x);
+  v1 = hn::BitCast(DU(), v.y);
+  v2 = hn::BitCast(DU(), v.z);
+#else
+  const DI di;
+  const VI i3 = hn::Mul(tri, hn::Set(di, 3));
+  v0 = GatherU(s.tri_indices, i3);
+  v1 = GatherU(s.tri_indices, hn::Add(i3, hn::Set(di, 1)));
+  v2 = GatherU(s.tri_indices, hn::Add(i3, hn::Set(di, 2)));
+#endif
+}
+
 // hit_along and make_hit for triangles (Scene::hit_along, Scene::make_hit).
 void TriangleHits(const KernelScene& s, VU prim, const V3& o, const V3& dir, MF m, HitRecord& h) {
   const DF d;
   const DI di;
   const VI tri = hn::BitCast(di, hn::IfThenElseZero(UMask(m), prim));
-  const VI i3 = hn::Mul(tri, hn::Set(di, 3));
-  const VU v0 = GatherU(s.tri_indices, i3), v1 = GatherU(s.tri_indices, hn::Add(i3, hn::Set(di, 1))),
-           v2 = GatherU(s.tri_indices, hn::Add(i3, hn::Set(di, 2)));
-  const V3 p0 = GatherPacked3(s.tri_vertices, hn::BitCast(di, v0));
-  const V3 p1 = GatherPacked3(s.tri_vertices, hn::BitCast(di, v1));
-  const V3 p2 = GatherPacked3(s.tri_vertices, hn::BitCast(di, v2));
+  VU v0, v1, v2;
+  TriangleIndices(s, tri, v0, v1, v2);
+  const V3 p0 = GatherPacked3Padded(s.tri_vertices, hn::BitCast(di, v0));
+  const V3 p1 = GatherPacked3Padded(s.tri_vertices, hn::BitCast(di, v1));
+  const V3 p2 = GatherPacked3Padded(s.tri_vertices, hn::BitCast(di, v2));
   // Moller-Trumbore relative to the first vertex.
   const V3 e1 = Sub3(p1, p0), e2 = Sub3(p2, p0);
   const V3 pv = Cross3(dir, e2);
