@@ -335,6 +335,13 @@ class Cluster:
             c.stop()
         self.redis.stop()
 
+    def wait_parsers_ready(self, timeout: float = 60) -> None:
+        """Until every coordinator's parsing processes have started (/healthz "parsers"):
+        a benchmark waits out their start-up, about a CPU second each, before it measures."""
+        for c in self.coordinators:
+            wait_until(lambda: httpx.get(f"{c.url}/healthz", timeout=5, verify=c.verify).json().get("parsers")
+                       == "ready", timeout, "the coordinator's parsing processes to start")
+
     def __enter__(self):
         return self
 

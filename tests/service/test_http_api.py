@@ -13,7 +13,7 @@ import httpx
 
 from snell_service.schemas import JobCreate
 import pytest
-from cluster import REPO, SCENES, VENV_BIN, Cluster, child_env, exr_from_bytes, metric_families
+from cluster import REPO, SCENES, VENV_BIN, Cluster, child_env, exr_from_bytes, metric_families, wait_until
 from queue_client import QueueClient
 
 UPLOAD_LIMIT = 1024 * 1024
@@ -418,6 +418,25 @@ def _normal(p: PurePosixPath) -> str:
         elif part != ".":
             parts.append(part)
     return "/".join(parts)
+
+
+def test_healthz_says_when_the_parsing_processes_have_started(make_cluster):
+    """ "parsers" goes from "starting" to "ready" once both pool processes have done
+    their imports; each is then a child of the coordinator that no longer runs."""
+    c = make_cluster()
+    states = set()
+    def ready():
+        states.add(httpx.get(f"{c.url}/healthz", timeout=5).json()["parsers"])
+        return "ready" in states
+    wait_until(ready, 60, "the parsing processes to start")
+    assert states <= {"starting", "ready"}
+    children = [int(p) for p in open(f"/proc/{c.coordinator.proc.pid}/task/{c.coordinator.proc.pid}/children").read().split()]
+    python = [p for p in children if "python" in open(f"/proc/{p}/comm").read()]
+    assert len(python) >= 2, children  # parse_processes = 2, the default
+    cpu = lambda p: sum(int(x) for x in open(f"/proc/{p}/stat").read().rsplit(")", 1)[1].split()[11:13])
+    before = [cpu(p) for p in python]
+    time.sleep(0.5)
+    assert [cpu(p) for p in python] == before  # idle: their start-up was over when "ready" was said
 
 
 def test_healthz_fails_without_redis(make_cluster):

@@ -86,6 +86,7 @@ class Offload:
     def __init__(self, settings: Settings):
         self.settings = settings
         self._pool: ProcessPoolExecutor | None = None
+        self._warming: list = []  # the pool's warm-up calls, one a process
         self._threads: CapacityLimiter | None = None
         self._waiting = 0
 
@@ -93,9 +94,13 @@ class Offload:
         self._pool = ProcessPoolExecutor(max_workers=self.settings.parse_processes,
                                          mp_context=multiprocessing.get_context("spawn"),
                                          initializer=_die_with_the_coordinator)
-        for _ in range(self.settings.parse_processes):
-            self._pool.submit(_warm)
+        self._warming = [self._pool.submit(_warm) for _ in range(self.settings.parse_processes)]
         self._threads = CapacityLimiter(self.settings.encode_threads)
+
+    def ready(self) -> bool:
+        """Whether every parsing process has started and done its imports (about a CPU
+        second each): until then they compete with anything else on the machine."""
+        return self._pool is not None and all(f.done() for f in self._warming)
 
     def close(self) -> None:
         if self._pool is not None:

@@ -136,6 +136,7 @@ def scaling(env: Env) -> dict:
         # quota_work=0: the simulated job is meant never to finish within the window.
         with cluster.Cluster(logs, coordinators=coordinators, log_level="warning", lease_timeout_s=10.0, quota_work=0,
                              heartbeat_ms=HEARTBEAT_MS) as c:
+            c.wait_parsers_ready()  # their start-up would count in the first run's machine CPU
             r = c.redis.client()
             for tile in cfg["tiles"]:
                 # The baseline, one coordinator: the same load with one Report call per result.

@@ -194,8 +194,11 @@ def cluster_targets(results: dict) -> list[list]:
         sp = [r["speedup_over_1x1"] for r in pm]
         rows.append(["photon maps built per pass with 2 workers <= 1.2", f"{min(maps):.2f}–{max(maps):.2f}",
                      "yes" if max(maps) <= 1.2 else "no"])
+        cli = [r["cli_speedup_over_1t"] for r in pm if r.get("cli_speedup_over_1t")]
         rows.append(["pm, 2 workers over 1 >= 1.85 (" + ", ".join(r["scene"] for r in pm) + ")",
-                     ", ".join(f"{x:.2f}x" for x in sp), "yes" if min(sp) >= 1.85 else "no"])
+                     ", ".join(f"{x:.2f}x" for x in sp)
+                     + (" (the CLI's pm, 2 threads over 1, same run: " + ", ".join(f"{x:.2f}x" for x in cli) + ")"
+                        if cli else ""), "yes" if min(sp) >= 1.85 else "no"])
     q = [r for r in (results.get("queue") or {}).get("rows") or [] if r.get("reports", "batched") == "batched"]
     if q:
         cpu = [r["coordinator_cpu_ms_per_task"] for r in q if r["coordinators"] == 1]
@@ -407,11 +410,15 @@ def summary(results: dict) -> str:
         if svc.get("pm"):
             out += ["Photon mapping, 256x256, 16 passes of 100000 photons, tile 64: 2 workers x 1 thread over 1 x 1. "
                     "Maps per pass: photon maps built (RenderStats.photon_maps_built, summed over workers) over the "
-                    "passes (1 = each built once).", "",
-                    table(["scene", "layout", "end-to-end s", "passes/s", "speed-up vs 1x1", "maps per pass",
+                    "passes (1 = each built once). Baseline: `snell render --integrator pm` of the same scene, "
+                    "passes, seed and tile size on as many threads, just before the job; its 2 threads share each "
+                    "pass's map (built on both), where the 2 workers each build the maps of their own passes.", "",
+                    table(["scene", "layout", "end-to-end s", "passes/s", "speed-up vs 1x1", "CLI render s",
+                           "service/CLI render", "CLI speed-up vs 1 thread", "maps per pass",
                            "tasks", "coordinator CPU ms/task", "Redis CPU ms/task", "worker CPU ms/task",
                            "cores to coordinator + Redis", "cores to workers"],
                           [[r["scene"], r["layout"], r["end_to_end_s"], r["passes_per_s"], r.get("speedup_over_1x1"),
+                            r.get("cli_seconds"), r.get("overhead_vs_cli"), r.get("cli_speedup_over_1t"),
                             r["photon_maps_per_pass"], r["tasks"], r["coordinator_cpu_ms_per_task"],
                             r.get("redis_cpu_ms_per_task"),
                             1000 * r["worker_cpu_s"] / max(r["tasks"], 1) if r.get("worker_cpu_s") else None,

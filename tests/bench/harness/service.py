@@ -121,9 +121,14 @@ def measured_job(c, job: dict) -> dict:
 
 
 def connected(cluster, c, workers: int) -> None:
+    """The workers connected, and every coordinator's parsing processes started: their
+    start-up (about a CPU second each, once per coordinator) would otherwise take the
+    shared cores from the first measured job's workers (pm Cornell, 2 workers over 1,
+    measured 1.47x with it overlapping, when the run's later jobs did not)."""
     cluster.wait_until(lambda: len(httpx.get(f"{c.url}/api/v1/workers", timeout=5,
                                              headers=c.headers("admin")).json()["workers"]) >= workers,
                        30, "workers to connect")
+    c.wait_parsers_ready()
 
 
 def scaling(env: Env) -> dict:
@@ -178,7 +183,7 @@ def scaling(env: Env) -> dict:
 
 
 PM_SCENES = ("cornell", "underwater")
-PM_PASSES, PM_TILE = 16, 64
+PM_PASSES, PM_TILE, PM_REPEATS = 16, 64, 3
 
 
 def photon_scaling(env: Env, cluster, work: Path, logs: Path) -> list[dict]:
@@ -201,17 +206,34 @@ def photon_scaling(env: Env, cluster, work: Path, logs: Path) -> list[dict]:
                             content = files[shape["mesh"].pop("file")]
                             shape["mesh"]["blob"] = httpx.post(f"{c.url}/api/v1/blobs", content=content, timeout=30,
                                                                headers=c.headers()).json()["sha256"]
-                job = {"scene": scene, "renders": [{"name": "pm", "integrator": "pm", "passes": passes}],
-                       "tile_size": PM_TILE, "seed": 5}
-                res = measured_job(c, job)
+                # The baseline: the CLI on as many threads, just before each job (its 2 threads
+                # share one map a pass and build it together; the workers each build their own).
+                # A pm job here takes 3-9 s, and one run of it moved by 30% between runs on this
+                # VM (the CLI's own 2-over-1 went from 1.27 to 1.79), so each is the median of
+                # PM_REPEATS pairs.
+                runs = []
+                for k in range(1 if env.smoke else PM_REPEATS):
+                    cli = render(env, path, "pm", passes, work / f"cli-pm-{name}-{layout}.exr", threads=workers,
+                                 seed=5, tile_size=PM_TILE)
+                    job = {"scene": scene, "renders": [{"name": "pm", "integrator": "pm", "passes": passes}],
+                           "tile_size": PM_TILE, "seed": 5 + k}
+                    runs.append((measured_job(c, job), cli["seconds"]))
+                res, _ = sorted(runs, key=lambda x: x[0]["end_to_end_s"])[len(runs) // 2]
+                cli_seconds = sorted(x[1] for x in runs)[len(runs) // 2]
                 rows.append({"layout": layout, "workers": workers, "scene": name, "passes": passes, **res,
-                             "passes_per_s": passes / res["end_to_end_s"]})
-                env.say(f"  pm {name} {layout}: {res['end_to_end_s']:.2f} s, {res['photon_maps_per_pass']} maps/pass, "
+                             "passes_per_s": passes / res["end_to_end_s"], "cli_seconds": cli_seconds,
+                             "overhead_vs_cli": res["end_to_end_s"] / cli_seconds,
+                             "end_to_end_runs_s": [x[0]["end_to_end_s"] for x in runs],
+                             "cli_runs_s": [x[1] for x in runs]})
+                each = ", ".join(f"{x[0]['end_to_end_s']:.2f}" for x in runs)
+                env.say(f"  pm {name} {layout}: {res['end_to_end_s']:.2f} s (runs {each}; CLI {cli_seconds:.2f} s), "
+                        f"{res['photon_maps_per_pass']} maps/pass, "
                         f"coordinator {rows[-1]['coordinator_cpu_ms_per_task']:.3f} ms CPU/task")
     for name in PM_SCENES:
         by = {r["layout"]: r for r in rows if r["scene"] == name}
         for r in by.values():
             r["speedup_over_1x1"] = r["passes_per_s"] / by["1x1"]["passes_per_s"]
+            r["cli_speedup_over_1t"] = by["1x1"]["cli_seconds"] / r["cli_seconds"]
     return rows
 
 
