@@ -117,15 +117,24 @@ def _general_replica_variance(rs: np.ndarray, samples: np.ndarray) -> tuple[np.n
 def _uniform_replica_variance(rs: np.ndarray, samples: int) -> tuple[np.ndarray, np.ndarray]:
     """replica_variance where every pixel has the same samples, at least one per replica
     (a tile's passes give each of its pixels the same samples): the counts are scalars,
-    so no per-pixel counts or masks, and the same operations on the same arrays give the
-    same floats. This runs on every commit (py-spy, tile 64: the general form was 10% of
-    the coordinator's CPU)."""
+    so no per-pixel counts or masks. This runs on every commit. It works a replica's
+    column at a time, adding the columns in the order the general form's sums over
+    axis 1 do (numpy adds an axis this short in order), so the same floats: numpy's reductions over an axis of length REPLICAS
+    were 6x slower than these whole-column operations (266 against 43 us at tile 64,
+    where the estimate was the largest Python share of a commit)."""
     n = float(samples)
     nr = (samples // REPLICAS + (np.arange(REPLICAS) < samples % REPLICAS)).astype(np.float64)
-    mean = rs.sum(axis=1) / (3 * n)
-    d = rs / (3 * nr) - mean[:, None]
-    var = (nr * d * d).sum(axis=1) / ((min(samples, REPLICAS) - 1) * n)
-    return mean, var
+    cols = [rs[:, j] for j in range(REPLICAS)]
+    total = cols[0].copy()
+    for c in cols[1:]:
+        total += c
+    mean = total / (3 * n)
+    spread = None
+    for c, count in zip(cols, nr):
+        d = c / (3 * count) - mean
+        term = count * d * d
+        spread = term if spread is None else spread + term
+    return mean, spread / ((min(samples, REPLICAS) - 1) * n)
 
 
 def replica_counts(first: int, count: int) -> np.ndarray:
