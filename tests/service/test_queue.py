@@ -513,7 +513,8 @@ def merged_in_both_orders(cluster, w: QueueClient, send) -> dict:
             results.append(res)
         send(results)
         assert cluster.wait_job(job["id"], 30)["status"] == "done"
-        acc = cluster.redis.client().hget(keys.accumulators(job["id"], "pt"), keys.acc_field(0))
+        rc, ak = cluster.redis.client(), keys.accumulators(job["id"], "pt")
+        acc = rc.hget(ak, keys.parse_acc_state(rc.hget(ak, keys.acc_state_field(0))).acc_field(0))
         sums[order] = np.frombuffer(acc[:24 * 256], "<f8")
     assert sums["forward"][0] == (0.1 + 0.2) + 0.3 != (0.3 + 0.2) + 0.1
     return sums
@@ -748,3 +749,75 @@ def test_large_results_are_checked_and_merged_alone_and_in_a_report_many(make_cl
     image = cluster.exr(job["id"], "pt")
     assert set(image["rgb"].ravel()) == {0.25} and set(image["samples"].ravel()) == {3.0}
     w.close()
+
+
+def test_results_leave_no_blob_behind_but_the_ones_their_tiles_states_name(make_cluster):
+    """Every result's sums are staged under a field of their own before the commit script
+    runs (queue/commit.py, staged_commit), which adopts them or deletes them: after stale,
+    duplicate, forged and out-of-order results, each tile's hash holds only its state,
+    the merged sums that state names, and no delta."""
+    cluster = make_cluster(lease_timeout_s=LEASE_TIMEOUT_S, heartbeat_ms=200, pass_window=3)
+    w, other = worker(cluster, "stage-a"), worker(cluster, "stage-b")
+    job = submit(cluster)  # 4 tiles, passes of 1, 2 and 4 spp
+    first = w.lease()
+    time.sleep(LEASE_TIMEOUT_S + 0.2)
+    again = other.lease()
+    assert not w.report(first).accepted  # stale: reclaimed meanwhile
+    assert other.report(again).accepted and not other.report(again).accepted  # and a duplicate
+    tasks = other.lease_many(16)
+    forged = other.result(tasks[0], attempt=tasks[0].attempt + 1)
+    assert not other.report_many([forged])[0].accepted
+    later_first = sorted(tasks, key=lambda t: -getattr(t, "pass"))  # deltas, then the passes they wait for
+    assert all(x.accepted for x in other.report_many([other.result(t) for t in later_first[:8]]))
+    for t in later_first[8:]:
+        assert other.report(t).accepted
+    other.drain(max_tasks=16)
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    rc, ak = cluster.redis.client(), keys.accumulators(job["id"], "pt")
+    fields = {f.decode() for f in rc.hkeys(ak)}
+    states = {t: keys.parse_acc_state(rc.hget(ak, keys.acc_state_field(t))) for t in range(4)}
+    assert all(st.next_pass == 3 and not st.pending for st in states.values())
+    assert fields == {keys.acc_state_field(t) for t in range(4)} | {st.acc_field(t) for t, st in states.items()}
+    image = cluster.exr(job["id"], "pt")
+    assert set(image["rgb"].ravel()) == {0.5} and set(image["samples"].ravel()) == {7.0}
+    w.close()
+    other.close()
+
+
+def test_a_staged_blob_lost_before_its_script_is_a_conflict_and_merged_again(cluster, client):
+    """The commit script adopts a staged blob only if it is there: the script run alone,
+    as if Redis had lost the HSET before it (a restart between the two), answers
+    'conflict' and changes nothing; the result committed again is merged from Redis."""
+    import asyncio
+
+    import redis.asyncio
+    from snell_service.core.config import Settings
+    from snell_service.proto import queue_pb2 as service_pb2
+    from snell_service.queue import commit, lua
+    from snell_service.queue.lease import Caller
+
+    job = submit(cluster)
+    task = client.lease()
+    res = service_pb2.TileResult.FromString(client.result(task, 0.25).SerializeToString())
+    s = Settings(redis_url=cluster.redis.url, lease_timeout_s=LEASE_TIMEOUT_S, max_tries=3)
+    caller = Caller("worker", res.worker_id)
+    rc = cluster.redis.client()
+
+    async def go():
+        r = redis.asyncio.from_url(cluster.redis.url)
+        try:
+            e = await commit.prepare(r, 0, caller, res)
+            e.merge = await commit.merge(r, e.ref, e.result, e.pixels)
+            before = rc.hgetall(keys.accumulators(job["id"], "pt"))
+            ((status, _),) = await lua.commit(r, s, 1, *e.args())
+            assert status == b"conflict"
+            assert rc.hgetall(keys.accumulators(job["id"], "pt")) == before
+            return await commit.report_many(r, s, [(caller, res)])
+        finally:
+            await r.aclose()
+    assert asyncio.run(go()) == [(True, "")]
+    client.drain(0.25)
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    image = cluster.exr(job["id"], "pt")
+    assert set(image["rgb"].ravel()) == {0.25} and set(image["samples"].ravel()) == {7.0}
+

@@ -151,7 +151,54 @@ def scaling(env: Env) -> dict:
     rate = thread_rate(env)
     return {"rows": rows, "capacity": capacity(rows), "batch": BATCH, "image_size": cfg["image"],
             "thread_paths_per_s": rate, "feed": feed(capacity(rows), rate), "map_share": map_share(env),
-            "cancel": cancel_latency(env)}
+            "cancel": cancel_latency(env), "staging": staging_costs(env)}
+
+
+STAGING_KB = (17, 70, 278)  # a tile-16, 32 and 64 result's sums (68 bytes a pixel)
+
+
+def staging_costs(env: Env, calls: int = 300) -> list[dict]:
+    """Redis's CPU for one blob of a result's size sent through a script's arguments (a
+    script that stores it with HSET, as the commit script would) against a plain HSET of
+    it (a staged blob) and that HSET plus a script that takes only its name, on a
+    redis-server of its own: the rule behind commit.STAGE_BYTES."""
+    import os
+
+    import redis
+    cluster = _cluster_module()
+    logs = env.work / "queue-sim" / "staging"
+    logs.mkdir(parents=True, exist_ok=True)
+    server = cluster.RedisServer(logs)
+    rows = []
+    try:
+        r = server.client()
+        store = r.register_script("redis.call('HSET', KEYS[1], ARGV[1], ARGV[2]) return 1")
+        adopt = r.register_script("if redis.call('HEXISTS', KEYS[1], ARGV[1]) == 1 then "
+                                  "redis.call('HSET', KEYS[1], 'state', ARGV[1]) end return 1")
+        for kb in STAGING_KB:
+            blob = os.urandom(kb << 10)
+            ways = {"script_argument": lambda i: store(keys=["a"], args=[f"t{i % 16}", blob]),
+                    "hset": lambda i: r.hset("b", f"t{i % 16}", blob)}
+
+            def staged(i):
+                pipe = r.pipeline(transaction=False)
+                pipe.hset("c", f"t{i % 16}", blob)
+                adopt(keys=["c"], args=[f"t{i % 16}"], client=pipe)
+                pipe.execute()
+            ways["hset_then_script"] = staged
+            row = {"kb": kb}
+            for name, way in ways.items():
+                way(0)  # the script loaded
+                before = redis_cpu_s(r)
+                for i in range(calls // (4 if env.smoke else 1)):
+                    way(i)
+                row[f"{name}_ms"] = 1000 * (redis_cpu_s(r) - before) / (calls // (4 if env.smoke else 1))
+            rows.append(row)
+    except redis.RedisError as e:
+        return [{"error": str(e)}]
+    finally:
+        server.stop()
+    return rows
 
 
 # The job the service bench runs (Cornell 256^2, 64 spp): what a worker's tasks cost in it.
@@ -222,6 +269,14 @@ def report_section(q: dict) -> list[str]:
            "Redis, are the limit. With a core for each coordinator and one for Redis (single-threaded), N "
            "coordinators give N times one's tasks/s until Redis's core is full: min(N x coordinator tasks/s per "
            "core, Redis tasks/s per core), from the CPU per task measured above.", ""]
+    staging = [x for x in q.get("staging") or [] if "kb" in x]
+    if staging:
+        out += ["Redis CPU for one result's sums, sent through the commit script's arguments, against staged (a "
+                "plain HSET, and the script then takes only the field's name; queue/commit.py staged_commit, which "
+                "stages blobs from 64 KB):", "",
+                table(["KB", "through a script's arguments, ms", "HSET alone, ms", "HSET + script by name, ms"],
+                      [[x["kb"], x["script_argument_ms"], x["hset_ms"], x["hset_then_script_ms"]] for x in staging]),
+                ""]
     cancel = q.get("cancel")
     if cancel:
         out += [f"Cancel of a {cancel['size']}^2 job of {cancel['renders']} renders with {cancel['tasks_queued']} "

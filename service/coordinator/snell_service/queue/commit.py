@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from redis.asyncio import Redis
+from redis.exceptions import NoScriptError
 
 from ..core.config import Settings
 from ..proto import queue_pb2
@@ -37,6 +38,7 @@ from .lease import Caller
 from .records import tile_rect
 
 MAX_CONFLICTS = 32
+STAGE_BYTES = 64 << 10  # blobs from this size are staged, not sent through the commit script
 
 
 class Denied(Exception):
@@ -113,16 +115,21 @@ def accumulators(s: Settings) -> Accumulators:
 
 @dataclass
 class Merge:
-    """What the commit script is given for one result."""
+    """What one result stores, and what the commit script is given for it."""
     state: str          # the tile's state this was computed from
     acc: bytes | bytearray  # the new accumulator (empty when the result is kept as a delta)
     new_state: str
-    delta_field: str    # where the delta goes ('' when merged)
-    delta: bytes
+    field: str          # where its blob is staged: the new accumulator's field, or the delta's
+    blob: bytes | bytearray  # the bytes staged there (acc, or the result as a delta)
+    replaced: str       # the accumulator field the new one replaces ('' for none, or a delta)
     folded: list[str]   # delta fields merged now
     error: str          # the tile's new error share: '-' unchanged, '' unknown, else "terms squares"
     samples: int        # samples per pixel of the merged tile now
     old_acc: bytes | None = None  # the accumulator it started from
+
+    @property
+    def merged(self) -> bool:
+        return bool(self.acc)
 
 
 Outcome = tuple[bool, str] | Denied | Malformed  # (accepted, why not), or what Report would refuse it with
@@ -152,14 +159,19 @@ class Entry:
         """Its arguments to lua.COMMIT, in the script's order."""
         m, ref, rect, res = self.merge, self.ref, self.rect, self.res
         event = {"render": ref.render, "index": ref.tile, "x": rect[0], "y": rect[1], "width": rect[2],
-                 "height": rect[3], "pass": keys.parse_acc_state(m.new_state)[0] - 1, "samples": m.samples}
-        # The sums as memoryviews: redis-py then packs the command in Python, each big value
-        # a chunk of its own, not copied; hiredis's packer copied them all into one buffer
-        # (14% of the coordinator's CPU at tile 64, py-spy).
-        return [self.caller.key, ref.id, res.attempt, self.proof, m.state, memoryview(m.acc), m.new_state,
-                m.delta_field, memoryview(m.delta),
+                 "height": rect[3], "pass": keys.parse_acc_state(m.new_state).next_pass - 1, "samples": m.samples}
+        # A small blob travels in the script's arguments, a big one is staged (staged_commit);
+        # as a memoryview, redis-py packs it as a chunk of its own, not copied (hiredis's
+        # packer copied every argument into one buffer: 14% of the CPU at tile 64, py-spy).
+        return [self.caller.key, ref.id, res.attempt, self.proof, m.state, m.field, m.new_state, m.replaced,
+                "acc" if m.merged else "delta",
                 len(m.folded), *m.folded, m.error, m.samples, self.pixels * res.count, repr(res.stats.seconds),
-                res.stats.photon_maps_built, res.worker_id, json.dumps(event)]
+                res.stats.photon_maps_built, res.worker_id, json.dumps(event),
+                b"" if self.staged else memoryview(m.blob)]
+
+    @property
+    def staged(self) -> bool:
+        return len(self.merge.blob) >= STAGE_BYTES
 
 
 async def report(r: Redis, s: Settings, caller: Caller, res: queue_pb2.TileResult) -> tuple[bool, str]:
@@ -225,7 +237,7 @@ async def commit_batch(r: Redis, s: Settings, batch: list[Entry], outcomes: list
     since its merge is merged again from Redis and committed again."""
     cache = accumulators(s)
     for _ in range(MAX_CONFLICTS):
-        replies = await lua.commit(r, s, len(batch), *[a for e in batch for a in e.args()])
+        replies = await staged_commit(r, s, batch)
         conflicts = []
         for e, (status, detail) in zip(batch, replies):
             status = status.decode()
@@ -247,6 +259,41 @@ async def commit_batch(r: Redis, s: Settings, batch: list[Entry], outcomes: list
             e.merge = await merge(r, e.ref, e.result, e.pixels)
         batch = conflicts
     raise RuntimeError(f"tile {batch[0].ref.id} kept changing under {MAX_CONFLICTS} merges")
+
+
+async def staged_commit(r: Redis, s: Settings, batch: list[Entry]) -> list:
+    """Staging: a big result's blob goes to Redis by a plain HSET under a field of its own
+    (a new version), and the commit script, in the same round trip, adopts it or deletes
+    it. Redis copies a script's arguments into Lua and back out: with the HSET and a
+    script that takes the name, a 278 KB blob (a 64x64 tile) cost Redis 0.19 ms of CPU
+    against 0.58 ms through the arguments, 0.08 against 0.15 ms at 70 KB (tile 32), and
+    the same at 17 KB (tile 16), where the extra command costs what the copy saves (the
+    queue part of tests/bench measures these, "staging"). So blobs from STAGE_BYTES on
+    never pass through Lua; smaller ones travel in the script's arguments, without the
+    extra command for the coordinator to send, and the script writes them itself.
+    The HSETs and the script need not be one transaction: nobody reads a field before
+    the tile's state names it, and the script deletes it on every outcome but 'ok'. A
+    NOSCRIPT (Redis restarted, and its script cache with it) runs the script again by
+    its source; a staged blob lost in that restart makes the script answer 'conflict',
+    and the result is merged again."""
+    args = [a for e in batch for a in e.args()]
+    staged = [e for e in batch if e.staged]
+    if not staged:
+        return await lua.commit(r, s, len(batch), *args)
+    async with r.pipeline(transaction=False) as pipe:
+        for e in staged:
+            pipe.hset(keys.accumulators(e.ref.job_id, e.ref.render), e.merge.field, memoryview(e.merge.blob))
+        pipe.evalsha(lua.commit.sha, 0, *lua.common_args(s), len(batch), *args)
+        replies = await pipe.execute(raise_on_error=False)
+    outcome = replies[-1]
+    if isinstance(outcome, NoScriptError):
+        return await lua.commit(r, s, len(batch), *args)
+    if isinstance(outcome, Exception):
+        raise outcome
+    for reply in replies[:-1]:
+        if isinstance(reply, Exception):
+            raise reply
+    return outcome
 
 
 def why_dropped(status: str, detail, attempt: int) -> str:
@@ -286,25 +333,31 @@ async def merge(r: Redis, ref: keys.TaskRef, result: Accumulator, pixels: int,
     the tile as this coordinator last wrote it, instead of reading it."""
     ak = keys.accumulators(ref.job_id, ref.render)
     acc_bytes, state = cached or (await read_tiles(r, [ref]))[tile_key(ref)]
-    next_pass, pending = keys.parse_acc_state(state)
-    if ref.pass_index != next_pass:
-        kept = sorted(set(pending) | {ref.pass_index})
-        return Merge(state, b"", keys.acc_state(next_pass, kept), keys.delta_field(ref.tile, ref.pass_index),
-                     result.to_bytes(), [], "-", 0, acc_bytes)
+    tile = keys.parse_acc_state(state)
+    version = keys.new_version()
+    if ref.pass_index != tile.next_pass:
+        pending = dict(tile.pending)
+        pending[ref.pass_index] = version
+        return Merge(state, b"", keys.acc_state(tile.next_pass, pending.items(), tile.version),
+                     keys.delta_field(ref.tile, ref.pass_index, version), result.to_bytes(), "", [], "-", 0,
+                     acc_bytes)
+    passes = {p for p, _ in tile.pending}
     chain = []
-    while next_pass + 1 + len(chain) in pending:
-        chain.append(next_pass + 1 + len(chain))
+    while tile.next_pass + 1 + len(chain) in passes:
+        chain.append(tile.next_pass + 1 + len(chain))
     if acc_bytes is not None and len(acc_bytes) != packed_size(pixels):
         raise RuntimeError(f"accumulator of tile {ref.id} has {len(acc_bytes)} bytes")
     packed, acc = summed(acc_bytes, result, pixels)
-    folded = [keys.delta_field(ref.tile, p) for p in chain]
+    folded = tile.delta_fields(ref.tile, chain)
     if folded:
         for delta in await r.hmget(ak, *folded):
             add_into(acc, Accumulator.from_bytes(delta, pixels), acc)
-    new_next = next_pass + 1 + len(chain)
+    new_next = tile.next_pass + 1 + len(chain)
     err = error_sum(acc)
-    return Merge(state, packed, keys.acc_state(new_next, [p for p in pending if p > new_next]), "", b"",
-                 folded, "" if err is None else f"{err[0]!r} {err[1]!r}", int(acc.samples.max()), acc_bytes)
+    field = keys.acc_field(ref.tile, version)
+    return Merge(state, packed, keys.acc_state(new_next, [(p, v) for p, v in tile.pending if p > new_next], version),
+                 field, packed, tile.acc_field(ref.tile) or "", folded,
+                 "" if err is None else f"{err[0]!r} {err[1]!r}", int(acc.samples.max()), acc_bytes)
 
 
 def tile_key(ref: keys.TaskRef) -> tuple[str, str, int]:
@@ -313,16 +366,24 @@ def tile_key(ref: keys.TaskRef) -> tuple[str, str, int]:
 
 
 async def read_tiles(r: Redis, refs: list[keys.TaskRef]) -> dict[tuple, tuple[bytes | None, str]]:
-    """(job, render, tile) -> the tile's accumulator and state in Redis, in one round trip."""
+    """(job, render, tile) -> the tile's accumulator and state in Redis: the states, then
+    the accumulators they name, each in one round trip. A commit between the two
+    (another coordinator's) deletes the field a state named: that tile reads as its
+    state with no sums, and the commit script's state check answers 'conflict'."""
     if not refs:
         return {}
     async with r.pipeline(transaction=False) as pipe:
         for ref in refs:
-            pipe.hmget(keys.accumulators(ref.job_id, ref.render), keys.acc_field(ref.tile),
-                       keys.acc_state_field(ref.tile))
-        replies = await pipe.execute()
-    return {tile_key(ref): (acc, state.decode() if state else "")
-            for ref, (acc, state) in zip(refs, replies)}
+            pipe.hget(keys.accumulators(ref.job_id, ref.render), keys.acc_state_field(ref.tile))
+        states = [state.decode() if state else "" for state in await pipe.execute()]
+    fields = [keys.parse_acc_state(state).acc_field(ref.tile) for ref, state in zip(refs, states)]
+    async with r.pipeline(transaction=False) as pipe:
+        for ref, field in zip(refs, fields):
+            if field:
+                pipe.hget(keys.accumulators(ref.job_id, ref.render), field)
+        sums = iter(await pipe.execute())
+    return {tile_key(ref): (next(sums) if field else None, state)
+            for ref, state, field in zip(refs, states, fields)}
 
 
 def summed(acc_bytes: bytes | None, result: Accumulator, pixels: int) -> tuple[bytearray, Accumulator]:

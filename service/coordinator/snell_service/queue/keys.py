@@ -88,11 +88,16 @@ FIELDS = {
     "done_field": "done:{pass}",        # render hash: tiles of that pass committed
     "secret_field": "s:{attempt}",      # task hash: SHA-256 of that attempt's lease secret
     "holder_field": "w:{attempt}",      # task hash: who holds that attempt (caller key)
-    "acc_field": "{tile}",              # accumulators: the tile's merged passes [0, next)
-    # accumulators: "<next>;<p>,<p>...": the first pass not merged into acc_field yet, and
-    # the later passes stored as deltas; every change of the tile's sums changes it.
+    # accumulators: the tile's merged passes [0, next), and a pass committed before an
+    # earlier one (a delta). Each stored blob has a version of its own, named by the
+    # tile's state: a commit writes its blob under a new name with a plain HSET, before
+    # the commit script, which adopts it or deletes it (queue/commit.py, "Staging").
+    "acc_field": "{tile}#{version}",
+    "delta_field": "{tile}@{pass}#{version}",
+    # accumulators: "<next>;<p>:<v>,...;<v>": the first pass not merged yet, the later
+    # passes stored as deltas (with their versions) and the merged sums' version ('' for
+    # none yet); every change of the tile's sums changes it.
     "acc_state_field": "{tile}:state",
-    "delta_field": "{tile}@{pass}",     # accumulators: a pass committed before an earlier one
     "task_id": "{job}/{render}/{pass}/{tile}",
     "pass_ref": "{job}/{render}/{pass}",
     "render_ref": "{job}/{render}",
@@ -219,28 +224,57 @@ def holder_field(attempt: int) -> str:
     return _fill(FIELDS["holder_field"], attempt=attempt)
 
 
-def acc_field(tile: int) -> str:
-    return _fill(FIELDS["acc_field"], tile=tile)
+def acc_field(tile: int, version: str) -> str:
+    return _fill(FIELDS["acc_field"], tile=tile, version=version)
 
 
 def acc_state_field(tile: int) -> str:
     return _fill(FIELDS["acc_state_field"], tile=tile)
 
 
-def acc_state(next_pass: int, pending: list[int]) -> str:
-    return f"{next_pass};{','.join(map(str, sorted(pending)))}"
+@dataclass(frozen=True)
+class TileState:
+    """A tile's accumulator state: the first pass not merged yet (next_pass), the later
+    passes stored as deltas, each with its blob's version, and the merged sums' version
+    ('' before the first merge)."""
+    next_pass: int = 0
+    pending: tuple[tuple[int, str], ...] = ()
+    version: str = ""
+
+    def acc_field(self, tile: int) -> str | None:
+        """Where the merged sums are (None: no pass merged yet)."""
+        return acc_field(tile, self.version) if self.version else None
+
+    def delta_fields(self, tile: int, passes) -> list[str]:
+        versions = dict(self.pending)
+        return [delta_field(tile, p, versions[p]) for p in passes]
+
+    def text(self) -> str:
+        return f"{self.next_pass};{','.join(f'{p}:{v}' for p, v in sorted(self.pending))};{self.version}"
 
 
-def parse_acc_state(text: bytes | str | None) -> tuple[int, list[int]]:
-    """(first pass not merged, passes stored as deltas) of a tile; (0, []) before its first result."""
+def acc_state(next_pass: int, pending, version: str) -> str:
+    """The state's text: pending is (pass, version) pairs."""
+    return TileState(next_pass, tuple(sorted(pending)), version).text()
+
+
+def parse_acc_state(text: bytes | str | None) -> TileState:
+    """A tile's state from its text; TileState() before its first result."""
     if not text:
-        return 0, []
-    head, _, rest = (text.decode() if isinstance(text, bytes) else text).partition(";")
-    return int(head), [int(p) for p in rest.split(",") if p]
+        return TileState()
+    head, pending, version = (text.decode() if isinstance(text, bytes) else text).split(";")
+    pairs = tuple(sorted((int(p), v) for p, _, v in (x.partition(":") for x in pending.split(",") if x)))
+    return TileState(int(head), pairs, version)
 
 
-def delta_field(tile: int, pass_index: int) -> str:
-    return _fill(FIELDS["delta_field"], tile=tile, **{"pass": pass_index})
+def new_version() -> str:
+    """A stored blob's version: random, so that two commits of one tile (a retried or a
+    stale result, or two coordinators') never stage their bytes under one name."""
+    return secrets.token_hex(8)
+
+
+def delta_field(tile: int, pass_index: int, version: str) -> str:
+    return _fill(FIELDS["delta_field"], tile=tile, version=version, **{"pass": pass_index})
 
 
 def entry_id(tile: int) -> str:

@@ -443,32 +443,49 @@ local function negated(v)
   return '-' .. v
 end
 
+-- ARGV from a (per result): caller, task id, attempt, secret hash, the tile's state the
+-- merge started from, the field of its blob (queue/commit.py, staged_commit), the new
+-- state, the accumulator field it replaces, 'acc' or 'delta', k and the k delta fields
+-- folded in, then `at`: error share, samples, pixel samples, seconds, photon maps
+-- built, worker id, tile event, and the blob itself when small ('' when staged).
 local function commit_one(a)
   local caller, tid, attempt, h = ARGV[a], ARGV[a + 1], tonumber(ARGV[a + 2]), ARGV[a + 3]
   local job, name, pass, tile = parse_task_id(tid)
+  local ak = K_accumulators(job, name)
+  local staged = ARGV[a + 5]
+  local k = tonumber(ARGV[a + 9])
+  local at = a + 10 + k
+  local inline = ARGV[at + 7]
   local state, current = check_holder(tid, attempt, h, caller)
   if state ~= 'ok' then
+    redis.call('HDEL', ak, staged)
     if state ~= 'denied' then redis.call('HINCRBY', K_METRICS, 'results_stale_dropped', 1) end
     return {state, current}
   end
   local problem = job_problem(job)
   if problem ~= '' then
+    redis.call('HDEL', ak, staged)
     redis.call('HINCRBY', K_METRICS, 'results_stale_dropped', 1)
     return {'over', problem}
   end
-  local ak = K_accumulators(job, name)
-  if (redis.call('HGET', ak, K_acc_state_field(tile)) or '') ~= ARGV[a + 4] then return {'conflict', 0} end
-  local k = tonumber(ARGV[a + 9])
-  local at = a + 10 + k
+  -- the tile changed since the merge (another commit of it), or the staged blob was lost
+  -- (a Redis restart between the two): merged again by the caller
+  if (redis.call('HGET', ak, K_acc_state_field(tile)) or '') ~= ARGV[a + 4]
+      or (inline == '' and redis.call('HEXISTS', ak, staged) == 0) then
+    redis.call('HDEL', ak, staged)
+    return {'conflict', 0}
+  end
+  if inline ~= '' then redis.call('HSET', ak, staged, inline) end
+  local merged = ARGV[a + 8] == 'acc'
   local rk = K_render(job, name)
   local now, nows, now_ms = clock()
 
-  -- the sums: merged in pass order, or kept as a delta until the passes before it are in
-  if ARGV[a + 5] ~= '' then
-    redis.call('HSET', ak, K_acc_field(tile), ARGV[a + 5], K_acc_state_field(tile), ARGV[a + 6])
+  -- the sums: merged in pass order, or kept as a delta until the passes before it are
+  -- in; the staged blob is adopted by the new state naming it
+  redis.call('HSET', ak, K_acc_state_field(tile), ARGV[a + 6])
+  if merged then
+    if ARGV[a + 7] ~= '' then redis.call('HDEL', ak, ARGV[a + 7]) end
     for i = 1, k do redis.call('HDEL', ak, ARGV[a + 9 + i]) end
-  else
-    redis.call('HSET', ak, ARGV[a + 7], ARGV[a + 8], K_acc_state_field(tile), ARGV[a + 6])
   end
 
   -- the render's error estimate: replace the tile's share "terms squares" (sums over
@@ -521,7 +538,7 @@ local function commit_one(a)
   local r = redis.call('HMGET', rk, 'tiles', 'passes_done', 'started_at', 'err_sum', 'err_unknown', 'pixels', 'err_sq')
   -- the tile event, when the tile's merged sums changed; the estimate and its
   -- interval as queue/estimate.py interval() has them
-  if ARGV[a + 5] ~= '' then
+  if merged then
     local ev = cjson.decode(ARGV[at + 6])
     ev['elapsed_s'] = now - num(r[3], now)
     local n = num(r[6], 0)
@@ -553,7 +570,7 @@ end
 local out, a = {}, 6
 for i = 1, tonumber(ARGV[5]) do
   out[i] = commit_one(a)
-  a = a + 17 + tonumber(ARGV[a + 9])
+  a = a + 18 + tonumber(ARGV[a + 9])
 end
 return out
 """
