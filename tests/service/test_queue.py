@@ -821,3 +821,23 @@ def test_a_staged_blob_lost_before_its_script_is_a_conflict_and_merged_again(clu
     image = cluster.exr(job["id"], "pt")
     assert set(image["rgb"].ravel()) == {0.25} and set(image["samples"].ravel()) == {7.0}
 
+
+
+def test_a_staged_commit_after_redis_forgot_its_scripts_still_commits(cluster, client):
+    """After a Redis restart its script cache is empty: the staged blob's HSET has gone
+    through when the script's EVALSHA answers NOSCRIPT, and the script run again by its
+    source adopts it."""
+    job = submit(cluster)  # tiles of 32x32: 71 KB of sums, staged (commit.STAGE_BYTES)
+    task = client.lease()
+    assert client.result(task).ByteSize() >= 64 << 10
+    r = cluster.redis.client()
+    r.script_flush()
+    assert client.report(task, 0.25).accepted
+    ak, tile = keys.accumulators(job["id"], "pt"), keys.parse_lease_id(task.lease_id)[0].tile
+    state = keys.parse_acc_state(r.hget(ak, keys.acc_state_field(tile)))
+    assert state.next_pass == 1 and r.hexists(ak, state.acc_field(tile))  # adopted
+    assert {f.decode() for f in r.hkeys(ak)} == {keys.acc_state_field(tile), state.acc_field(tile)}
+    client.drain(0.25)
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    image = cluster.exr(job["id"], "pt")
+    assert set(image["rgb"].ravel()) == {0.25} and set(image["samples"].ravel()) == {7.0}

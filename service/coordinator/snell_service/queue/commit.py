@@ -272,7 +272,8 @@ async def staged_commit(r: Redis, s: Settings, batch: list[Entry]) -> list:
     never pass through Lua; smaller ones travel in the script's arguments, without the
     extra command for the coordinator to send, and the script writes them itself.
     The HSETs and the script need not be one transaction: nobody reads a field before
-    the tile's state names it, and the script deletes it on every outcome but 'ok'. A
+    the tile's state names it, and the script deletes it on every outcome but 'ok' (a
+    coordinator killed between the two leaves its blob until the job's keys expire). A
     NOSCRIPT (Redis restarted, and its script cache with it) runs the script again by
     its source; a staged blob lost in that restart makes the script answer 'conflict',
     and the result is merged again."""
