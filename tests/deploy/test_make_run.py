@@ -36,8 +36,11 @@ def test_make_run_renders_the_example_and_ctrl_c_stops_all_it_started(tmp_path):
     env.pop("REDIS_URL", None)
     log = tmp_path / "run.log"
     with open(log, "w") as out:
+        # SIGINT as a terminal leaves it: a shell that starts with it ignored cannot trap it,
+        # and a suite run in the background (`make test &`) hands the ignore down.
         script = subprocess.Popen([str(REPO / "deploy" / "run.sh")], cwd=REPO, env=env, stdout=out,
-                                  stderr=subprocess.STDOUT, start_new_session=True)
+                                  stderr=subprocess.STDOUT, start_new_session=True,
+                                  preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     started: set[int] = set()
     try:
         viewer = wait_until(lambda: re.search(r"^run: viewer (http://\S+)/#token=(\S+)$", log.read_text(), re.M),

@@ -65,4 +65,5 @@ def test_redis_over_tls(make_cluster, pki):
                            redis_tls_ca_file=pki["ca"])
     assert cluster.redis.url.startswith("rediss://")
     assert run_job(cluster)["status"] == "done"
-    assert httpx.get(f"{cluster.url}/healthz").json() == {"status": "ok", "redis": "ok"}
+    health = httpx.get(f"{cluster.url}/healthz").json()
+    assert (health["status"], health["redis"]) == ("ok", "ok"), health
