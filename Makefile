@@ -24,9 +24,10 @@ test-cpp:
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)
 
 # Under make test every binary is built, so a test that needs a missing one
-# fails instead of skipping (tests/conftest.py, needs_built).
+# fails instead of skipping (tests/conftest.py, needs_built). The slowest tests
+# are listed at the end: the whole of CI must stay under 30 minutes on 2 cores.
 test-py:
-	SNELL_REQUIRE_BUILT=1 BUILD=$(BUILD) $(PYTEST) tests -q
+	SNELL_REQUIRE_BUILT=1 BUILD=$(BUILD) $(PYTEST) tests -q --durations=25
 
 # libFuzzer targets of the parsers of untrusted bytes, each for FUZZ_SECONDS (tests/fuzz/run.sh).
 test-fuzz:
