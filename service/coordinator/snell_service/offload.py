@@ -44,11 +44,17 @@ T = TypeVar("T")
 PR_SET_PDEATHSIG = 1
 
 
-def _die_with_the_coordinator() -> None:
+_STARTED = None  # in a pool process: the barrier every new process's warm-up call meets at
+WARM_TIMEOUT_S = 120
+
+
+def _start_parser(started) -> None:
     """The pool initializer: a pool process ends when the coordinator does, even when
     the coordinator is SIGKILLed, so that a killed coordinator leaves no parsers behind
     (each holds ~80 MB; test runs that kill coordinators leaked hundreds of them).
     The pool is created on the loop's thread, which lives as long as the process."""
+    global _STARTED
+    _STARTED = started
     libc = ctypes.CDLL("libc.so.6", use_errno=True)
     if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL) != 0:
         raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
@@ -56,8 +62,13 @@ def _die_with_the_coordinator() -> None:
         os._exit(0)
 
 
-def _warm() -> None:
-    """Run once in each new process, so its imports are done before a request needs it."""
+def _warm() -> int:
+    """One call for each new process, so its imports are done before a request needs
+    it. The calls meet at a barrier: a process that finished its imports first cannot
+    take every call while another still imports, so when all have returned, every
+    process has started."""
+    _STARTED.wait(WARM_TIMEOUT_S)
+    return os.getpid()
 
 
 def render_exr_file(settings: Settings, job: Job, name: str) -> str:
@@ -91,16 +102,17 @@ class Offload:
         self._waiting = 0
 
     def start(self) -> None:
-        self._pool = ProcessPoolExecutor(max_workers=self.settings.parse_processes,
-                                         mp_context=multiprocessing.get_context("spawn"),
-                                         initializer=_die_with_the_coordinator)
+        context = multiprocessing.get_context("spawn")
+        self._pool = ProcessPoolExecutor(max_workers=self.settings.parse_processes, mp_context=context,
+                                         initializer=_start_parser,
+                                         initargs=(context.Barrier(self.settings.parse_processes),))
         self._warming = [self._pool.submit(_warm) for _ in range(self.settings.parse_processes)]
         self._threads = CapacityLimiter(self.settings.encode_threads)
 
     def ready(self) -> bool:
         """Whether every parsing process has started and done its imports (about a CPU
         second each): until then they compete with anything else on the machine."""
-        return self._pool is not None and all(f.done() for f in self._warming)
+        return self._pool is not None and all(f.done() and f.exception() is None for f in self._warming)
 
     def close(self) -> None:
         if self._pool is not None:
