@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from cluster import GEN_PYTHON, Cluster  # noqa: E402
+from cluster import GEN_PYTHON, Cluster, cli_render, scene_at  # noqa: E402
 
 sys.path.insert(0, str(GEN_PYTHON))
 
@@ -16,6 +16,25 @@ sys.path.insert(0, str(GEN_PYTHON))
 def log_dir(tmp_path: Path) -> Path:
     """Where the processes of one test write their logs (shown when the test fails)."""
     return tmp_path
+
+
+REFERENCE_SEED = 4321  # no test renders with it, so a reference's noise is independent of theirs
+
+
+@pytest.fixture(scope="session")
+def pt_reference(tmp_path_factory):
+    """pt_reference(name, size, spp): a converged path-traced EXR of an example scene at
+    size x size, rendered once a session. The CLI's and the service's budget tests
+    measure against the same ones (each of them rendering its own took 74 s of CI)."""
+    out = tmp_path_factory.mktemp("references")
+    made = {}
+
+    def get(name: str, size: int, spp: int) -> dict:
+        if (name, size, spp) not in made:
+            _, path = scene_at(name, out, size, size)
+            made[name, size, spp] = cli_render(path, out / f"{name}-{size}-{spp}.exr", "pt", spp, seed=REFERENCE_SEED)
+        return made[name, size, spp]
+    return get
 
 
 @pytest.fixture

@@ -18,7 +18,7 @@ import subprocess
 import time
 
 import pytest
-from cluster import CLI_BIN, REPO, cli_render, read_exr, scene_at
+from cluster import CLI_BIN, REPO, read_exr, scene_at
 
 from snell_service.queue.estimate import rel_mse
 
@@ -31,12 +31,12 @@ SCENES = ("cornell", "glass", "underwater", "underwater_reverse")
 
 
 @pytest.fixture(scope="module")
-def scenes(tmp_path_factory):
+def scenes(tmp_path_factory, pt_reference):
     out = tmp_path_factory.mktemp("cli_budget")
     made = {}
     for name in SCENES:
         _, path = scene_at(name, out, SIZE, SIZE)
-        made[name] = (path, cli_render(path, out / f"{name}-ref.exr", "pt", REF_SPP, seed=4321))
+        made[name] = (path, pt_reference(name, SIZE, REF_SPP))
     return made
 
 

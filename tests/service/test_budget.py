@@ -39,7 +39,7 @@ import time
 import httpx
 import numpy as np
 import pytest
-from cluster import CLI_BIN, REPO, SCENES, WORKER_BIN, Cluster, cli_render, mesh_files, scene_at, wait_until
+from cluster import CLI_BIN, REPO, SCENES, WORKER_BIN, Cluster, mesh_files, scene_at, wait_until
 
 from snell_service.queue import keys
 from snell_service.queue.estimate import REPLICAS, rel_mse
@@ -61,13 +61,14 @@ def cluster(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def scenes(tmp_path_factory):
-    """name -> (scene JSON, its mesh files, CLI reference EXR), made once."""
+def scenes(tmp_path_factory, pt_reference):
+    """name -> (scene JSON, its mesh files, CLI reference EXR), made once (the reference
+    shared with the CLI's budget tests, conftest.py)."""
     out = tmp_path_factory.mktemp("budget")
     made = {}
     for name in SCENE_NAMES:
         scene, path = scene_at(name, out, SIZE, SIZE)
-        made[name] = (scene, mesh_files(scene, out), cli_render(path, out / f"{name}.exr", "pt", REF_SPP, seed=1234))
+        made[name] = (scene, mesh_files(scene, out), pt_reference(name, SIZE, REF_SPP))
     return made
 
 
