@@ -841,3 +841,23 @@ def test_a_staged_commit_after_redis_forgot_its_scripts_still_commits(cluster, c
     assert cluster.wait_job(job["id"], 30)["status"] == "done"
     image = cluster.exr(job["id"], "pt")
     assert set(image["rgb"].ravel()) == {0.25} and set(image["samples"].ravel()) == {7.0}
+
+
+def test_a_blob_a_killed_coordinator_staged_goes_when_its_job_expires(make_cluster):
+    """A coordinator killed between its staged HSET and the commit script leaves a blob
+    that no state names: it is never read, the job's image is right without it, and it
+    expires with the job's keys (job_retention_s)."""
+    cluster = make_cluster(lease_timeout_s=LEASE_TIMEOUT_S, heartbeat_ms=200, job_retention_s=2)
+    w = worker(cluster, "orphan")
+    job = submit(cluster)
+    r, ak = cluster.redis.client(), keys.accumulators(job["id"], "pt")
+    orphan = keys.acc_field(0, keys.new_version())
+    r.hset(ak, orphan, np.full(71 << 7, 9.0).tobytes())  # as a killed coordinator leaves it
+    w.drain(0.25, max_tasks=16)
+    assert cluster.wait_job(job["id"], 30)["status"] == "done"
+    image = cluster.exr(job["id"], "pt")
+    assert set(image["rgb"].ravel()) == {0.25} and set(image["samples"].ravel()) == {7.0}
+    assert r.hexists(ak, orphan) and 0 < r.ttl(ak) <= 2
+    wait_until(lambda: not r.exists(ak), 10, "the job's accumulators to expire")
+    w.close()
+

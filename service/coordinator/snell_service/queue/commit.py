@@ -284,7 +284,7 @@ async def staged_commit(r: Redis, s: Settings, batch: list[Entry]) -> list:
     async with r.pipeline(transaction=False) as pipe:
         for e in staged:
             pipe.hset(keys.accumulators(e.ref.job_id, e.ref.render), e.merge.field, memoryview(e.merge.blob))
-        pipe.evalsha(lua.commit.sha, 0, *lua.common_args(s), len(batch), *args)
+        lua.commit.queue_by_sha(pipe, s, len(batch), *args)
         replies = await pipe.execute(raise_on_error=False)
     outcome = replies[-1]
     if isinstance(outcome, NoScriptError):

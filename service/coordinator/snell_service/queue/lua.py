@@ -764,6 +764,11 @@ class Script:
         except NoScriptError:
             return await r.eval(self.source, 0, *argv)
 
+    def queue_by_sha(self, pipe, s: Settings, *args) -> None:
+        """Queue it by EVALSHA on a pipeline that is not a transaction: its NoScriptError
+        comes back as the command's reply, for the caller to run it again by __call__."""
+        pipe.evalsha(self.sha, 0, *common_args(s), *args)
+
     def queue(self, pipe, s: Settings, *args) -> None:
         """Queue it on a pipeline (EVAL: a MULTI cannot recover from NOSCRIPT)."""
         pipe.eval(self.source, 0, *common_args(s), *args)
