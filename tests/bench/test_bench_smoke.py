@@ -107,3 +107,21 @@ def test_timed_render_is_the_cli_render(tmp_path):
         assert np.array_equal(a[channel], b[channel]), channel
     assert timed["camera_paths"] == 24 * 16 * 3
     assert timed["cpu_seconds"] > 0 and timed["seconds"] > 0 and timed["write_cpu_seconds"] >= 0
+
+
+@pytest.mark.needs_built(BUILD / "gen" / "python" / "queue_pb2.py")
+def test_transport_floor_measures_moving_a_result(tmp_path):
+    """The queue part's floor (harness/transport_floor.py): a real grpc.aio server and a
+    real redis-server, each result's bytes received, written and read back. Its figures
+    must be positive and grow with the result: a tile-64 result has 16x the bytes of a
+    tile-16 one (272 KB against 17 KB), far beyond the noise of a shared machine."""
+    from harness import transport_floor
+    from harness.common import Env
+    rows = {r["tile_size"]: r for r in transport_floor.floor(Env(build=BUILD, out=tmp_path, work=tmp_path, smoke=True),
+                                                              (16, 64))}
+    assert rows[16]["result_kb"] == 17 and rows[64]["result_kb"] == 272  # 68 bytes a pixel
+    assert rows[16]["results_per_call"] == 16 and rows[64]["results_per_call"] == 3  # the reporter's 1 MiB bound
+    for r in rows.values():
+        assert r["receive_ms"] > 0 and r["write_ms"] > 0 and r["read_ms"] > 0
+        assert r["floor_ms"] == r["receive_ms"] + r["write_ms"] + r["read_ms"]
+    assert rows[64]["floor_ms"] > 2 * rows[16]["floor_ms"], rows

@@ -21,6 +21,7 @@ import sys
 import time
 from pathlib import Path
 
+from . import transport_floor
 from .common import REPO, Env, render, scene_variant
 
 SIZES = (8, 32, 128)
@@ -151,7 +152,8 @@ def scaling(env: Env) -> dict:
     rate = thread_rate(env)
     return {"rows": rows, "capacity": capacity(rows), "batch": BATCH, "image_size": cfg["image"],
             "thread_paths_per_s": rate, "feed": feed(capacity(rows), rate), "map_share": map_share(env),
-            "cancel": cancel_latency(env), "staging": staging_costs(env)}
+            "cancel": cancel_latency(env), "staging": staging_costs(env),
+            "floor": transport_floor.floor(env, cfg["tiles"])}
 
 
 STAGING_KB = (17, 70, 278)  # a tile-16, 32 and 64 result's sums (68 bytes a pixel)
@@ -252,6 +254,7 @@ def report_section(q: dict) -> list[str]:
                    r["lease_p50_ms"], r["lease_p99_ms"], r["coordinator_cpu_ms_per_task"],
                    r["redis_cpu_ms_per_task"], _percent(r.get("machine_busy"))] for r in rows]), "",
            *batching_lines(rows),
+           *floor_lines(q.get("floor") or [], rows),
            f"What one core of each can feed, from the CPU per task above and one render thread's rate here "
            f"({q['thread_paths_per_s'] / 1e6:.3f} M camera paths/s, Cornell): average task of the Cornell 256^2 "
            "64 spp job, and a full-size task (the cap, long renders):", "",
@@ -306,6 +309,33 @@ def report_section(q: dict) -> list[str]:
                 "threads while transfers do not, and shared maps would hold 6-9 MB of Redis memory per pass in "
                 "flight. So workers rebuild a map when they steal, which is what the service does.", ""]
     return out
+
+
+def floor_lines(floor: list[dict], rows: list[dict]) -> list[str]:
+    """The coordinator's CPU per task beside what moving a result's bytes costs (harness/transport_floor.py)."""
+    from .report import table
+    if not floor:
+        return []
+    measured = {}
+    for r in rows:
+        if r["coordinators"] == 1 and r.get("reports", "batched") == "batched":
+            measured.setdefault(r["tile_size"], []).append(r["coordinator_cpu_ms_per_task"])
+    return ["The floor under the coordinator's CPU per task: moving a result's bytes, same run "
+            "(harness/transport_floor.py). Receive: a grpc.aio server with the coordinator's limits and a ReportMany "
+            "that does nothing (the request is never parsed), fed the simulators' ReportBatch messages; its process "
+            "CPU per result. Write and read: redis-py's CPU for an HSET of the result's packed sums and for an HGET "
+            "of them, a call's results in one pipeline (the staged writes, and the reads of tiles the coordinator's "
+            "cache does not hold: this job's 285 MB of sums never fit its 64 MB, as no render that big does).", "",
+            table(["tile", "result KB", "results per ReportMany", "receive ms/result", "write ms/result",
+                   "read ms/result", "floor ms/result", "coordinator CPU ms/task, one coordinator",
+                   "coordinator / floor"],
+                  [[f["tile_size"], f["result_kb"], f["results_per_call"], f["receive_ms"], f["write_ms"],
+                    f.get("read_ms"), f["floor_ms"], _range(measured.get(f["tile_size"], [])),
+                    _range([m / f["floor_ms"] for m in measured.get(f["tile_size"], [])])] for f in floor]), ""]
+
+
+def _range(xs: list[float]) -> str:
+    return "–" if not xs else f"{min(xs):.3g}" if len(xs) == 1 else f"{min(xs):.3g}–{max(xs):.3g}"
 
 
 def _percent(x: float | None) -> str:
@@ -363,13 +393,30 @@ def report_batches(results: list) -> list[list]:
     return out
 
 
-async def simulate(args) -> dict:
-    import grpc
+def synthetic_result(task, payloads: dict):
+    """A real-sized TileResult for a task (the sums of every pixel, as bytes), its
+    payloads kept in `payloads` by shape, so that a simulator builds each once."""
     import numpy as np
     import queue_pb2
-    import queue_pb2_grpc
     import scene_pb2
     from snell_service.queue.estimate import REPLICAS, replica_counts
+    pixels, n = task.tile.width * task.tile.height, task.count
+    if (pixels, n, task.first % REPLICAS) not in payloads:
+        payloads[(pixels, n, task.first % REPLICAS)] = (
+            np.full(3 * pixels, 0.5 * n, "<f8").tobytes(), np.full(3 * pixels, 0.25 * n, "<f8").tobytes(),
+            np.full(pixels, n, "<u4").tobytes(),
+            np.tile(1.5 * replica_counts(task.first, n), pixels).astype("<f8").tobytes())
+    s, q, k, rs = payloads[(pixels, n, task.first % REPLICAS)]
+    return queue_pb2.TileResult(lease_id=task.lease_id, job_id=task.job_id, render_name=task.render_name,
+                                tile=task.tile, first=task.first, count=n, attempt=task.attempt, sum=s, sum_sq=q,
+                                samples=k, replica_sum=rs, stats=scene_pb2.RenderStats(seconds=0.0),
+                                **{"pass": getattr(task, "pass")})
+
+
+async def simulate(args) -> dict:
+    import grpc
+    import queue_pb2
+    import queue_pb2_grpc
     metadata = [("authorization", f"Bearer {args.token}")]
     lease_ms, errors, payloads, state = [], [0], {}, {"stop": False, "measure": False, "started": 0}
     files = {name: args.out.with_suffix("." + name) for name in ("ready", "measure", "stop")}
@@ -384,16 +431,7 @@ async def simulate(args) -> dict:
             state["stop"] = files["stop"].exists() or time.monotonic() > limit
 
     def result_for(task):
-        pixels, n = task.tile.width * task.tile.height, task.count
-        if (pixels, n, task.first % REPLICAS) not in payloads:
-            payloads[(pixels, n, task.first % REPLICAS)] = (
-                np.full(3 * pixels, 0.5 * n, "<f8").tobytes(), np.full(3 * pixels, 0.25 * n, "<f8").tobytes(),
-                np.full(pixels, n, "<u4").tobytes(),
-                np.tile(1.5 * replica_counts(task.first, n), pixels).astype("<f8").tobytes())
-        s, q, k, rs = payloads[(pixels, n, task.first % REPLICAS)]
-        return queue_pb2.TileResult(lease_id=task.lease_id, job_id=task.job_id, render_name=task.render_name,
-                                    tile=task.tile, first=task.first, count=n, attempt=task.attempt, sum=s, sum_sq=q,
-                                    samples=k, replica_sum=rs, stats=scene_pb2.RenderStats(seconds=0.0), **{"pass": getattr(task, "pass")})
+        return synthetic_result(task, payloads)
 
     async def worker(channel, i: int) -> None:
         stub = queue_pb2_grpc.TileQueueStub(channel)

@@ -202,8 +202,12 @@ def cluster_targets(results: dict) -> list[list]:
     q = [r for r in (results.get("queue") or {}).get("rows") or [] if r.get("reports", "batched") == "batched"]
     if q:
         cpu = [r["coordinator_cpu_ms_per_task"] for r in q if r["coordinators"] == 1]
+        floor = (results.get("queue") or {}).get("floor") or []
         rows.append(["coordinator CPU per task <= 0.5 ms (simulated workers, tiles 16-64)",
-                     f"{min(cpu):.2f}–{max(cpu):.2f} ms", "yes" if max(cpu) <= 0.5 else "no"])
+                     f"{min(cpu):.2f}–{max(cpu):.2f} ms"
+                     + (" (moving a result's bytes alone, same run: " + ", ".join(
+                         f"{f['floor_ms']:.2f} ms at tile {f['tile_size']}" for f in floor) + "; section 6)"
+                        if floor else ""), "yes" if max(cpu) <= 0.5 else "no"])
         cap = [c for c in (results["queue"].get("capacity") or {}).values() if c.get("two_over_one")]
         if cap:
             two = [c["two_over_one"] for c in cap]
