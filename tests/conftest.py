@@ -19,21 +19,27 @@ def log_dir(tmp_path: Path) -> Path:
 
 
 REFERENCE_SEED = 4321  # no test renders with it, so a reference's noise is independent of theirs
+# A reference's samples per pixel. Its own relMSE is estimated and subtracted by the
+# tests that measure against it, so it need only be well below their targets: at 2048
+# spp it is 1.5-12% of the budget tests' target^2 (theirs end at 31-255 spp), and the
+# uncertainty of that subtraction is a few percent of it (4096 spp cost 40 s more of CI).
+REFERENCE_SPP = 2048
 
 
 @pytest.fixture(scope="session")
 def pt_reference(tmp_path_factory):
-    """pt_reference(name, size, spp): a converged path-traced EXR of an example scene at
-    size x size, rendered once a session. The CLI's and the service's budget tests
-    measure against the same ones (each of them rendering its own took 74 s of CI)."""
+    """pt_reference(name, size): a converged path-traced EXR (REFERENCE_SPP spp) of an
+    example scene at size x size, rendered once a session. The CLI's and the service's
+    budget tests measure against the same ones (each of them rendering its own took 74 s
+    of CI)."""
     out = tmp_path_factory.mktemp("references")
     made = {}
 
-    def get(name: str, size: int, spp: int) -> dict:
-        if (name, size, spp) not in made:
+    def get(name: str, size: int) -> dict:
+        if (name, size) not in made:
             _, path = scene_at(name, out, size, size)
-            made[name, size, spp] = cli_render(path, out / f"{name}-{size}-{spp}.exr", "pt", spp, seed=REFERENCE_SEED)
-        return made[name, size, spp]
+            made[name, size] = cli_render(path, out / f"{name}-{size}.exr", "pt", REFERENCE_SPP, seed=REFERENCE_SEED)
+        return made[name, size]
     return get
 
 

@@ -2,7 +2,7 @@
 
 Target error: on every example scene (32x32, path tracer) the CLI renders until
 its estimate sqrt(relMSE) from independent replicas is at most the target t;
-the relMSE measured against a converged reference (REF_SPP spp, another seed,
+the relMSE measured against a converged reference (conftest.py pt_reference, another seed,
 its own estimated relMSE subtracted: independent errors add) must lie in
 [0.5, 2] x t^2, the issue's terms. The room in that factor covers the noise of
 the estimate and of the measurement (means over 1024 pixels' terms: the
@@ -25,7 +25,6 @@ from snell_service.queue.estimate import rel_mse
 pytestmark = pytest.mark.needs_built(CLI_BIN)
 
 SIZE = 32
-REF_SPP = 4096
 TARGET = 0.05
 SCENES = ("cornell", "glass", "underwater", "underwater_reverse")
 
@@ -36,7 +35,7 @@ def scenes(tmp_path_factory, pt_reference):
     made = {}
     for name in SCENES:
         _, path = scene_at(name, out, SIZE, SIZE)
-        made[name] = (path, pt_reference(name, SIZE, REF_SPP))
+        made[name] = (path, pt_reference(name, SIZE))
     return made
 
 

@@ -4,7 +4,7 @@ Target error. For each example scene (32x32, path tracer) the service renders
 until its estimate rel_error = sqrt(relMSE estimate) is at most the target t,
 where the estimate is the spread of independent replicas (queue/estimate.py,
 renderer/include/snell/tile_buffer.h), trusted from 16 spp on. The achieved
-relMSE is measured against a CLI reference of REF_SPP spp rendered once per
+relMSE is measured against a CLI reference (conftest.py pt_reference) rendered once per
 session with another seed; the reference's own noise adds its relMSE to the
 measurement (independent errors), so it is subtracted, using the reference's
 own estimate (its EXR's snell:rel_error). The issue's terms: the measured
@@ -47,7 +47,6 @@ from snell_service.queue.estimate import REPLICAS, rel_mse
 pytestmark = pytest.mark.needs_built(WORKER_BIN, CLI_BIN)
 
 SIZE = 32
-REF_SPP = 4096
 TARGET = 0.05  # every example scene needs well over the 16 spp the estimate is trusted from
 SCENE_NAMES = ("cornell", "glass", "underwater", "underwater_reverse")
 EVERY_SCENE = tuple(sorted(p.stem for p in SCENES.glob("*.json")))  # the time budget's
@@ -68,7 +67,7 @@ def scenes(tmp_path_factory, pt_reference):
     made = {}
     for name in SCENE_NAMES:
         scene, path = scene_at(name, out, SIZE, SIZE)
-        made[name] = (scene, mesh_files(scene, out), pt_reference(name, SIZE, REF_SPP))
+        made[name] = (scene, mesh_files(scene, out), pt_reference(name, SIZE))
     return made
 
 
