@@ -169,6 +169,65 @@ def test_healthz_answers_while_a_big_submission_is_parsed(make_cluster):
     print(f"\n  /healthz answered {answered} times while a 16 MB submission was parsed")
 
 
+def test_a_stopped_coordinator_exits_cleanly_without_waiting_for_a_parse(make_cluster):
+    """SIGTERM while a parsing process works on a big submission: the coordinator exits
+    with status 0 (a stop asked for, main.exit_after_shutdown), its parsing processes
+    end, its log has no "leaked semaphore objects" (atexit ran: before, the process died
+    by the signal uvicorn raises again after its shutdown), and the exit does not wait
+    for the parse. The parse of this 48 MB body takes about 15 s on the 2-core machines
+    CI runs on; the stop must take under 8 s: uvicorn's graceful 2 s, the gRPC server's
+    1 s grace and room for a loaded machine (the exit waited for the whole parse before
+    Offload.close killed the pool's processes)."""
+    import psutil
+    cluster = make_cluster()
+    cluster.wait_parsers_ready()
+    coordinator = psutil.Process(cluster.coordinator.proc.pid)
+    pool = [c for c in coordinator.children() if "spawn_main" in " ".join(c.cmdline())]
+    idle_cpu = sum(p.cpu_times().user for p in pool)
+    body = inline_mesh_job(600_000)
+    head = (f"POST /api/v1/jobs HTTP/1.1\r\nHost: 127.0.0.1:{cluster.coordinator.http_port}\r\n"
+            f"Authorization: Bearer {cluster.tokens['alice']}\r\nContent-Type: application/json\r\n"
+            f"Content-Length: {len(body)}\r\nConnection: close\r\n\r\n").encode()
+    with socket.create_connection(("127.0.0.1", cluster.coordinator.http_port), timeout=120) as s:
+        s.sendall(head + body)
+        wait_until(lambda: sum(p.cpu_times().user for p in pool) > idle_cpu + 0.3, 60, "the parse to begin")
+        t0 = time.monotonic()
+        code = cluster.coordinator.proc.stop(timeout=30)
+        stop_s = time.monotonic() - t0
+    gone, alive = psutil.wait_procs(pool, timeout=10)
+    log = cluster.coordinator.proc.log_text()
+    print(f"\n  stopped in {stop_s:.2f} s mid-parse, exit status {code}")
+    assert code == 0, log[-3000:]
+    assert not alive and len(gone) == len(pool) >= 1
+    assert "leaked semaphore" not in log, log[-3000:]
+    assert stop_s < 8, f"the stop took {stop_s:.1f} s: it waited for the parse"
+
+
+def test_a_parsing_process_that_dies_is_a_503_and_a_new_pool_serves_the_next_request(make_cluster):
+    """A parsing process killed (as the kernel's OOM killer would): the next big submission
+    gets a 503 saying to try again, the pool is replaced (concurrent.futures ends a broken
+    pool's other processes) and the retry is accepted; the coordinator never stops."""
+    import psutil
+    cluster = make_cluster()
+    cluster.wait_parsers_ready()
+    coordinator = psutil.Process(cluster.coordinator.proc.pid)
+    pool = [c for c in coordinator.children() if "spawn_main" in " ".join(c.cmdline())]
+    assert len(pool) == 2  # Settings.parse_processes
+    pool[0].kill()
+    psutil.wait_procs(pool[:1], timeout=10)
+    body = inline_mesh_job(20_000)  # about 1.6 MB: over offload_bytes, so parsed in the pool
+    headers = {**cluster.headers("alice"), "content-type": "application/json"}
+    refused = httpx.post(f"{cluster.url}/api/v1/jobs", content=body, headers=headers, timeout=60)
+    assert refused.status_code == 503 and "try again" in refused.text, refused.text
+    gone, alive = psutil.wait_procs(pool[1:], timeout=10)
+    assert not alive, "the broken pool's surviving process was left running"
+    accepted = httpx.post(f"{cluster.url}/api/v1/jobs", content=body, headers=headers, timeout=60)
+    assert accepted.status_code == 201, accepted.text
+    assert cluster.coordinator.proc.alive()
+    fresh = [c for c in coordinator.children() if "spawn_main" in " ".join(c.cmdline())]
+    assert len(fresh) == 2 and not {p.pid for p in fresh} & {p.pid for p in pool}
+
+
 def test_a_killed_coordinator_leaves_no_parsing_processes(make_cluster):
     """The pool processes that parse big submissions end with their coordinator, even
     on SIGKILL (offload.py sets PR_SET_PDEATHSIG): orphans of killed coordinators once

@@ -2,6 +2,7 @@
 import argparse
 import asyncio
 import logging
+import signal
 import sys
 import typing
 from contextlib import asynccontextmanager
@@ -153,4 +154,18 @@ def run() -> None:
         tls = {"ssl_certfile": str(settings.tls_cert_file), "ssl_keyfile": str(settings.tls_key_file)}
     config = uvicorn.Config(app, host=settings.http_host, port=settings.http_port, log_level=settings.log_level,
                             timeout_graceful_shutdown=2, **tls)
+    for stop in STOP_SIGNALS:
+        signal.signal(stop, exit_after_shutdown)
     asyncio.run(uvicorn.Server(config).serve())
+
+
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+
+def exit_after_shutdown(signum: int, frame) -> None:
+    """The stop signals' handler outside uvicorn's serve(). uvicorn shuts down on them,
+    then raises the signal again with the handler that was there before it: with the
+    default one the process died by the signal, so atexit never ran, multiprocessing's
+    finalizers left the parsing pool's named semaphores to its resource tracker, and
+    every stop logged "leaked semaphore objects". A stop asked for is a clean exit."""
+    raise SystemExit(0)

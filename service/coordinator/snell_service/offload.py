@@ -115,8 +115,15 @@ class Offload:
         return self._pool is not None and all(f.done() and f.exception() is None for f in self._warming)
 
     def close(self) -> None:
+        """Stop the pool without waiting for a parse in progress: its processes are killed,
+        as PR_SET_PDEATHSIG would kill them when the coordinator exits. Otherwise the exit
+        waited for the biggest request in flight (concurrent.futures joins the pool's
+        processes at exit: test_http_resilience, a stop mid-parse)."""
         if self._pool is not None:
+            processes = list((self._pool._processes or {}).values())  # concurrent.futures has no public list
             self._pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                process.kill()
             self._pool = None
 
     @asynccontextmanager
