@@ -214,13 +214,14 @@ def test_a_parsing_process_that_dies_is_a_503_and_a_new_pool_serves_the_next_req
     pool = [c for c in coordinator.children() if "spawn_main" in " ".join(c.cmdline())]
     assert len(pool) == 2  # Settings.parse_processes
     pool[0].kill()
-    psutil.wait_procs(pool[:1], timeout=10)
+    # The other process ends too once the pool has seen the death and marked itself
+    # broken (concurrent.futures), so the next request is sure to find it broken.
+    gone, alive = psutil.wait_procs(pool, timeout=10)
+    assert not alive, "the broken pool's surviving process was left running"
     body = inline_mesh_job(20_000)  # about 1.6 MB: over offload_bytes, so parsed in the pool
     headers = {**cluster.headers("alice"), "content-type": "application/json"}
     refused = httpx.post(f"{cluster.url}/api/v1/jobs", content=body, headers=headers, timeout=60)
     assert refused.status_code == 503 and "try again" in refused.text, refused.text
-    gone, alive = psutil.wait_procs(pool[1:], timeout=10)
-    assert not alive, "the broken pool's surviving process was left running"
     accepted = httpx.post(f"{cluster.url}/api/v1/jobs", content=body, headers=headers, timeout=60)
     assert accepted.status_code == 201, accepted.text
     assert cluster.coordinator.proc.alive()
