@@ -147,17 +147,28 @@ def inline_mesh_job(triangles: int) -> bytes:
     return ('{"scene": ' + scene + ', "renders": [{"name": "pt", "integrator": "pt", "spp": 1}]}').encode()
 
 
+def raw_submission(cluster, body: bytes) -> bytes:
+    """A POST /api/v1/jobs of `body` as raw bytes, to send on a socket of the test's own
+    (so the test can act while the coordinator still works on it)."""
+    head = (f"POST /api/v1/jobs HTTP/1.1\r\nHost: 127.0.0.1:{cluster.coordinator.http_port}\r\n"
+            f"Authorization: Bearer {cluster.tokens['alice']}\r\nContent-Type: application/json\r\n"
+            f"Content-Length: {len(body)}\r\nConnection: close\r\n\r\n").encode()
+    return head + body
+
+
+def parsing_processes(coordinator) -> list:
+    """The coordinator's pool processes (psutil), not its multiprocessing resource tracker."""
+    return [c for c in coordinator.children() if "spawn_main" in " ".join(c.cmdline())]
+
+
 def test_healthz_answers_while_a_big_submission_is_parsed(make_cluster):
     """The submission's body is all sent before /healthz is asked; while the
     coordinator parses and checks it (in a parsing process, off its event loop),
     /healthz keeps answering. Counted, not timed."""
     cluster = make_cluster()
     body = inline_mesh_job(200_000)  # about 16 MB of JSON
-    head = (f"POST /api/v1/jobs HTTP/1.1\r\nHost: 127.0.0.1:{cluster.coordinator.http_port}\r\n"
-            f"Authorization: Bearer {cluster.tokens['alice']}\r\nContent-Type: application/json\r\n"
-            f"Content-Length: {len(body)}\r\nConnection: close\r\n\r\n").encode()
     with socket.create_connection(("127.0.0.1", cluster.coordinator.http_port), timeout=120) as s:
-        s.sendall(head + body)
+        s.sendall(raw_submission(cluster, body))
         answered = 0
         with httpx.Client(timeout=30) as probe:
             while not select.select([s], [], [], 0)[0]:  # until the submission's answer begins
@@ -182,14 +193,11 @@ def test_a_stopped_coordinator_exits_cleanly_without_waiting_for_a_parse(make_cl
     cluster = make_cluster()
     cluster.wait_parsers_ready()
     coordinator = psutil.Process(cluster.coordinator.proc.pid)
-    pool = [c for c in coordinator.children() if "spawn_main" in " ".join(c.cmdline())]
+    pool = parsing_processes(coordinator)
     idle_cpu = sum(p.cpu_times().user for p in pool)
     body = inline_mesh_job(600_000)
-    head = (f"POST /api/v1/jobs HTTP/1.1\r\nHost: 127.0.0.1:{cluster.coordinator.http_port}\r\n"
-            f"Authorization: Bearer {cluster.tokens['alice']}\r\nContent-Type: application/json\r\n"
-            f"Content-Length: {len(body)}\r\nConnection: close\r\n\r\n").encode()
     with socket.create_connection(("127.0.0.1", cluster.coordinator.http_port), timeout=120) as s:
-        s.sendall(head + body)
+        s.sendall(raw_submission(cluster, body))
         wait_until(lambda: sum(p.cpu_times().user for p in pool) > idle_cpu + 0.3, 60, "the parse to begin")
         t0 = time.monotonic()
         code = cluster.coordinator.proc.stop(timeout=30)
@@ -201,6 +209,8 @@ def test_a_stopped_coordinator_exits_cleanly_without_waiting_for_a_parse(make_cl
     assert not alive and len(gone) == len(pool) >= 1
     assert "leaked semaphore" not in log, log[-3000:]
     assert stop_s < 8, f"the stop took {stop_s:.1f} s: it waited for the parse"
+    # Nothing of the interrupted submission was stored: it was never answered 201.
+    assert not cluster.redis.client().keys("snell:job:*")
 
 
 def test_a_parsing_process_that_dies_is_a_503_and_a_new_pool_serves_the_next_request(make_cluster):
@@ -211,7 +221,7 @@ def test_a_parsing_process_that_dies_is_a_503_and_a_new_pool_serves_the_next_req
     cluster = make_cluster()
     cluster.wait_parsers_ready()
     coordinator = psutil.Process(cluster.coordinator.proc.pid)
-    pool = [c for c in coordinator.children() if "spawn_main" in " ".join(c.cmdline())]
+    pool = parsing_processes(coordinator)
     assert len(pool) == 2  # Settings.parse_processes
     pool[0].kill()
     # The other process ends too once the pool has seen the death and marked itself
@@ -225,7 +235,7 @@ def test_a_parsing_process_that_dies_is_a_503_and_a_new_pool_serves_the_next_req
     accepted = httpx.post(f"{cluster.url}/api/v1/jobs", content=body, headers=headers, timeout=60)
     assert accepted.status_code == 201, accepted.text
     assert cluster.coordinator.proc.alive()
-    fresh = [c for c in coordinator.children() if "spawn_main" in " ".join(c.cmdline())]
+    fresh = parsing_processes(coordinator)
     assert len(fresh) == 2 and not {p.pid for p in fresh} & {p.pid for p in pool}
 
 
@@ -236,8 +246,7 @@ def test_a_killed_coordinator_leaves_no_parsing_processes(make_cluster):
     import psutil
     cluster = make_cluster()
     coordinator = psutil.Process(cluster.coordinator.proc.pid)
-    pool = wait_until(lambda: [c for c in coordinator.children() if "multiprocessing" in " ".join(c.cmdline())],
-                      30, "the coordinator's parsing processes")
+    pool = wait_until(lambda: parsing_processes(coordinator), 30, "the coordinator's parsing processes")
     cluster.coordinator.proc.kill()
     gone, alive = psutil.wait_procs(pool, timeout=10)
     assert not alive, f"parsing processes outlived their coordinator: {[p.pid for p in alive]}"

@@ -132,6 +132,18 @@ def parse_settings(argv: list[str] | None = None) -> Settings:
     return Settings(**{k: v for k, v in args.items() if v is not None})
 
 
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+
+def exit_after_shutdown(signum: int, frame) -> None:
+    """The stop signals' handler outside uvicorn's serve(). uvicorn shuts down on them,
+    then raises the signal again with the handler that was there before it: with the
+    default one the process died by the signal, so atexit never ran, multiprocessing's
+    finalizers left the parsing pool's named semaphores to its resource tracker, and
+    every stop logged "leaked semaphore objects". A stop asked for is a clean exit."""
+    raise SystemExit(0)
+
+
 def run() -> None:
     settings = parse_settings()
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
@@ -158,14 +170,3 @@ def run() -> None:
         signal.signal(stop, exit_after_shutdown)
     asyncio.run(uvicorn.Server(config).serve())
 
-
-STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
-
-
-def exit_after_shutdown(signum: int, frame) -> None:
-    """The stop signals' handler outside uvicorn's serve(). uvicorn shuts down on them,
-    then raises the signal again with the handler that was there before it: with the
-    default one the process died by the signal, so atexit never ran, multiprocessing's
-    finalizers left the parsing pool's named semaphores to its resource tracker, and
-    every stop logged "leaked semaphore objects". A stop asked for is a clean exit."""
-    raise SystemExit(0)

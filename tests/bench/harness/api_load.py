@@ -19,18 +19,11 @@ import time
 import httpx
 import numpy as np
 
-from .common import REPO, Env
+from .common import Env, REPO, cluster_module
 
 SMALL = {"scene": {"camera": {"width": 8, "height": 8},
                    "shapes": [{"sphere": {"radius": 1}, "emission": {"radiance": [1, 1, 1]}}]},
          "renders": [{"name": "pt", "integrator": "pt", "spp": 1}], "tile_size": 8}
-
-
-def _cluster_module():
-    import sys
-    sys.path.insert(0, str(REPO / "tests"))
-    import cluster
-    return cluster
 
 
 PHASES = ("idle", "upload", "inline", "render", "exr", "submits", "after")
@@ -114,7 +107,7 @@ def concurrent_submits(url: str, headers: dict, n: int) -> tuple[list[float], li
 
 def load(env: Env) -> dict:
     import psutil
-    cluster = _cluster_module()
+    cluster = cluster_module()
     if not cluster.WORKER_BIN.exists():
         return {"skipped": f"{cluster.WORKER_BIN} is not built"}
     logs = env.work / "api-logs"

@@ -48,6 +48,13 @@ class Env:
         self.log.append(text)
 
 
+def cluster_module():
+    """tests/cluster.py (real processes on loopback, stopped by PID), imported from the tests folder."""
+    sys.path.insert(0, str(REPO / "tests"))
+    import cluster
+    return cluster
+
+
 def run_with_rss(argv: list[str], timeout: float = 3600) -> tuple[float, int, bytes, bytes]:
     """Run a command and wait for it with wait4: (wall seconds, peak RSS bytes, stdout, stderr)."""
     wall, rss, _, out, err = run_with_usage(argv, timeout)

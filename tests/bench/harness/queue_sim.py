@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from . import transport_floor
-from .common import REPO, Env, render, scene_variant
+from .common import Env, REPO, cluster_module, render, scene_variant
 
 SIZES = (8, 32, 128)
 TILES = (16, 32, 64)
@@ -35,12 +35,6 @@ HEARTBEAT_MS = 2000
 WARMUP_S, WINDOW_S = 1.0, 5.0
 SMOKE = {"sizes": (8,), "tiles": (32,), "image": 256, "warmup": 0.5, "window": 1.5}
 CLK_TCK = os.sysconf("SC_CLK_TCK")
-
-
-def _cluster_module():
-    sys.path.insert(0, str(REPO / "tests"))
-    import cluster  # tests/cluster.py: real processes on loopback, stopped by PID
-    return cluster
 
 
 def process_cpu_s(pid: int) -> float:
@@ -93,7 +87,7 @@ def run_one(c, r, env: Env, n: int, tile: int, image: int, warmup: float, window
         argv = [sys.executable, "-m", "harness.queue_sim", "--address", coordinator.grpc_address,
                 "--token", c.tokens["worker"], "--clients", str(n // 2 + (n % 2 if i == 0 else 0)),
                 "--name", f"sim{i}", "--out", str(path), "--batch", str(batch)] + (["--report-each"] if report_each else [])
-        procs.append((subprocess.Popen(argv, cwd=REPO / "tests" / "bench", env=_cluster_module().child_env()),
+        procs.append((subprocess.Popen(argv, cwd=REPO / "tests" / "bench", env=cluster_module().child_env()),
                       path))
     deadline = time.monotonic() + 120
     while not all(path.with_suffix(".ready").exists() for _, path in procs):  # every simulator is calling
@@ -127,7 +121,7 @@ def run_one(c, r, env: Env, n: int, tile: int, image: int, warmup: float, window
 
 
 def scaling(env: Env) -> dict:
-    cluster = _cluster_module()
+    cluster = cluster_module()
     cfg = SMOKE if env.smoke else {"sizes": SIZES, "tiles": TILES, "image": IMAGE, "warmup": WARMUP_S,
                                    "window": WINDOW_S}
     logs = env.work / "queue-sim" / "logs"
@@ -167,7 +161,7 @@ def staging_costs(env: Env, calls: int = 300) -> list[dict]:
     import os
 
     import redis
-    cluster = _cluster_module()
+    cluster = cluster_module()
     logs = env.work / "queue-sim" / "staging"
     logs.mkdir(parents=True, exist_ok=True)
     server = cluster.RedisServer(logs)
@@ -494,7 +488,7 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=BATCH, help="tasks asked for per Lease")
     ap.add_argument("--report-each", action="store_true", help="one Report call per result (the baseline)")
     args = ap.parse_args()
-    sys.path.insert(0, str(_cluster_module().GEN_PYTHON))
+    sys.path.insert(0, str(cluster_module().GEN_PYTHON))
     args.out.write_text(json.dumps(asyncio.run(simulate(args))))
 
 
@@ -521,7 +515,7 @@ def map_build_seconds(env: Env, scene: str, threads: int) -> tuple[float, int]:
 def map_transfer_seconds(env: Env, size: int, repeats: int = 5) -> float:
     """Seconds to move `size` bytes from Redis to a worker through the coordinator's
     GetBlob (the way a shared map would travel), on loopback: the median of `repeats`."""
-    cluster = _cluster_module()
+    cluster = cluster_module()
     sys.path.insert(0, str(cluster.GEN_PYTHON))
     sys.path.insert(0, str(REPO / "tests" / "service"))
     from queue_client import QueueClient
@@ -573,7 +567,7 @@ def cancel_latency(env: Env) -> dict:
     """DELETE of a 4096^2 job of 8 renders (65536 tasks queued, a few leased), client side,
     and the submit that queued them."""
     import httpx
-    cluster = _cluster_module()
+    cluster = cluster_module()
     sys.path.insert(0, str(cluster.GEN_PYTHON))
     sys.path.insert(0, str(REPO / "tests" / "service"))
     from queue_client import QueueClient

@@ -24,16 +24,10 @@ from pathlib import Path
 
 import httpx
 
-from .common import REPO, Env, render, scene_variant
+from .common import Env, REPO, cluster_module, render, scene_variant
 from .queue_sim import process_cpu_s, redis_cpu_s
 
 LAYOUTS = [("1x2", 1, 2), ("2x1", 2, 1), ("1x1", 1, 1)]
-
-
-def _cluster_module():
-    sys.path.insert(0, str(REPO / "tests"))
-    import cluster  # tests/cluster.py: real processes on loopback, stopped by PID
-    return cluster
 
 
 class EventWatcher(threading.Thread):
@@ -132,7 +126,7 @@ def connected(cluster, c, workers: int) -> None:
 
 
 def scaling(env: Env) -> dict:
-    cluster = _cluster_module()
+    cluster = cluster_module()
     if not cluster.WORKER_BIN.exists():
         return {"skipped": f"{cluster.WORKER_BIN} is not built"}
     size, spp = (32, 8) if env.smoke else (256, 64)
@@ -258,7 +252,7 @@ def pm_only(argv: list[str] | None = None) -> int:
     logs.mkdir(parents=True, exist_ok=True)
     before = {**machine(), "date": time.strftime("%Y-%m-%d %H:%M %Z")}
     start = time.perf_counter()
-    rows = photon_scaling(env, _cluster_module(), work, logs)
+    rows = photon_scaling(env, cluster_module(), work, logs)
     out = {"machine": before, "seconds": time.perf_counter() - start, "load_avg_after": list(os.getloadavg()),
            "rows": rows}
     (env.out / "service_pm.json").write_text(json.dumps(out, indent=1, default=str))

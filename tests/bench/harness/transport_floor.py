@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
-from .common import REPO, Env
+from .common import Env, REPO, cluster_module
 
 SERVICE, METHOD = "snell.v1.TileQueue", "ReportMany"
 CONCURRENT_CALLS = 4
@@ -30,17 +30,11 @@ CALLS, SMOKE_CALLS = 400, 40
 WARMUP_CALLS = 20
 
 
-def _cluster_module():
-    sys.path.insert(0, str(REPO / "tests"))
-    import cluster
-    return cluster
-
-
 def report_batch_bytes(tile: int) -> tuple[bytes, int, int]:
     """(a serialized ReportBatch of tile-sized results, results in it, one result's packed
     sums in bytes): the first call a simulator's lease of queue_sim.BATCH tasks makes."""
     from . import queue_sim
-    sys.path.insert(0, str(_cluster_module().GEN_PYTHON))
+    sys.path.insert(0, str(cluster_module().GEN_PYTHON))
     sys.path.insert(0, str(REPO / "service" / "coordinator"))
     import queue_pb2
     from snell_service.queue.estimate import packed_size
@@ -68,22 +62,29 @@ async def serve(port_file: Path) -> None:
     await server.wait_for_termination()
 
 
-async def _send(address: str, message: bytes, calls: int) -> None:
+async def _receive_cpu_s(address: str, message: bytes, calls: int, pid: int) -> float:
+    """The server process's CPU seconds over `calls` calls of `message`, after a warm-up
+    on the same channel (its connection and HTTP/2 windows are then settled)."""
     import grpc
+    from .queue_sim import process_cpu_s
     async with grpc.aio.insecure_channel(address, options=[("grpc.max_send_message_length", 16 << 20)]) as channel:
         call = channel.unary_unary(f"/{SERVICE}/{METHOD}")
 
-        async def caller(n: int) -> None:
-            for _ in range(n):
-                await call(message, timeout=30)
-        await asyncio.gather(*(caller(calls // CONCURRENT_CALLS) for _ in range(CONCURRENT_CALLS)))
+        async def callers(total: int) -> None:
+            async def caller(n: int) -> None:
+                for _ in range(n):
+                    await call(message, timeout=30)
+            await asyncio.gather(*(caller(total // CONCURRENT_CALLS) for _ in range(CONCURRENT_CALLS)))
+        await callers(WARMUP_CALLS)
+        before = process_cpu_s(pid)
+        await callers(calls)
+        return process_cpu_s(pid) - before
 
 
 def receive_ms(env: Env, messages: dict[int, tuple[bytes, int, int]]) -> dict[int, float]:
     """Tile -> the floor server's CPU ms per result received."""
     import subprocess
-    from .queue_sim import process_cpu_s
-    cluster = _cluster_module()
+    cluster = cluster_module()
     out_dir = env.work / "transport-floor"
     out_dir.mkdir(parents=True, exist_ok=True)
     port_file = out_dir / "port"
@@ -94,13 +95,8 @@ def receive_ms(env: Env, messages: dict[int, tuple[bytes, int, int]]) -> dict[in
         cluster.wait_until(port_file.exists, 60, "the floor server")
         address = f"127.0.0.1:{port_file.read_text()}"
         calls = SMOKE_CALLS if env.smoke else CALLS
-        out = {}
-        for tile, (message, results, _) in messages.items():
-            asyncio.run(_send(address, message, WARMUP_CALLS))
-            before = process_cpu_s(proc.pid)
-            asyncio.run(_send(address, message, calls))
-            out[tile] = 1000 * (process_cpu_s(proc.pid) - before) / (calls * results)
-        return out
+        return {tile: 1000 * asyncio.run(_receive_cpu_s(address, message, calls, proc.pid)) / (calls * results)
+                for tile, (message, results, _) in messages.items()}
     finally:
         proc.kill()  # ours, by its handle
         proc.wait(30)
@@ -142,7 +138,7 @@ async def _moves(url: str, blob: bytes, per_call: int, calls: int) -> tuple[floa
 def redis_ms(env: Env, messages: dict[int, tuple[bytes, int, int]]) -> dict[int, tuple[float, float]]:
     """Tile -> the client's CPU ms to write one result's packed sums to Redis, and to read them."""
     import os
-    server = _cluster_module().RedisServer(env.work / "transport-floor")
+    server = cluster_module().RedisServer(env.work / "transport-floor")
     try:
         calls = SMOKE_CALLS if env.smoke else CALLS
         return {tile: asyncio.run(_moves(server.url, os.urandom(size), results, calls))
